@@ -1,0 +1,477 @@
+"""Forward kinematics of a serial chain of revolute joints (paper eq. 1–2, Table 1).
+
+An :class:`Arm` is a chain ``world → base → link_1 → … → link_n → tool``. Joint ``i`` sits at the
+fixed transform ``T_parent_joint[i]`` in the frame of link ``i-1`` and rotates link ``i`` about the unit
+``axis[i]`` (expressed in that joint frame)::
+
+    T_world_link[i] = T_world_link[i-1] @ T_parent_joint[i] @ Rot(axis[i], q[i])
+
+so the body frame of link ``i`` has joint ``i``'s axis through its origin. D-H tables are one way to
+build such a chain (:func:`from_dh`); URDF is another (:func:`jaxplan.arms.from_urdf`).
+
+Collision geometry is a set of spheres fixed to links (``sphere_link`` = 0 for the base, ``i`` for
+link ``i``), the representation pyroki, VAMP and cuRobo use for arms: cheap, exact to export to MJCF
+and easy to bound.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._checks import as_float_array
+from .errors import ConfigError, RobotModelError
+
+Array = jax.Array
+
+
+@functools.partial(
+    jax.tree_util.register_dataclass,
+    data_fields=[
+        "T_world_base",
+        "T_parent_joint",
+        "axis",
+        "lower",
+        "upper",
+        "velocity_limit",
+        "acceleration_limit",
+        "T_link_tool",
+        "sphere_center",
+        "sphere_radius",
+        "sphere_link",
+        "self_pair",
+    ],
+    meta_fields=["name", "joint_names", "link_names"],
+)
+@dataclasses.dataclass(frozen=True)
+class Arm:
+    """A serial chain of ``n`` revolute joints with sphere collision geometry.
+
+    Attributes:
+      T_world_base: [4, 4] pose of the base link in the world.
+      T_parent_joint: [n, 4, 4] fixed transform of joint ``i`` in the frame of link ``i-1``.
+      axis: [n, 3] unit rotation axis of joint ``i`` in its joint frame.
+      lower, upper: [n] joint limits, rad.
+      velocity_limit: [n] rad/s; acceleration_limit: [n] rad/s² (used by time scaling).
+      T_link_tool: [4, 4] tool (picking point) frame in the frame of link ``n``.
+      sphere_center: [S, 3] sphere centres in the frame of their link, m.
+      sphere_radius: [S] sphere radii, m.
+      sphere_link: [S] int32, link index of each sphere (0 = base, ``i`` = link ``i``).
+      self_pair: [P, 2] int32, sphere index pairs checked for self-collision.
+      name: robot name; joint_names: n names; link_names: n + 1 names (base first).
+    """
+
+    T_world_base: Array
+    T_parent_joint: Array
+    axis: Array
+    lower: Array
+    upper: Array
+    velocity_limit: Array
+    acceleration_limit: Array
+    T_link_tool: Array
+    sphere_center: Array
+    sphere_radius: Array
+    sphere_link: Array
+    self_pair: Array
+    name: str = "arm"
+    joint_names: tuple[str, ...] = ()
+    link_names: tuple[str, ...] = ()
+
+    @property
+    def n_joints(self) -> int:
+        """Number of revolute joints ``n``."""
+        return self.axis.shape[-2]
+
+    @property
+    def n_spheres(self) -> int:
+        """Number of collision spheres ``S``."""
+        return self.sphere_radius.shape[-1]
+
+    def replace(self, **kw) -> Arm:
+        """Returns a copy with fields replaced."""
+        return dataclasses.replace(self, **kw)
+
+
+# ---------------------------------------------------------------------------------------------
+# Small SE(3) helpers (numpy for building, jax for the traced path).
+
+
+def rot_x(a: float) -> np.ndarray:
+    """[4, 4] rotation about x by ``a`` rad."""
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    """[4, 4] rotation about z by ``a`` rad."""
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def translation(x: float, y: float, z: float) -> np.ndarray:
+    """[4, 4] pure translation, m."""
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
+    """[3, 3] rotation of URDF roll-pitch-yaw (fixed-axis X, then Y, then Z): ``Rz(y) Ry(p) Rx(r)``."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _axis_angle(axis: Array, angle: Array) -> Array:
+    """Rodrigues: axis [n, 3] (unit), angle [..., n] -> [..., n, 4, 4] homogeneous rotations."""
+    K = jnp.stack(
+        [
+            jnp.stack([jnp.zeros_like(axis[:, 0]), -axis[:, 2], axis[:, 1]], -1),
+            jnp.stack([axis[:, 2], jnp.zeros_like(axis[:, 0]), -axis[:, 0]], -1),
+            jnp.stack([-axis[:, 1], axis[:, 0], jnp.zeros_like(axis[:, 0])], -1),
+        ],
+        -2,
+    )  # [n, 3, 3]
+    K = jnp.broadcast_to(K, angle.shape + (3, 3))
+    s = jnp.sin(angle)[..., None, None]
+    c = jnp.cos(angle)[..., None, None]
+    R = jnp.broadcast_to(jnp.eye(3, dtype=angle.dtype), K.shape) + s * K + (1.0 - c) * (K @ K)
+    T = jnp.zeros(angle.shape + (4, 4), angle.dtype)
+    T = T.at[..., :3, :3].set(R).at[..., 3, 3].set(1.0)
+    return T
+
+
+# ---------------------------------------------------------------------------------------------
+# Forward kinematics.
+
+
+def fk(arm: Arm, q: Array) -> Array:
+    """Forward kinematics, eq. 1–2: poses of every frame of the chain.
+
+    Args:
+      arm: the arm.
+      q: [..., n] joint angles, rad.
+
+    Returns:
+      [..., n + 2, 4, 4] ``T_world_frame`` for the frames ``base, link_1, …, link_n, tool``.
+
+    Example:
+      >>> T = jp.fk(jp.arms.ur5(), jnp.zeros(6))   # [8, 4, 4]; T[-1] is the tool
+    """
+    q = jnp.asarray(q)
+    n = arm.n_joints
+    assert q.shape[-1] == n, f"q must be [..., {n}], got {q.shape}"
+    dtype = jnp.result_type(q.dtype, arm.T_parent_joint.dtype)
+    q = q.astype(dtype)
+    R = _axis_angle(arm.axis.astype(dtype), q)  # [..., n, 4, 4]
+    T = jnp.broadcast_to(arm.T_world_base.astype(dtype), q.shape[:-1] + (4, 4))
+    frames = [T]
+    batch = q.shape[:-1] + (4, 4)
+    for i in range(n):
+        T = T @ jnp.broadcast_to(arm.T_parent_joint[i].astype(dtype), batch) @ R[..., i, :, :]
+        frames.append(T)
+    frames.append(T @ jnp.broadcast_to(arm.T_link_tool.astype(dtype), batch))
+    out = jnp.stack(frames, axis=-3)
+    assert out.shape == q.shape[:-1] + (n + 2, 4, 4)
+    return out
+
+
+def joint_positions(arm: Arm, q: Array) -> Array:
+    """Positions ``C_i`` of the joints (the origins of link frames 1…n), eq. 6's control points.
+
+    Args:
+      q: [..., n] rad.
+
+    Returns:
+      [..., n, 3] world positions, m.
+    """
+    return fk(arm, q)[..., 1:-1, :3, 3]
+
+
+def tool_pose(arm: Arm, q: Array) -> Array:
+    """[..., 4, 4] ``T_world_tool`` (the picking point)."""
+    return fk(arm, q)[..., -1, :, :]
+
+
+def sphere_centers(arm: Arm, q: Array, frames: Array | None = None) -> Array:
+    """World positions of the collision spheres.
+
+    Args:
+      q: [..., n] rad.
+      frames: optional precomputed ``fk(arm, q)``.
+
+    Returns:
+      [..., S, 3] m.
+    """
+    if frames is None:
+        frames = fk(arm, q)
+    T = jnp.take(frames, arm.sphere_link, axis=-3)  # [..., S, 4, 4]
+    c = arm.sphere_center.astype(T.dtype)
+    return jnp.einsum("...sij,sj->...si", T[..., :3, :3], c) + T[..., :3, 3]
+
+
+# ---------------------------------------------------------------------------------------------
+# Builders.
+
+
+def segment_spheres(p0: np.ndarray, p1: np.ndarray, radius: float) -> np.ndarray:
+    """Centres of spheres of ``radius`` along the segment p0→p1, spaced at most ``radius`` apart.
+
+    Consecutive spheres then overlap by at least half a radius, so the chain covers a capsule of
+    radius ``radius·√3/2`` around the segment.
+    """
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    L = float(np.linalg.norm(p1 - p0))
+    k = max(1, int(np.ceil(L / radius)))
+    t = np.linspace(0.0, 1.0, k + 1)
+    return p0[None] + t[:, None] * (p1 - p0)[None]
+
+
+def default_self_pairs(
+    sphere_link: np.ndarray,
+    n_links: int,
+    allowed_links: Sequence[tuple[int, int]] = (),
+    *,
+    centers_at_home: np.ndarray | None = None,
+    radii: np.ndarray | None = None,
+) -> np.ndarray:
+    """Sphere pairs to check for self-collision.
+
+    A pair of spheres is checked when their links are not adjacent in the chain (|i − j| > 1), the
+    link pair is not in ``allowed_links`` (the SRDF's ``disable_collisions``), and — when home-pose
+    centres are given — the two links do not already touch at the home pose (MoveIt's
+    "default collision" rule: such links are built to touch).
+
+    Returns:
+      [P, 2] int32 sphere index pairs.
+    """
+    sphere_link = np.asarray(sphere_link)
+    allowed = {(min(a, b), max(a, b)) for a, b in allowed_links}
+    if centers_at_home is not None:
+        for a in range(n_links):
+            for b in range(a + 2, n_links):
+                ia, ib = np.where(sphere_link == a)[0], np.where(sphere_link == b)[0]
+                if len(ia) == 0 or len(ib) == 0:
+                    continue
+                d = np.linalg.norm(centers_at_home[ia, None] - centers_at_home[None, ib], axis=-1)
+                if np.any(d - radii[ia, None] - radii[None, ib] < 0.0):
+                    allowed.add((a, b))
+    pairs = [
+        (i, j)
+        for i in range(len(sphere_link))
+        for j in range(i + 1, len(sphere_link))
+        if abs(int(sphere_link[i]) - int(sphere_link[j])) > 1
+        and (min(sphere_link[i], sphere_link[j]), max(sphere_link[i], sphere_link[j])) not in allowed
+    ]
+    return np.asarray(pairs, dtype=np.int32).reshape(-1, 2)
+
+
+def make_arm(
+    *,
+    T_parent_joint: np.ndarray,
+    axis: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    sphere_center: np.ndarray,
+    sphere_radius: np.ndarray,
+    sphere_link: np.ndarray,
+    T_world_base: np.ndarray | None = None,
+    T_link_tool: np.ndarray | None = None,
+    velocity_limit: np.ndarray | None = None,
+    acceleration_limit: np.ndarray | None = None,
+    allowed_links: Sequence[tuple[int, int]] = (),
+    self_pair: np.ndarray | None = None,
+    name: str = "arm",
+    joint_names: Sequence[str] | None = None,
+    link_names: Sequence[str] | None = None,
+) -> Arm:
+    """Validates numpy inputs and builds an :class:`Arm` (float32 leaves; x64 callers may cast).
+
+    When ``self_pair`` is None it is derived with :func:`default_self_pairs`, including the
+    home-pose (q = 0 clipped to limits) default-collision rule.
+
+    Raises:
+      RobotModelError: shapes disagree, axes are not unit, limits are inverted, radii not > 0.
+    """
+    T_parent_joint = np.asarray(T_parent_joint, float)
+    n = T_parent_joint.shape[0]
+    if T_parent_joint.shape != (n, 4, 4) or n == 0:
+        raise RobotModelError(f"T_parent_joint must be [n, 4, 4] with n >= 1, got {T_parent_joint.shape}")
+    axis = np.asarray(axis, float).reshape(n, 3)
+    norms = np.linalg.norm(axis, axis=-1)
+    if np.any(norms < 1e-9):
+        raise RobotModelError(f"joint axes must be non-zero, got {axis[norms < 1e-9][0]}")
+    axis = axis / norms[:, None]
+    lower = np.broadcast_to(np.asarray(lower, float), (n,)).copy()
+    upper = np.broadcast_to(np.asarray(upper, float), (n,)).copy()
+    if np.any(lower >= upper):
+        i = int(np.argmax(lower >= upper))
+        raise RobotModelError(f"joint {i}: lower limit {lower[i]} must be < upper limit {upper[i]}")
+    sphere_center = np.asarray(sphere_center, float).reshape(-1, 3)
+    sphere_radius = np.asarray(sphere_radius, float).reshape(-1)
+    sphere_link = np.asarray(sphere_link, np.int32).reshape(-1)
+    if not (len(sphere_center) == len(sphere_radius) == len(sphere_link)) or len(sphere_radius) == 0:
+        raise RobotModelError(
+            f"sphere_center {sphere_center.shape}, sphere_radius {sphere_radius.shape} and sphere_link "
+            f"{sphere_link.shape} must have the same length >= 1"
+        )
+    if np.any(sphere_radius <= 0):
+        raise RobotModelError(f"sphere radii must be > 0, got {sphere_radius[sphere_radius <= 0][0]}")
+    if np.any((sphere_link < 0) | (sphere_link > n)):
+        raise RobotModelError(f"sphere_link must be in [0, {n}], got {sphere_link.min()}..{sphere_link.max()}")
+    T_world_base = np.eye(4) if T_world_base is None else np.asarray(T_world_base, float)
+    T_link_tool = np.eye(4) if T_link_tool is None else np.asarray(T_link_tool, float)
+    vel = np.full(n, np.pi) if velocity_limit is None else np.broadcast_to(velocity_limit, (n,)).astype(float)
+    acc = np.full(n, 2 * np.pi) if acceleration_limit is None else np.broadcast_to(acceleration_limit, (n,)).astype(float)
+    if np.any(vel <= 0) or np.any(acc <= 0):
+        raise RobotModelError(f"velocity/acceleration limits must be > 0, got {vel}, {acc}")
+    joint_names = tuple(joint_names) if joint_names is not None else tuple(f"joint_{i + 1}" for i in range(n))
+    link_names = tuple(link_names) if link_names is not None else ("base",) + tuple(f"link_{i + 1}" for i in range(n))
+    if len(joint_names) != n or len(link_names) != n + 1:
+        raise RobotModelError(f"need {n} joint names and {n + 1} link names, got {len(joint_names)}, {len(link_names)}")
+
+    def f32(x):
+        return jnp.asarray(x, jnp.float32)
+
+    arm = Arm(
+        T_world_base=f32(T_world_base),
+        T_parent_joint=f32(T_parent_joint),
+        axis=f32(axis),
+        lower=f32(lower),
+        upper=f32(upper),
+        velocity_limit=f32(vel),
+        acceleration_limit=f32(acc),
+        T_link_tool=f32(T_link_tool),
+        sphere_center=f32(sphere_center),
+        sphere_radius=f32(sphere_radius),
+        sphere_link=jnp.asarray(sphere_link, jnp.int32),
+        self_pair=jnp.zeros((0, 2), jnp.int32),
+        name=name,
+        joint_names=joint_names,
+        link_names=link_names,
+    )
+    if self_pair is None:
+        home = np.clip(np.zeros(n), lower, upper)
+        c_home = np.asarray(sphere_centers(arm, jnp.asarray(home, jnp.float32)), float)
+        self_pair = default_self_pairs(
+            sphere_link, n + 1, allowed_links, centers_at_home=c_home, radii=sphere_radius
+        )
+    return arm.replace(self_pair=jnp.asarray(np.asarray(self_pair, np.int32).reshape(-1, 2)))
+
+
+_CONVENTIONS = ("standard", "modified")
+
+
+def dh_transforms(table: np.ndarray, convention: str) -> tuple[np.ndarray, np.ndarray]:
+    """Chain transforms of a D-H table.
+
+    Args:
+      table: [n, 4] rows ``(a, alpha, d, theta_offset)`` in m and rad. For ``"standard"`` a row i holds
+        ``a_i, α_i, d_i, θ_i``; for ``"modified"`` (Craig; the paper's Table 1) it holds
+        ``a_{i-1}, α_{i-1}, d_i, θ_i``.
+      convention: ``"standard"`` (``T = Rz(θ) Tz(d) Tx(a) Rx(α)``) or ``"modified"``
+        (``T = Rx(α) Tx(a) Rz(θ) Tz(d)``), eq. 1.
+
+    Returns:
+      ``(T_parent_joint [n, 4, 4], T_link_flange [4, 4])``: the standard form's last
+      ``Tz(d_n) Tx(a_n) Rx(α_n)`` becomes the fixed flange offset of link n.
+    """
+    if convention not in _CONVENTIONS:
+        raise ConfigError(f"convention must be one of {_CONVENTIONS}, got {convention!r}")
+    table = as_float_array(table, "D-H table", (4,))
+    if table.ndim != 2 or len(table) == 0:
+        raise RobotModelError(f"D-H table must be [n, 4] with n >= 1, got {table.shape}")
+    n = len(table)
+    T = np.zeros((n, 4, 4))
+    if convention == "modified":
+        for i, (a, alpha, d, off) in enumerate(table):
+            T[i] = rot_x(alpha) @ translation(a, 0, 0) @ rot_z(off) @ translation(0, 0, d)
+        return T, np.eye(4)
+    # Standard: link frame i := DH frame i-1 rotated by θ_i, so joint i's axis is its z axis.
+    T[0] = rot_z(table[0, 3])
+    for i in range(1, n):
+        a, alpha, d, _ = table[i - 1]
+        T[i] = translation(0, 0, d) @ translation(a, 0, 0) @ rot_x(alpha) @ rot_z(table[i, 3])
+    a, alpha, d, _ = table[-1]
+    return T, translation(0, 0, d) @ translation(a, 0, 0) @ rot_x(alpha)
+
+
+def from_dh(
+    table: np.ndarray,
+    convention: str = "standard",
+    *,
+    lower: float | np.ndarray = -np.pi,
+    upper: float | np.ndarray = np.pi,
+    link_radius: float | Sequence[float] = 0.05,
+    base_radius: float = 0.08,
+    tool_offset: float = 0.0,
+    tool_radius: float = 0.04,
+    T_world_base: np.ndarray | None = None,
+    name: str = "dh_arm",
+    **kw,
+) -> Arm:
+    """Builds an :class:`Arm` from a D-H table (eq. 1–2).
+
+    Collision geometry is generated: each link is covered by spheres of ``link_radius[i]`` along the
+    two legs of its D-H offset (z by d, x by a for the standard form; x by a, then z for the
+    modified one), the base by one sphere of ``base_radius``, and a tool of length ``tool_offset``
+    along the flange z axis by spheres of ``tool_radius`` (attached to link n).
+
+    Args:
+      table: [n, 4] rows ``(a, alpha, d, theta_offset)``; see :func:`dh_transforms`.
+      convention: ``"standard"`` or ``"modified"``.
+      lower, upper: joint limits, rad (scalar or [n]).
+      link_radius: sphere radius per link, m.
+      tool_offset: distance from the flange to the picking point along flange z, m.
+
+    Raises:
+      ConfigError: unknown convention. RobotModelError: malformed table.
+    """
+    T_pj, T_flange = dh_transforms(table, convention)
+    n = len(T_pj)
+    radii = np.broadcast_to(np.asarray(link_radius, float), (n,))
+    table = np.asarray(table, float)
+    centers, rad, link = [np.zeros((1, 3))], [np.array([base_radius])], [np.array([0])]
+    for i in range(n):
+        # Offset from link i's origin to the next joint (or the flange for the last link).
+        T_next = T_pj[i + 1] if i + 1 < n else T_flange
+        p_end = T_next[:3, 3]
+        if convention == "standard":
+            p_mid = np.array([0.0, 0.0, table[i, 2]])
+        else:
+            p_mid = np.array([table[i + 1, 0], 0.0, 0.0]) if i + 1 < n else p_end
+        pts = np.concatenate([segment_spheres(np.zeros(3), p_mid, radii[i]), segment_spheres(p_mid, p_end, radii[i])])
+        pts = np.unique(np.round(pts, 9), axis=0)
+        centers.append(pts)
+        rad.append(np.full(len(pts), radii[i]))
+        link.append(np.full(len(pts), i + 1))
+    T_tool = T_flange @ translation(0, 0, tool_offset)
+    if tool_offset > 0:
+        pts = segment_spheres(T_flange[:3, 3], T_tool[:3, 3], tool_radius)[1:]
+        centers.append(pts)
+        rad.append(np.full(len(pts), tool_radius))
+        link.append(np.full(len(pts), n))
+    return make_arm(
+        T_parent_joint=T_pj,
+        axis=np.tile([0.0, 0.0, 1.0], (n, 1)),
+        lower=lower,
+        upper=upper,
+        sphere_center=np.concatenate(centers),
+        sphere_radius=np.concatenate(rad),
+        sphere_link=np.concatenate(link),
+        T_world_base=T_world_base,
+        T_link_tool=T_tool,
+        name=name,
+        **kw,
+    )

@@ -1,0 +1,9 @@
+"""Scene constructors and I/O in one namespace: ``jp.scenes.orchard(...)``, ``jp.scenes.load(path)``, ..."""
+
+from .mjcf import from_mjcf as from_mjcf
+from .mjcf import to_mjcf as to_mjcf
+from .scene import from_primitives as from_primitives
+from .scene import load as load
+from .scene import pad as pad
+from .scene import save as save
+from .scene import stack as stack

@@ -1,0 +1,39 @@
+"""Test configuration: strict rank promotion (STYLE §17), seeded keys, shared fixtures."""
+
+import os
+
+import jax
+import numpy as np
+import pytest
+
+jax.config.update("jax_numpy_rank_promotion", "raise")
+
+MBM_DIR = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "mbm")
+MBM_DIR = os.environ.get("JAXPLAN_MBM_DIR", MBM_DIR)
+
+
+@pytest.fixture(scope="session")
+def ur5():
+    import jaxplan as jp
+
+    return jp.arms.ur5()
+
+
+@pytest.fixture(scope="session")
+def paper_arm():
+    import jaxplan as jp
+
+    return jp.arms.paper_arm()
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(0)
+
+
+def mbm_path(name: str) -> str:
+    """Path of a file of the MotionBenchMaker data set, or skip the test with the reason."""
+    p = os.path.join(MBM_DIR, name)
+    if not os.path.exists(p):
+        pytest.skip(f"MotionBenchMaker data {name} not found under {MBM_DIR} (set JAXPLAN_MBM_DIR)")
+    return p
