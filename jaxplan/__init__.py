@@ -3,6 +3,8 @@
 from . import arms as arms
 from . import geometry as geometry
 from . import kinematics as kinematics
+from . import mbm as mbm
+from . import urdf as urdf
 from . import potentials as potentials
 from . import scene as scene
 from . import scenes as scenes

@@ -327,7 +327,7 @@ def default_approach(arm: Arm, fruit_xyz: Array) -> Array:
     """
     fruit_xyz = jnp.asarray(fruit_xyz)
     d = fruit_xyz - arm.T_world_base[:3, 3].astype(fruit_xyz.dtype).reshape((1,) * (fruit_xyz.ndim - 1) + (3,))
-    d = d * jnp.asarray([1.0, 1.0, 0.0], d.dtype).reshape(d.shape[:-1] * 0 + (1,) * (d.ndim - 1) + (3,))
+    d = d * jnp.asarray([1.0, 1.0, 0.0], d.dtype).reshape((1,) * (d.ndim - 1) + (3,))
     norm = jnp.linalg.norm(d, axis=-1, keepdims=True)
     x = jnp.asarray([1.0, 0.0, 0.0], d.dtype).reshape((1,) * (d.ndim - 1) + (3,))
     return jnp.where(norm > 1e-3, d / jnp.maximum(norm, 1e-3), x)

@@ -43,6 +43,7 @@ _WORLD_FRAMES = ("", "world", "/world")
 _MEMBER = re.compile(r"(?:^|/)problems/([^/]+)/(scene|request)(\d+)\.yaml$")
 
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_UNUSED_SCENE_KEYS = ("allowed_collision_matrix", "robot_state")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -87,8 +88,23 @@ def _pose(p: Any, where: str) -> np.ndarray:
     return T
 
 
-def _as_dict(src: Any, what: str) -> dict:
-    """A YAML document from a dict, a path, or YAML text."""
+def _drop_top_level(text: str, keys: Sequence[str]) -> str:
+    """Removes top-level ``key:`` blocks (the key's line and its indented continuation) from YAML text.
+
+    A PlanningScene's ``allowed_collision_matrix`` is ~400 booleans, most of the parse time, and
+    unused here; block YAML keeps a top-level entry's content on lines that start with a space.
+    """
+    out, skip = [], False
+    for line in text.splitlines(keepends=True):
+        if line[:1] not in (" ", "\t", "\n", "\r", "#", "-", ""):  # a new top-level key
+            skip = line.split(":", 1)[0].strip() in keys
+        if not skip:
+            out.append(line)
+    return "".join(out)
+
+
+def _as_dict(src: Any, what: str, drop: Sequence[str] = ()) -> dict:
+    """A YAML document from a dict, a path, or YAML text (``drop``: top-level keys not needed)."""
     if isinstance(src, dict):
         return src
     if isinstance(src, bytes):
@@ -104,10 +120,17 @@ def _as_dict(src: Any, what: str) -> dict:
             raise SceneError(f"{what} file {path!r} does not exist")
     else:
         raise SceneError(f"{what} must be a path, YAML text or a dict, got {type(src).__name__}")
-    try:
-        d = yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as e:
-        raise SceneError(f"{where} is not valid YAML: {e}") from None
+    d = None
+    if drop:
+        try:
+            d = yaml.load(_drop_top_level(text, drop), Loader=_Loader)
+        except yaml.YAMLError:
+            d = None  # unusual layout: parse the whole document below
+    if not isinstance(d, dict):
+        try:
+            d = yaml.load(text, Loader=_Loader)
+        except yaml.YAMLError as e:
+            raise SceneError(f"{where} is not valid YAML: {e}") from None
     if not isinstance(d, dict):
         raise SceneError(f"{where} must hold a YAML mapping, got {type(d).__name__}")
     return d
@@ -241,7 +264,7 @@ def load_mbm(
       >>> scene, q0, q1 = load_mbm("problems/box_ur5/scene0001.yaml", "problems/box_ur5/request0001.yaml")
     """
     joint_names = tuple(joint_names) if joint_names is not None else UR5_JOINT_NAMES
-    scene = _mbm_scene(_as_dict(scene_yaml, "MBM scene"))
+    scene = _mbm_scene(_as_dict(scene_yaml, "MBM scene", _UNUSED_SCENE_KEYS))
     q_start, q_goal = _mbm_request(_as_dict(request_yaml, "MBM request"), joint_names)
     return scene, q_start, q_goal
 
@@ -316,7 +339,7 @@ def iter_mbm(
                 raise SceneError(f"MotionBenchMaker problem {f}/{i:04d} has no {part}{i:04d}.yaml")
         try:
             scene, q0, q1 = load_mbm(
-                _as_dict(members[(f, i, "scene")], f"{f}/scene{i:04d}.yaml"),
+                _as_dict(members[(f, i, "scene")], f"{f}/scene{i:04d}.yaml", _UNUSED_SCENE_KEYS),
                 _as_dict(members[(f, i, "request")], f"{f}/request{i:04d}.yaml"),
                 joint_names=joint_names,
             )

@@ -81,8 +81,8 @@ class APFParams:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, (int, float)):
-                object.__setattr__(self, f.name, jnp.asarray(v, jnp.float32))
+            if isinstance(v, (int, float)):  # default float dtype: float32, or float64 under x64
+                object.__setattr__(self, f.name, jnp.asarray(float(v)))
 
     def replace(self, **kw) -> APFParams:
         """Returns a copy with fields replaced."""
@@ -136,6 +136,7 @@ def potential_terms(
         from .errors import ConfigError
 
         raise ConfigError(f"repulsive must be one of {REPULSIVE_FORMS}, got {repulsive!r}")
+    q, q_goal = jnp.broadcast_arrays(jnp.asarray(q), jnp.asarray(q_goal))
     frames = fk(arm, q)
     C = frames[..., 1:-1, :3, 3]  # [..., n, 3]
     C_goal = fk(arm, q_goal)[..., 1:-1, :3, 3]

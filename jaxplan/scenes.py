@@ -7,3 +7,5 @@ from .scene import load as load
 from .scene import pad as pad
 from .scene import save as save
 from .scene import stack as stack
+from .mbm import iter_mbm as iter_mbm
+from .mbm import load_mbm as load_mbm

@@ -208,36 +208,30 @@ def _path(parent_joint: dict, root: str, tip: str) -> list[_Joint]:
     return path[::-1]
 
 
-def _auto_tip(children: dict, root: str) -> str:
+def _auto_tip(children: dict, parent_joint: dict, root: str) -> str:
     """The end of the longest chain of actuated joints; then its unique fixed-descendant leaf, if any."""
-    best: dict[str, int] = {}
-
-    def walk(ln: str, depth: int) -> None:
-        best[ln] = depth
-        for j in children[ln]:
-            walk(j.child, depth + (j.type in _ACTUATED))
-
-    walk(root, 0)
-    deepest = max(best.values())
-    if deepest == 0:
-        raise RobotModelError("URDF has no revolute or continuous joints")
-    # Candidate chain ends: links entered by an actuated joint at the deepest count.
-    ends = [ln for ln, d in best.items() if d == deepest and ln != root and _entered_by_actuated(children, ln)]
-    if len(ends) != 1:
-        raise RobotModelError(f"URDF chain tip is ambiguous: {len(ends)} branches of {deepest} actuated joints end at {ends}; pass tip_link=")
-    end = ends[0]
-    leaves, stack = [], [end]
+    depth, stack = {root: 0}, [root]
     while stack:
         ln = stack.pop()
-        kids = [j for j in children[ln] if j.type == "fixed"]
-        if not kids and ln != end:
+        for j in children[ln]:
+            depth[j.child] = depth[ln] + (j.type in _ACTUATED)
+            stack.append(j.child)
+    deepest = max(depth.values())
+    if deepest == 0:
+        raise RobotModelError("URDF has no revolute or continuous joints")
+    ends = [ln for ln, d in depth.items() if d == deepest and parent_joint[ln].type in _ACTUATED]
+    if len(ends) != 1:
+        raise RobotModelError(
+            f"URDF chain tip is ambiguous: {len(ends)} branches of {deepest} actuated joints end at {ends}; pass tip_link="
+        )
+    leaves, stack = [], [ends[0]]
+    while stack:
+        ln = stack.pop()
+        kids = [j.child for j in children[ln] if j.type == "fixed"]
+        if not kids and ln != ends[0]:
             leaves.append(ln)
-        stack.extend(j.child for j in kids)
-    return leaves[0] if len(leaves) == 1 else end
-
-
-def _entered_by_actuated(children: dict, ln: str) -> bool:
-    return any(j.child == ln and j.type in _ACTUATED for js in children.values() for j in js)
+        stack.extend(kids)
+    return leaves[0] if len(leaves) == 1 else ends[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -354,7 +348,7 @@ def from_urdf(
     info = parse_srdf(srdf) if srdf is not None else None
     chain = info.chains.get("manipulator") if info is not None else None
     if tip_link is None:
-        tip_link = chain[1] if chain else _auto_tip(children, root)
+        tip_link = chain[1] if chain else _auto_tip(children, parent_joint, root)
     if base_link is None:
         base_link = chain[0] if chain else root
     for role, ln in (("tip_link", tip_link), ("base_link", base_link)):

@@ -1,0 +1,513 @@
+"""Path post-processing (paper §III.C, eq. 14–15): dense checks, shortcutting, B-spline smoothing, timing.
+
+A path is a padded array ``path [W, n]`` rad plus a count ``n_waypoints`` (int scalar array); rows at
+or past the count repeat the last waypoint, so padded segments have zero length. Every function
+takes and returns that form with fixed shapes and is written for one path: ``jax.vmap`` it for a
+batch. Shape-setting knobs (``max_samples``, ``n_iters``, ``n_out``, ``n_control``, ``degree``) are
+static; resolutions, margins and thresholds may be traced.
+
+Resolution of the dense check. Along a joint-space segment, a sphere centre ``c`` on link k moves
+with ``ċ = Σ_{j≤k} q̇_j a_j × (c − o_j)``, so its path between two samples whose joints differ by
+at most δ (∞-norm) has length ≤ ``δ · Σ_{j≤k} R_j``, where ``R_j`` bounds the distance of ``c`` from
+joint j's axis over all configurations (:func:`motion_bound`). Every point of that path lies within
+half of it of one of the two samples, and sphere–obstacle distance is 1-Lipschitz in the centre,
+so: checking samples at ``clearance > margin`` with ``margin ≥ max(motion_bound)/2`` certifies the
+whole segment against obstacles, and ``margin ≥ max(motion_bound)`` also against self-collision
+(both spheres of a pair move).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import ConfigError
+from .geometry import is_free
+from .kinematics import Arm, tool_pose
+from .scene import Scene
+
+Array = jax.Array
+
+__all__ = [
+    "SmoothResult",
+    "motion_bound",
+    "segment_free",
+    "path_free",
+    "shortcut",
+    "clamped_knots",
+    "bspline_basis",
+    "bspline",
+    "reduce_inflections",
+    "resample",
+    "fit_bspline_lsq",
+    "smooth",
+    "time_scale",
+    "sample_trajectory",
+    "path_length",
+    "ee_path_length",
+]
+
+
+def _canonical(path: Array, n_waypoints: Array) -> tuple[Array, Array]:
+    """Clips the count to [1, W] and makes rows past it repeat the last waypoint."""
+    W = path.shape[0]
+    c = jnp.clip(jnp.asarray(n_waypoints, jnp.int32), 1, W)
+    return path[jnp.minimum(jnp.arange(W), c - 1)], c
+
+
+def _norm(x: Array) -> Array:
+    """Euclidean norm over the last axis with a zero (not NaN) gradient at 0."""
+    sq = jnp.sum(x * x, -1)
+    return jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Dense collision checks.
+
+
+def motion_bound(arm: Arm, resolution: Array | float) -> Array:
+    """Upper bound on how far each collision sphere's centre moves between two dense samples.
+
+    For sphere s on link k and each joint j ≤ k that moves it, ``R_j`` bounds its distance from
+    joint j's axis: exactly ``‖c − (c·a_k)a_k‖`` for the link's own joint, and for an earlier joint
+    the distance of the next joint origin from the axis (fixed in link j's frame) plus the chain of
+    fixed link offsets to the sphere (triangle inequality; distance to a line is 1-Lipschitz).
+    With samples at most δ = ``resolution`` apart in ∞-norm the centre's path between them is at
+    most ``δ Σ_j R_j`` long (module docstring), which is what this returns.
+
+    Args:
+      arm: the arm.
+      resolution: δ, rad (max joint difference between consecutive samples).
+
+    Returns:
+      [S] bound per sphere, m (0 for base spheres). ``jnp.max`` of it is the arm's bound.
+    """
+    n = arm.n_joints
+    t = arm.T_parent_joint[:, :3, 3]  # [n, 3] origin of joint i in link i-1's frame
+    a = arm.axis  # [n, 3], the same in joint and link frame (rotation about it keeps it)
+    tn = _norm(t)
+    C = jnp.concatenate([jnp.zeros(1, tn.dtype), jnp.cumsum(tn)])  # C[m] = Σ_{i<m} ‖t_i‖
+    c = arm.sphere_center  # [S, 3] in the sphere's link frame
+    k = arm.sphere_link  # [S]; link k is moved by joints 0..k-1
+    cn = _norm(c)
+
+    def perp(p, ax):
+        return _norm(p - jnp.sum(p * ax, -1, keepdims=True) * ax)
+
+    total = jnp.zeros(c.shape[0], c.dtype)
+    for j in range(n):
+        own = perp(c, jnp.broadcast_to(a[j], c.shape))  # sphere on link j+1
+        nxt = perp(t[min(j + 1, n - 1)], a[j])  # origin of link j+2 from joint j's axis
+        chain = jnp.where(j + 2 < k, C[k] - C[min(j + 2, n)], 0.0)  # ‖o_{j+2} → o_k‖ bound
+        r = jnp.where(k == j + 1, own, nxt + chain + cn)
+        total = total + jnp.where(j + 1 <= k, r, 0.0)
+    return jnp.asarray(resolution, total.dtype) * total
+
+
+def segment_free(
+    arm: Arm,
+    scene: Scene,
+    qa: Array,
+    qb: Array,
+    resolution: Array | float,
+    margin: Array | float = 0.0,
+    *,
+    max_samples: int = 64,
+) -> Array:
+    """Dense check of the straight joint-space segment ``qa → qb``.
+
+    The segment is sampled at ``max_samples`` evenly spaced points (ends included), each tested with
+    :func:`jaxplan.geometry.is_free` (joint limits and ``clearance > margin``). Consecutive samples
+    must be at most ``resolution`` apart in ∞-norm; a segment longer than
+    ``resolution · (max_samples − 1)`` cannot be checked at that resolution and is reported not
+    free (conservative). See :func:`motion_bound` for the link motion this resolution implies.
+
+    Args:
+      qa, qb: [n] end configurations, rad.
+      resolution: max joint step between samples, rad.
+      margin: required clearance at every sample, m.
+      max_samples: static number of samples (≥ 2).
+
+    Returns:
+      [] bool.
+    """
+    assert max_samples >= 2, "max_samples must be >= 2"
+    s = jnp.linspace(0.0, 1.0, max_samples, dtype=qa.dtype)[:, None]
+    q = (1.0 - s) * qa[None, :] + s * qb[None, :]  # [M, n], exact ends
+    step = jnp.max(jnp.abs(qb - qa)) / (max_samples - 1)
+    return (step <= resolution) & jnp.all(is_free(arm, scene, q, margin))
+
+
+def path_free(
+    arm: Arm,
+    scene: Scene,
+    path: Array,
+    n_waypoints: Array,
+    resolution: Array | float,
+    margin: Array | float = 0.0,
+    *,
+    max_samples: int = 64,
+) -> Array:
+    """[] bool: every segment of the padded path is :func:`segment_free` (and the start is free)."""
+    path, c = _canonical(path, n_waypoints)
+    seg = jax.vmap(lambda a, b: segment_free(arm, scene, a, b, resolution, margin, max_samples=max_samples))(
+        path[:-1], path[1:]
+    )
+    seg = seg | (jnp.arange(path.shape[0] - 1) >= c - 1)
+    return is_free(arm, scene, path[0], margin) & jnp.all(seg)
+
+
+# ---------------------------------------------------------------------------------------------
+# Shortcutting.
+
+
+def shortcut(
+    arm: Arm,
+    scene: Scene,
+    path: Array,
+    n_waypoints: Array,
+    key: Array,
+    n_iters: int = 64,
+    resolution: Array | float = 0.05,
+    margin: Array | float = 0.0,
+    *,
+    max_samples: int = 64,
+) -> tuple[Array, Array]:
+    """Random shortcutting: pick waypoints i < j − 1; if ``i → j`` is free, drop those between.
+
+    Iteration 0 tries start → goal; later ones draw ``i`` uniformly in ``[0, c−3]`` and ``j`` in
+    ``[i+2, c−1]``. By the triangle inequality the joint-space length never increases; start and
+    goal are kept exactly. Fixed buffers, ``lax.fori_loop``.
+
+    Args:
+      path: [W, n] rad; n_waypoints: [] int. key: PRNG key.
+      n_iters: static number of attempts. resolution, margin: as :func:`segment_free`.
+
+    Returns:
+      ``(path [W, n], n_waypoints [])``: compacted and re-padded.
+    """
+    path, c = _canonical(path, n_waypoints)
+    W = path.shape[0]
+    idx = jnp.arange(W)
+
+    def body(it, carry):
+        p, c = carry
+        k1, k2 = jax.random.split(jax.random.fold_in(key, it))
+        i = jax.random.randint(k1, (), 0, jnp.maximum(c - 2, 1))
+        j = jax.random.randint(k2, (), i + 2, jnp.maximum(c, i + 3))
+        i, j = jnp.where(it == 0, 0, i), jnp.where(it == 0, c - 1, j)
+        ok = (c >= 3) & (j <= c - 1) & segment_free(arm, scene, p[i], p[j], resolution, margin, max_samples=max_samples)
+        removed = j - i - 1
+        src = jnp.minimum(jnp.where(idx <= i, idx, idx + removed), c - 1)
+        return jnp.where(ok, p[src], p), jnp.where(ok, c - removed, c)
+
+    return jax.lax.fori_loop(0, n_iters, body, (path, c))
+
+
+# ---------------------------------------------------------------------------------------------
+# B-splines, eq. 14.
+
+
+def clamped_knots(n_control: int, degree: int = 4) -> np.ndarray:
+    """Clamped uniform knot vector on [0, 1]: ``p+1`` zeros, uniform interior knots, ``p+1`` ones.
+
+    Returns:
+      [n_control + degree + 1] numpy (static) knots.
+    """
+    if not 1 <= degree < n_control:
+        raise ConfigError(f"need 1 <= degree < n_control, got degree={degree}, n_control={n_control}")
+    inner = np.linspace(0.0, 1.0, n_control - degree + 1)
+    return np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+
+
+def bspline_basis(u: Array, n_control: int, degree: int = 4) -> Array:
+    """Cox–de Boor basis ``N_{i,p}(u)`` of eq. 14 on the clamped uniform knots.
+
+    Args:
+      u: [M] parameters in [0, 1]. n_control: K (static). degree: p (static, < K).
+
+    Returns:
+      [M, K]; rows are non-negative and sum to 1; ``u = 1`` falls in the last non-empty span.
+    """
+    t = clamped_knots(n_control, degree)
+    u = jnp.clip(jnp.asarray(u), 0.0, 1.0)
+    span = jnp.clip(jnp.searchsorted(jnp.asarray(t, u.dtype), u, side="right") - 1, degree, n_control - 1)
+    N = jax.nn.one_hot(span, len(t) - 1, dtype=u.dtype)  # [M, K+p] degree-0 basis
+    for d in range(1, degree + 1):
+        m = len(t) - 1 - d  # number of degree-d functions
+        den_l, den_r = t[d : d + m] - t[:m], t[d + 1 : d + 1 + m] - t[1 : 1 + m]
+        inv_l = jnp.asarray(np.where(den_l > 0, 1.0 / np.where(den_l > 0, den_l, 1.0), 0.0), u.dtype)
+        inv_r = jnp.asarray(np.where(den_r > 0, 1.0 / np.where(den_r > 0, den_r, 1.0), 0.0), u.dtype)
+        left = (u[:, None] - jnp.asarray(t[:m], u.dtype)[None, :]) * inv_l[None, :]
+        right = (jnp.asarray(t[d + 1 : d + 1 + m], u.dtype)[None, :] - u[:, None]) * inv_r[None, :]
+        N = left * N[:, :m] + right * N[:, 1 : m + 1]
+    assert N.shape == (u.shape[0], n_control)
+    return N
+
+
+def bspline(control: Array, degree: int = 4, n_samples: int = 64) -> Array:
+    """Eq. 14, ``B(u) = Σ_i N_{i,p}(u) P_i``, at ``n_samples`` uniform ``u`` in [0, 1].
+
+    Clamped uniform knots, so ``B(0) = P_0`` and ``B(1) = P_{K−1}``. With fewer than ``p + 1``
+    control points the degree falls back to ``K − 1`` (static: K is a shape). A polygon with a
+    dynamic count in a fixed buffer can instead be padded by repeating its last point: the clamped
+    curve still interpolates both ends and stays in the polygon's convex hull (two distinct points
+    give the straight segment between them, as degree 1 would), at a non-uniform speed.
+
+    Args:
+      control: [K, n] control points P_i. degree: p (static). n_samples: static.
+
+    Returns:
+      [n_samples, n].
+    """
+    K = control.shape[0]
+    p = min(degree, K - 1)
+    if K == 1:
+        return jnp.broadcast_to(control, (n_samples, control.shape[1]))
+    u = jnp.linspace(0.0, 1.0, n_samples, dtype=control.dtype)
+    out = bspline_basis(u, K, p) @ control
+    return out.at[0].set(control[0]).at[-1].set(control[-1])  # exact ends whatever the matmul precision
+
+
+# ---------------------------------------------------------------------------------------------
+# Eq. 15: inflection-point noise reduction and least-squares fit.
+
+
+def reduce_inflections(
+    path: Array, n_waypoints: Array, angle_threshold: Array | float = np.pi / 4, strength: Array | float = 0.25
+) -> tuple[Array, Array]:
+    """Inflection-point noise reduction before the least-squares fit (our reading of eq. 15).
+
+    Eq. 15 as printed, ``A_0 t(1−t)³ + A_1 t(1−t)² + A_2 t² + A_3 t³ + b``, is garbled (its weights
+    do not sum to 1, so it is not affine-invariant). We read it as the cubic Bernstein blend
+    ``B(t) = (1−t)³A_0 + 3t(1−t)²A_1 + 3t²(1−t)A_2 + t³A_3`` of four adjacent points with ``b = 0``,
+    applied at each sharp waypoint ``P_i`` (turning angle between ``P_i − P_{i−1}`` and
+    ``P_{i+1} − P_i`` above ``angle_threshold``) with ``A = (P_{i−1}, P_i, P_i, P_{i+1})`` at
+    ``t = ½``: ``P_i ← P_i + ¼ (½(P_{i−1} + P_{i+1}) − P_i)``. ``strength`` generalises the ¼.
+    All corners are updated at once from the input; start, goal and the count are unchanged.
+
+    Args:
+      path: [W, n] rad; n_waypoints: [] int.
+      angle_threshold: rad. strength: fraction of the way towards the neighbours' midpoint.
+
+    Returns:
+      ``(path [W, n], n_waypoints [])``.
+    """
+    path, c = _canonical(path, n_waypoints)
+    prev, mid, nxt = path[:-2], path[1:-1], path[2:]
+    d1, d2 = mid - prev, nxt - mid
+    n1, n2 = _norm(d1), _norm(d2)
+    cos = jnp.sum(d1 * d2, -1) / jnp.maximum(n1 * n2, 1e-12)
+    sharp = (n1 > 0) & (n2 > 0) & (cos < jnp.cos(angle_threshold)) & (jnp.arange(1, path.shape[0] - 1) < c - 1)
+    moved = mid + strength * (0.5 * (prev + nxt) - mid)
+    return path.at[1:-1].set(jnp.where(sharp[:, None], moved, mid)), c
+
+
+def resample(path: Array, n_waypoints: Array, n_out: int) -> Array:
+    """``n_out`` points evenly spaced in joint-space arc length along the polyline (ends exact).
+
+    Args:
+      path: [W, n] rad; n_waypoints: [] int. n_out: static, ≥ 2.
+
+    Returns:
+      [n_out, n].
+    """
+    path, c = _canonical(path, n_waypoints)
+    s = jnp.concatenate([jnp.zeros(1, path.dtype), jnp.cumsum(_norm(path[1:] - path[:-1]))])  # [W]
+    sigma = jnp.linspace(0.0, 1.0, n_out, dtype=path.dtype) * s[-1]
+    i = jnp.clip(jnp.searchsorted(s, sigma, side="right") - 1, 0, jnp.maximum(c - 2, 0))
+    j = jnp.minimum(i + 1, c - 1)
+    f = jnp.clip((sigma - s[i]) / jnp.maximum(s[j] - s[i], 1e-12), 0.0, 1.0)[:, None]
+    out = (1.0 - f) * path[i] + f * path[j]
+    return out.at[0].set(path[0]).at[-1].set(path[c - 1])
+
+
+def fit_bspline_lsq(
+    points: Array, n_control: int, degree: int = 4, *, u: Array | None = None, ridge: float = 1e-6
+) -> Array:
+    """Least-squares control points of a clamped B-spline (eq. 14) through ``points``, ends pinned.
+
+    Solves ``min ‖A X − Y‖² + λ‖X‖²`` for the interior control points (normal equations,
+    ``jnp.linalg.solve``), with ``P_0 = points[0]`` and ``P_{K−1} = points[−1]`` fixed so the curve
+    starts and ends exactly there. ``λ = ridge · mean(diag(AᵀA))`` only guards rank deficiency.
+
+    Args:
+      points: [M, n] samples. n_control: K (static, ≥ 2). degree: p (static; falls back to K − 1).
+      u: [M] parameters of the samples, 0 first and 1 last (default: uniform).
+
+    Returns:
+      [K, n] control points.
+    """
+    M, K = points.shape[0], n_control
+    p = min(degree, K - 1)
+    if K < 2:
+        raise ConfigError(f"n_control must be >= 2, got {K}")
+    p0, p1 = points[0], points[-1]
+    if K == 2:
+        return jnp.stack([p0, p1])
+    u = jnp.linspace(0.0, 1.0, M, dtype=points.dtype) if u is None else u
+    A = bspline_basis(u, K, p)  # [M, K]
+    Ai = A[:, 1:-1]
+    rhs = points - A[:, :1] * p0[None, :] - A[:, -1:] * p1[None, :]
+    G = Ai.T @ Ai
+    lam = ridge * jnp.trace(G) / (K - 2)
+    X = jnp.linalg.solve(G + lam * jnp.eye(K - 2, dtype=G.dtype), Ai.T @ rhs)
+    return jnp.concatenate([p0[None], X, p1[None]])
+
+
+class SmoothResult(NamedTuple):
+    """Output of :func:`smooth`.
+
+    Attributes:
+      path: [n_out, n] rad, padded (rows past the count repeat the goal).
+      n_waypoints: [] int32 count (``n_out`` when smoothed, the shortcut count otherwise).
+      used_smoothed: [] bool, False when the B-spline failed the re-check and the shortcut path
+        was returned.
+    """
+
+    path: Array
+    n_waypoints: Array
+    used_smoothed: Array
+
+
+def smooth(
+    arm: Arm,
+    scene: Scene,
+    path: Array,
+    n_waypoints: Array,
+    key: Array,
+    *,
+    n_out: int = 64,
+    resolution: Array | float = 0.05,
+    margin: Array | float = 0.0,
+    n_iters: int = 64,
+    n_control: int = 12,
+    degree: int = 4,
+    n_fit: int = 128,
+    angle_threshold: Array | float = np.pi / 4,
+    strength: Array | float = 0.25,
+    max_samples: int = 64,
+    curve_samples: int = 8,
+) -> SmoothResult:
+    """Shortcut → inflection reduction → degree-4 B-spline LSQ fit → dense resample, re-checked (§III.C).
+
+    The reduced shortcut polyline is resampled to ``n_fit`` points evenly spaced in arc length
+    (so the fit has fixed shape whatever the count), fitted by :func:`fit_bspline_lsq` with
+    ``n_control`` control points, and the curve sampled at ``n_out`` uniform parameters. That
+    polyline is re-checked with :func:`path_free` (joint limits and ``clearance > margin``, each
+    segment at ``curve_samples`` samples, at most ``resolution`` apart). Where it fails, the
+    shortcut path itself, padded to ``n_out`` rows, is returned instead (``used_smoothed = False``;
+    its shortcut segments were checked, the rest are the input's). Start and goal are exact.
+
+    Args:
+      path: [W, n] rad; n_waypoints: [] int; key: PRNG key for shortcutting.
+      n_out: static output capacity (≥ W). resolution: rad. margin: m.
+      n_iters, max_samples: static, for :func:`shortcut`. n_control, degree, n_fit: static fit sizes.
+      angle_threshold, strength: :func:`reduce_inflections` (eq. 15). curve_samples: static.
+
+    Returns:
+      :class:`SmoothResult` ``(path [n_out, n], n_waypoints [], used_smoothed [])``.
+
+    Raises:
+      ConfigError: ``n_out`` smaller than the input capacity W.
+
+    Example:
+      >>> res = smooth(arm, scene, path, n, key, n_out=64, resolution=0.02, margin=0.01)
+    """
+    W = path.shape[0]
+    if n_out < W:
+        raise ConfigError(f"n_out must be >= the path capacity W = {W} (the fallback is padded), got {n_out}")
+    ps, cs = shortcut(arm, scene, path, n_waypoints, key, n_iters, resolution, margin, max_samples=max_samples)
+    pr, cr = reduce_inflections(ps, cs, angle_threshold, strength)
+    ctrl = fit_bspline_lsq(resample(pr, cr, n_fit), n_control, degree)
+    curve = bspline(ctrl, degree, n_out)
+    curve = curve.at[0].set(ps[0]).at[-1].set(ps[cs - 1])
+    ok = path_free(arm, scene, curve, jnp.int32(n_out), resolution, margin, max_samples=curve_samples)
+    fallback = ps[jnp.minimum(jnp.arange(n_out), cs - 1)]
+    out = jnp.where(ok, curve, fallback)
+    return SmoothResult(out, jnp.where(ok, jnp.int32(n_out), cs).astype(jnp.int32), ok)
+
+
+# ---------------------------------------------------------------------------------------------
+# Time scaling and lengths.
+
+
+def _segment_profile(arm: Arm, d: Array) -> tuple[Array, Array, Array]:
+    """Per segment ``d [W-1, n]``: duration T, peak fraction-speed V and fraction-acceleration A.
+
+    The segment is followed as ``q = q_a + σ(t) d`` with σ from 0 to 1 at rest at both ends, so
+    joint j needs ``σ̇ ≤ v_j/|d_j|`` and ``|σ̈| ≤ a_j/|d_j|``; the binding joint sets V and A.
+    """
+    inv_v = jnp.max(jnp.abs(d) / arm.velocity_limit[None, :], -1)  # 1 / V
+    inv_a = jnp.max(jnp.abs(d) / arm.acceleration_limit[None, :], -1)  # 1 / A
+    tri = inv_v**2 <= inv_a  # peak speed √A of the triangle stays within V
+    T = jnp.where(tri, 2.0 * jnp.sqrt(inv_a), inv_v + inv_a / jnp.maximum(inv_v, 1e-30))
+    return T, 1.0 / jnp.maximum(inv_v, 1e-30), 1.0 / jnp.maximum(inv_a, 1e-30)
+
+
+def time_scale(arm: Arm, path: Array, n_waypoints: Array) -> tuple[Array, Array]:
+    """Time-optimal stop-at-every-waypoint parametrisation under joint velocity/acceleration limits.
+
+    Each segment is a straight joint-space move from rest to rest with the minimal-time
+    trapezoidal (or triangular, when the velocity limit is not reached) profile of the joint with
+    the largest displacement relative to its limits, the other joints scaled in sync. Stopping at
+    each waypoint is what exact tracking of a polyline requires (a corner is a velocity
+    discontinuity), so it is simple and safe; on a densely resampled smooth curve it is
+    conservative (many short stops). Evaluate the trajectory with :func:`sample_trajectory`.
+
+    Args:
+      arm: limits ``velocity_limit`` [n] rad/s, ``acceleration_limit`` [n] rad/s².
+      path: [W, n] rad; n_waypoints: [] int.
+
+    Returns:
+      ``(t [W] s, duration [] s)``: arrival time at each waypoint (padding reads the duration).
+    """
+    path, c = _canonical(path, n_waypoints)
+    T, _, _ = _segment_profile(arm, path[1:] - path[:-1])
+    T = jnp.where(jnp.arange(path.shape[0] - 1) < c - 1, T, 0.0)
+    t = jnp.concatenate([jnp.zeros(1, T.dtype), jnp.cumsum(T)])
+    return t, t[-1]
+
+
+def sample_trajectory(arm: Arm, path: Array, n_waypoints: Array, t_query: Array) -> Array:
+    """Configurations of the :func:`time_scale` trajectory at times ``t_query`` [Q] s -> [Q, n] rad."""
+    path, c = _canonical(path, n_waypoints)
+    t, _ = time_scale(arm, path, c)
+    d = path[1:] - path[:-1]
+    T, V, A = _segment_profile(arm, d)
+    i = jnp.clip(jnp.searchsorted(t, t_query, side="right") - 1, 0, path.shape[0] - 2)
+    tau = jnp.clip(t_query - t[i], 0.0, T[i])
+    Ti, Vi, Ai = T[i], V[i], A[i]
+    vpk = jnp.minimum(Vi, jnp.sqrt(Ai))  # peak σ̇
+    ta = vpk / Ai  # acceleration time
+    sigma = jnp.where(
+        tau < ta,
+        0.5 * Ai * tau**2,
+        jnp.where(tau <= Ti - ta, 0.5 * Ai * ta**2 + vpk * (tau - ta), 1.0 - 0.5 * Ai * (Ti - tau) ** 2),
+    )
+    sigma = jnp.clip(sigma, 0.0, 1.0)[:, None]
+    return path[i] + sigma * d[i]
+
+
+def path_length(path: Array, n_waypoints: Array) -> Array:
+    """[] joint-space length Σ‖q_{i+1} − q_i‖₂ over the valid segments, rad."""
+    path, c = _canonical(path, n_waypoints)
+    seg = _norm(path[1:] - path[:-1])
+    return jnp.sum(jnp.where(jnp.arange(seg.shape[0]) < c - 1, seg, 0.0))
+
+
+def ee_path_length(arm: Arm, path: Array, n_waypoints: Array, *, n_sub: int = 8) -> Array:
+    """[] length of the tool point's path, m, with each joint-space segment split into ``n_sub`` steps.
+
+    The tool moves on a curve along a straight joint-space segment, so the chord sum at the
+    waypoints alone (``n_sub = 1``) underestimates; ``n_sub`` (static) refines it.
+    """
+    path, c = _canonical(path, n_waypoints)
+    s = jnp.linspace(0.0, 1.0, n_sub + 1, dtype=path.dtype)[None, :, None]
+    q = (1.0 - s) * path[:-1, None, :] + s * path[1:, None, :]  # [W-1, n_sub+1, n]
+    x = tool_pose(arm, q)[..., :3, 3]
+    seg = jnp.sum(_norm(x[:, 1:] - x[:, :-1]), -1)  # [W-1]
+    return jnp.sum(jnp.where(jnp.arange(seg.shape[0]) < c - 1, seg, 0.0))

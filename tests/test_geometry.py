@@ -1,0 +1,140 @@
+"""Distance kernels against MuJoCo's mj_geomDistance; conservativeness of the JAX model vs MJCF."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import jaxplan as jp
+from jaxplan import geometry as G
+
+# MuJoCo's convex distance (GJK/EPA, libccd tolerances ~1e-6) vs our closed forms in float32.
+DIST_TOL = 2e-4
+
+_ROT = np.array([[0.36, 0.48, -0.8], [-0.8, 0.6, 0.0], [0.48, 0.64, 0.6]])  # a proper rotation
+
+
+def _probe_model(obstacle_scene):
+    """MJCF with the scene's single obstacle and a mocap probe sphere of radius 0.05."""
+    xml = jp.scenes.to_mjcf(obstacle_scene, None)
+    probe = '<body name="probe" mocap="true"><geom name="probe" type="sphere" size="0.05" contype="1" conaffinity="2"/></body>'
+    xml = xml.replace("  </worldbody>", "    " + probe + "\n  </worldbody>")
+    m = mujoco.MjModel.from_xml_string(xml)
+    return m, mujoco.MjData(m)
+
+
+CASES = {
+    "sphere": dict(spheres=([[0.1, 0.2, 0.3]], [0.15])),
+    "capsule": dict(capsules=([[0.0, 0.0, 0.2]], [[0.3, 0.1, 0.4]], [0.06])),
+    "box": dict(boxes=([[0.1, 0.0, 0.2]], [_ROT], [[0.2, 0.1, 0.05]])),
+    "cylinder": dict(cylinders=([[0.0, 0.1, 0.2]], [_ROT], [0.08], [0.2])),
+    "ellipsoid": dict(ellipsoids=([[0.0, 0.0, 0.2]], [_ROT], [[0.2, 0.08, 0.12]])),
+}
+
+
+@pytest.mark.parametrize("kind", list(CASES))
+def test_kernels_match_mj_geomDistance(kind, rng):
+    scene = jp.scenes.from_primitives(**CASES[kind])
+    m, d = _probe_model(scene)
+    g_obs = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{kind}_0")
+    g_probe = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "probe")
+    center = np.array([0.08, 0.05, 0.25])  # all cases sit around here; sample a shell that straddles the surface
+    pts = center + rng.uniform(-0.32, 0.32, size=(400, 3))
+    ours = np.asarray(G.obstacle_distances(scene, jnp.asarray(pts[:, None], jnp.float32), jnp.array([0.05])))[:, 0, jp.scene.KINDS.index(kind)]
+    theirs = []
+    for p in pts:
+        d.mocap_pos[0] = p
+        mujoco.mj_kinematics(m, d)
+        theirs.append(mujoco.mj_geomDistance(m, d, g_probe, g_obs, 10.0, None))
+    theirs = np.array(theirs)
+    # Conservative everywhere: never more clearance than MuJoCo sees.
+    assert np.all(ours <= theirs + DIST_TOL), np.max(ours - theirs)
+    outside = theirs > 0.0
+    assert outside.sum() > 50 and (~outside).sum() > 5, "the sample must hit both sides of the surface"
+    if kind != "ellipsoid":  # exact kernels: equal outside (penetration depth conventions differ inside)
+        np.testing.assert_allclose(ours[outside], theirs[outside], atol=DIST_TOL)
+        assert np.all(ours[~outside] <= DIST_TOL)
+    else:  # a lower bound that is still a useful one: for the probe's centre, at least a_min/a_max of the distance
+        assert np.all((ours > 0) <= outside)
+        r = 0.05
+        assert np.all(ours[outside] + r >= (theirs[outside] + r) * (0.08 / 0.2) - DIST_TOL)
+
+
+def test_ground_distance():
+    scene = jp.scenes.from_primitives(ground_z=-0.25)
+    c = jnp.array([[[0.3, 0.1, 0.0]], [[0.0, 0.0, -0.3]]])
+    np.testing.assert_allclose(G.obstacle_distances(scene, c, jnp.array([0.05]))[:, 0, -1], [0.2, -0.1], atol=1e-6)
+
+
+def _random_scene(rng):
+    n = 4
+    return jp.scenes.from_primitives(
+        spheres=(rng.uniform([-0.7, -0.7, -0.2], [0.7, 0.7, 0.8], (n, 3)), rng.uniform(0.05, 0.15, n)),
+        boxes=(rng.uniform(-0.7, 0.7, (2, 3)), [_ROT, np.eye(3)], rng.uniform(0.03, 0.12, (2, 3))),
+        capsules=(rng.uniform(-0.7, 0.7, (2, 3)), rng.uniform(-0.7, 0.7, (2, 3)), rng.uniform(0.02, 0.06, 2)),
+        cylinders=(rng.uniform(-0.7, 0.7, (2, 3)), [np.eye(3), _ROT], rng.uniform(0.03, 0.1, 2), rng.uniform(0.05, 0.2, 2)),
+        ellipsoids=(rng.uniform(-0.7, 0.7, (2, 3)), [_ROT, np.eye(3)], rng.uniform(0.04, 0.15, (2, 3))),
+        ground_z=-0.45,
+    )
+
+
+@pytest.mark.parametrize("arm_name", ["ur5", "paper_arm"])
+def test_free_in_jax_implies_free_in_mujoco(arm_name, rng):
+    arm = getattr(jp.arms, arm_name)()
+    scene = _random_scene(rng)
+    m = mujoco.MjModel.from_xml_string(jp.scenes.to_mjcf(scene, arm))
+    d = mujoco.MjData(m)
+    q = rng.uniform(np.asarray(arm.lower), np.asarray(arm.upper), size=(400, 6))
+    dj = np.asarray(jp.clearance(arm, scene, jnp.asarray(q, jnp.float32)))
+    ncon = []
+    for qi in q:
+        d.qpos[:6] = qi
+        mujoco.mj_forward(m, d)
+        ncon.append(d.ncon)
+    ncon = np.array(ncon)
+    assert np.all(ncon[dj > 0] == 0), "a configuration free in JAX is in contact in MuJoCo"
+    # The check is not vacuous: both free and colliding configurations occur, and deep JAX
+    # penetrations of exact primitives are contacts in MuJoCo too.
+    assert (dj > 0).sum() > 20 and (ncon > 0).sum() > 20
+    assert np.all(ncon[dj < -0.02] > 0) or arm_name == "paper_arm"
+
+
+def test_self_collision_matches_mujoco(ur5, rng):
+    scene = jp.scenes.from_primitives()
+    m = mujoco.MjModel.from_xml_string(jp.scenes.to_mjcf(scene, ur5))
+    d = mujoco.MjData(m)
+    q = rng.uniform(-np.pi, np.pi, size=(400, 6))
+    ds = np.asarray(jnp.min(G.self_distances(ur5, jp.kinematics.sphere_centers(ur5, jnp.asarray(q, jnp.float32))), -1))
+    ncon = []
+    for qi in q:
+        d.qpos[:6] = qi
+        mujoco.mj_forward(m, d)
+        ncon.append(d.ncon)
+    ncon = np.array(ncon)
+    assert np.all(ncon[ds > 1e-5] == 0) and np.all(ncon[ds < -1e-5] > 0)
+    assert (ds < 0).sum() > 10, "random UR5 poses must include some self-collisions"
+
+
+def test_link_clearance_and_vmap_over_scenes(ur5, rng):
+    scenes = [_random_scene(rng) for _ in range(3)]
+    batch = jp.scenes.stack(scenes)
+    q = jnp.asarray(rng.uniform(-3, 3, (3, 32, 6)), jnp.float32)
+    dv = jax.jit(jax.vmap(lambda s, qq: G.link_clearance(ur5, s, qq)))(batch, q)
+    single = jax.jit(lambda s, qq: (G.link_clearance(ur5, s, qq), G.sphere_clearance(ur5, s, qq)))
+    for i, s in enumerate(scenes):
+        dl, ds = single(s, q[i])
+        np.testing.assert_allclose(dv[i], dl, atol=1e-6)
+        np.testing.assert_allclose(jnp.min(dl, -1), jnp.min(ds, -1), atol=1e-6)
+
+
+def test_clearance_gradient_is_finite_and_matches_fd(ur5, rng):
+    scene = _random_scene(rng)
+    with jax.enable_x64(True):
+        q0 = jnp.asarray(rng.uniform(-2, 2, 6), jnp.float64)
+        f = jax.jit(lambda q: jp.clearance(ur5, scene, q))
+        g = jax.grad(f)(q0)
+        eps = 1e-6
+        fd = np.array([(f(q0.at[k].add(eps)) - f(q0.at[k].add(-eps))) / (2 * eps) for k in range(6)])
+        np.testing.assert_allclose(g, fd, atol=1e-5)
+    assert np.all(np.isfinite(jax.grad(lambda p: G.point_sphere(p, jnp.zeros(3), 0.1))(jnp.zeros(3))))
