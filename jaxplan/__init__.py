@@ -1,11 +1,17 @@
 """jaxplan: batched, differentiable obstacle-avoiding motion planning for fruit-picking arms in JAX."""
 
+from . import apf as apf
 from . import arms as arms
+from . import cli as cli
+from . import batch as batch
 from . import geometry as geometry
 from . import kinematics as kinematics
 from . import mbm as mbm
 from . import urdf as urdf
+from . import orchard as orchard
 from . import potentials as potentials
+from . import problems as problems
+from . import smoothing as smoothing
 from . import scene as scene
 from . import scenes as scenes
 from .errors import (
@@ -17,7 +23,11 @@ from .errors import (
     SceneError as SceneError,
     UnreachableError as UnreachableError,
 )
+from .batch import PlannerConfig as PlannerConfig
+from .batch import plan as plan
+from .batch import plan_batch as plan_batch
 from .geometry import clearance as clearance
+from .ik import ik as ik
 from .geometry import is_free as is_free
 from .geometry import link_clearance as link_clearance
 from .kinematics import Arm as Arm
@@ -28,5 +38,8 @@ from .kinematics import tool_pose as tool_pose
 from .potentials import APFParams as APFParams
 from .potentials import potential as potential
 from .scene import Scene as Scene
+from .types import Path as Path
+from .types import PlanResult as PlanResult
+from .types import Status as Status
 
 __version__ = "0.1.0"

@@ -186,5 +186,13 @@ def within_limits(arm: Arm, q: Array) -> Array:
 
 
 def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Array:
-    """[...] bool: inside joint limits and ``clearance > margin`` (margin ≥ 0, m)."""
-    return within_limits(arm, q) & (clearance(arm, scene, q) > margin)
+    """[...] bool: inside joint limits, obstacle clearance ``> margin`` (m) and no self-contact.
+
+    The margin guards against obstacles (whose pose and the arm's motion between checks are
+    uncertain); self-collision is checked against 0, since some built-in link pairs of real arms sit
+    a few millimetres apart in every pose (the UR5's wrists, MotionBenchMaker's base sphere).
+    """
+    c = sphere_centers(arm, q)
+    d_obs = jnp.min(obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=(-2, -1))
+    d_self = jnp.min(self_distances(arm, c), axis=-1)
+    return within_limits(arm, q) & (d_obs > margin) & (d_self > 0.0)

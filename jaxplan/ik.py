@@ -36,7 +36,7 @@ import numpy as np
 from ._checks import as_float_array
 from .errors import InputError
 from .geometry import clearance, within_limits
-from .kinematics import Arm, fk
+from .kinematics import Arm
 from .scene import Scene
 
 __all__ = ["IKResult", "solve_ik", "ik", "select_nearest", "default_approach"]
@@ -47,7 +47,7 @@ _AXIS_MASK = {"position": (0.0, 0.0, 0.0), "approach": (0.0, 0.0, 1.0), "pose": 
 # ‖R[:, c] − R_t[:, c]‖² summed over the masked axes equals _ANG_DIV · sin²(θ/2), θ = the angle error.
 _ANG_DIV = {"position": 1.0, "approach": 4.0, "pose": 8.0}
 _FREEZE = 0.1  # a seed stops once both errors are below this fraction of their tolerances
-_LAM_DOWN, _LAM_UP, _LAM_MIN, _LAM_MAX = 0.3, 5.0, 1e-7, 1e3
+_LAM_DOWN, _LAM_UP, _LAM_MIN, _LAM_MAX = 0.3, 5.0, 1e-6, 1e3
 
 
 class IKResult(NamedTuple):
@@ -72,8 +72,8 @@ class IKResult(NamedTuple):
 class _Carry(NamedTuple):
     it: Array
     q: Array
-    r: Array
-    J: Array
+    H: Array
+    g: Array
     cost: Array
     pos_err: Array
     ang_err: Array
@@ -82,104 +82,128 @@ class _Carry(NamedTuple):
     iters: Array
 
 
-def _tail(v: Array, ndim: int) -> Array:
-    """A per-joint [n] vector shaped to broadcast against [..., n] of rank ``ndim`` (rank-safe)."""
-    return v.reshape((1,) * (ndim - 1) + v.shape[-1:])
-
-
 def _into_limits(arm: Arm, q: Array) -> Array:
-    """Brings q [..., n] into the limits: wraps full-turn joints by 2π, clips the rest."""
-    lo, hi = _tail(arm.lower.astype(q.dtype), q.ndim), _tail(arm.upper.astype(q.dtype), q.ndim)
+    """Brings q [n, N] into the limits: wraps full-turn joints by 2π, clips the rest."""
+    lo, hi = arm.lower.astype(q.dtype)[:, None], arm.upper.astype(q.dtype)[:, None]
     full_turn = (hi - lo) >= 2 * math.pi - 1e-4
     wrapped = lo + jnp.mod(q - lo, 2 * math.pi)
-    q = jnp.where(full_turn & ((q < lo) | (q > hi)), wrapped, q)
-    return jnp.clip(q, lo, hi)
+    return jnp.clip(jnp.where(full_turn & ((q < lo) | (q > hi)), wrapped, q), lo, hi)
 
 
-def _residual(arm: Arm, q: Array, p_t: Array, R_t: Array, axis_w: Array, mode: str):
-    """Residual, Jacobian and errors at q [B, K, n] for targets p_t [B, 1, 3], R_t [B, 1, 3, 3].
+def _terms(arm: Arm, q: Array, p_t: Array, t_cols: Array, rot_weight: Array, mode: str):
+    """Normal equations of the LM step at q [n, N] (structure of arrays: the batch is the last axis).
 
-    Returns ``r [B, K, 12]``, ``J [B, K, 12, n]``, ``pos_err [B, K]`` m, ``ang_err [B, K]`` rad.
-    ``axis_w`` [3] is the rotation weight (m) times the mode's axis mask.
+    Args:
+      q: [n, N] rad. p_t: [3, N] m. t_cols: [3, 3, N], row c = target tool axis c (world).
+
+    Returns:
+      ``JᵀJ [n, n, N]``, ``Jᵀr [n, N]``, ``‖r‖² [N]``, ``pos_err [N]`` m, ``ang_err [N]`` rad.
     """
-    frames = fk(arm, q)  # [B, K, n + 2, 4, 4]
-    T = frames[..., -1, :, :]
-    p = T[..., :3, 3]
-    cols = jnp.swapaxes(T[..., :3, :3], -1, -2)  # row c = tool axis c, world frame
-    dcols = cols - jnp.swapaxes(R_t, -1, -2)  # [B, K, 3, 3]
-    omega = jnp.einsum("...kij,kj->...ki", frames[..., 1:-1, :3, :3], arm.axis.astype(q.dtype))  # [B, K, n, 3]
-    origin = frames[..., 1:-1, :3, 3]
-    Jp = jnp.cross(omega, p[..., None, :] - origin)  # [B, K, n, 3]
-    Jr = jnp.cross(omega[..., :, None, :], cols[..., None, :, :])  # [B, K, n, 3, 3]
-    w = axis_w.reshape(1, 1, 3, 1)
-    r = jnp.concatenate([p - p_t, (dcols * w).reshape(q.shape[:-1] + (9,))], -1)
-    J = jnp.concatenate([Jp, (Jr * w[:, :, None]).reshape(q.shape + (9,))], -1)
-    J = jnp.swapaxes(J, -1, -2)
-    pos_err = jnp.linalg.norm(p - p_t, axis=-1)
-    mask = jnp.asarray(_AXIS_MASK[mode], q.dtype).reshape(1, 1, 3)
-    s = jnp.sum(jnp.sum(dcols * dcols, -1) * mask, -1) / _ANG_DIV[mode]
-    ang_err = 2.0 * jnp.arcsin(jnp.sqrt(jnp.clip(s, 0.0, 1.0)))
-    assert r.shape == q.shape[:-1] + (12,) and J.shape == q.shape[:-1] + (12, q.shape[-1])
-    return r, J, pos_err, ang_err
+    n, N = q.shape
+    dt = q.dtype
+    ax = arm.axis.astype(dt)
+    zero = jnp.zeros_like(ax[:, 0])
+    K = jnp.stack([jnp.stack([zero, -ax[:, 2], ax[:, 1]], -1), jnp.stack([ax[:, 2], zero, -ax[:, 0]], -1),
+                   jnp.stack([-ax[:, 1], ax[:, 0], zero], -1)], -2)  # [n, 3, 3] cross-product matrices
+    Rp, tp = arm.T_parent_joint[:, :3, :3].astype(dt), arm.T_parent_joint[:, :3, 3].astype(dt)
+    M1 = Rp @ K
+    M2 = M1 @ K  # Rp·Rot(axis, q) = Rp + sin q · Rp K + (1 − cos q) · Rp K²  (Rodrigues)
+    s, c1 = jnp.sin(q), 1.0 - jnp.cos(q)
+
+    def joint(carry, x):  # one joint of the chain; a scan (not an unrolled loop) keeps compiles short
+        R, p = carry
+        Rp_k, tp_k, M1_k, M2_k, s_k, c_k, a_k = x
+        p = p + jnp.sum(R * tp_k[None, :, None], 1)
+        L = Rp_k[:, :, None] + s_k[None, None] * M1_k[:, :, None] + c_k[None, None] * M2_k[:, :, None]
+        R = jnp.sum(R[:, :, None, :] * L[None], 1)  # [3, 3, N]
+        return (R, p), (jnp.sum(R * a_k[None, :, None], 1), p)  # joint k's world axis and origin
+
+    R0 = arm.T_world_base[:3, :3, None].astype(dt) + jnp.zeros((3, 3, N), dt)
+    p0 = arm.T_world_base[:3, 3:].astype(dt) + jnp.zeros((3, N), dt)
+    (R, p), (omega, origin) = jax.lax.scan(joint, (R0, p0), (Rp, tp, M1, M2, s, c1, ax))
+    omega, origin = jnp.moveaxis(omega, 0, 1), jnp.moveaxis(origin, 0, 1)  # [3, n, N]
+    Tt = arm.T_link_tool.astype(dt)
+    p_tool = p + jnp.sum(R * Tt[:3, 3][None, :, None], 1)
+    R_tool = jnp.sum(R[:, :, None, :] * Tt[:3, :3][None, :, :, None], 1)
+    rows, jac = [p_tool - p_t], [jnp.cross(omega, p_tool[:, None] - origin, axis=0)]
+    ang_sq = jnp.zeros((N,), dt)
+    for c, used in enumerate(_AXIS_MASK[mode]):
+        if used:
+            diff = R_tool[:, c] - t_cols[c]
+            ang_sq = ang_sq + jnp.sum(diff * diff, 0)
+            rows.append(rot_weight * diff)
+            jac.append(rot_weight * jnp.cross(omega, jnp.broadcast_to(R_tool[:, c][:, None], omega.shape), axis=0))
+    r, J = jnp.concatenate(rows, 0), jnp.concatenate(jac, 0)  # [m, N], [m, n, N]
+    assert J.shape == (3 + 3 * int(sum(_AXIS_MASK[mode])), n, N)
+    JtJ = jnp.sum(J[:, :, None] * J[:, None], 0)
+    Jtr = jnp.sum(J * r[:, None], 0)
+    ang_err = 2.0 * jnp.arcsin(jnp.sqrt(jnp.clip(ang_sq / _ANG_DIV[mode], 0.0, 1.0)))
+    return JtJ, Jtr, jnp.sum(r * r, 0), jnp.sqrt(jnp.sum(rows[0] * rows[0], 0)), ang_err
 
 
-def _solve(arm, keys, p_t, R_t, q_seed, pos_tol, ang_tol, damping, rot_weight, max_step, *, mode, n_seeds, max_iters):
-    """LM core on flat targets: keys [B], p_t [B, 3], R_t [B, 3, 3], q_seed [B, m, n] -> IKResult [B, K]."""
-    n = arm.n_joints
-    dtype = p_t.dtype
-    lo, hi = arm.lower.astype(dtype), arm.upper.astype(dtype)
-    q0 = jax.vmap(lambda k: jax.random.uniform(k, (n_seeds, n), dtype, lo, hi))(keys)
-    q0 = _into_limits(arm, jnp.concatenate([q_seed.astype(dtype), q0], axis=1))  # [B, K, n]
-    p_t, R_t = p_t[:, None], R_t[:, None]
-    axis_w = rot_weight * jnp.asarray(_AXIS_MASK[mode], dtype)
-    res = functools.partial(_residual, arm, p_t=p_t, R_t=R_t, axis_w=axis_w, mode=mode)
+def _sample_seeds(key, q_seed, lower, upper, *, n_seeds, per_target):
+    """q_seed [B, m, n] + ``n_seeds`` uniform seeds per target -> [B, m + n_seeds, n] rad.
+
+    ``key`` is [B] (one per target) when ``per_target``, else one key split as ``fold_in(key, b)``.
+    """
+    B, _, n = q_seed.shape
+    keys = key if per_target else jax.vmap(jax.random.fold_in, (None, 0))(key, jnp.arange(B, dtype=jnp.uint32))
+    q = jax.vmap(lambda k: jax.random.uniform(k, (n_seeds, n), q_seed.dtype, lower, upper))(keys)
+    return jnp.concatenate([q_seed, q], axis=1)
+
+
+# Its own jit, so the (slow to compile) threefry sampler is shared by every arm, task and tolerance.
+_sample_core = jax.jit(_sample_seeds, static_argnames=("n_seeds", "per_target"))
+
+
+def _solve(arm, q0, p_t, R_t, pos_tol, ang_tol, damping, rot_weight, max_step, *, mode, max_iters):
+    """LM core on flat targets: q0 [B, K, n] seeds, p_t [B, 3], R_t [B, 3, 3] -> IKResult [B, K]."""
+    n, dtype = arm.n_joints, p_t.dtype
+    B, K = q0.shape[:2]
+    N = B * K
+    q0 = _into_limits(arm, q0.reshape(N, n).T)
+    p_t = jnp.repeat(p_t.T, K, axis=1)  # [3, N]
+    t_cols = jnp.repeat(jnp.transpose(R_t, (2, 1, 0)), K, axis=2)  # [3 (axis), 3 (xyz), N]
+    terms = functools.partial(_terms, arm, p_t=p_t, t_cols=t_cols, rot_weight=rot_weight, mode=mode)
 
     def frozen(pe, ae):
         return (pe < _FREEZE * pos_tol) & (ae < _FREEZE * ang_tol)
 
-    r, J, pe, ae = res(q0)
-    shape = q0.shape[:-1]
-    c = _Carry(jnp.int32(0), q0, r, J, jnp.sum(r * r, -1), pe, ae, jnp.full(shape, damping, dtype),
-               frozen(pe, ae), jnp.zeros(shape, jnp.int32))
+    H, g, cost, pe, ae = terms(q0)
+    c = _Carry(jnp.int32(0), q0, H, g, cost, pe, ae, jnp.full((N,), damping, dtype), frozen(pe, ae),
+               jnp.zeros((N,), jnp.int32))
 
-    def cond(c: _Carry):
-        return (c.it < max_iters) & ~jnp.all(c.done)
-
-    def body(c: _Carry):
-        JT = jnp.swapaxes(c.J, -1, -2)
-        A = JT @ c.J + c.lam[..., None, None] * jnp.eye(n, dtype=dtype)
-        dq = -jnp.linalg.solve(A, JT @ c.r[..., None])[..., 0]
-        norm = jnp.linalg.norm(dq, axis=-1, keepdims=True)
-        dq = dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, 1e-12))
-        q_new = _into_limits(arm, c.q + dq)
-        r2, J2, pe2, ae2 = res(q_new)
-        cost2 = jnp.sum(r2 * r2, -1)
-        acc = (cost2 < c.cost) & ~c.done
+    def body(c: _Carry) -> _Carry:
+        A = jnp.moveaxis(c.H, -1, 0) + c.lam[:, None, None] * jnp.eye(n, dtype=dtype)[None]  # [N, n, n]
+        dq = -jax.scipy.linalg.cho_solve((jnp.linalg.cholesky(A), True), c.g.T[..., None])[..., 0].T
+        # A failed factorisation gives NaN; the step is then rejected (NaN < cost is False) and λ grows.
+        norm = jnp.sqrt(jnp.sum(dq * dq, 0))
+        q_new = _into_limits(arm, c.q + dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, 1e-12))[None])
+        H, g, cost, pe, ae = terms(q_new)
+        acc = (cost < c.cost) & ~c.done
 
         def pick(new, old):
-            return jnp.where(acc.reshape(acc.shape + (1,) * (new.ndim - acc.ndim)), new, old)
+            return jnp.where(acc.reshape((1,) * (new.ndim - 1) + (N,)), new, old)
 
         lam = jnp.clip(jnp.where(acc, c.lam * _LAM_DOWN, c.lam * _LAM_UP), _LAM_MIN, _LAM_MAX)
-        pe, ae = pick(pe2, c.pos_err), pick(ae2, c.ang_err)
-        done = c.done | frozen(pe, ae)
-        iters = jnp.where(c.done, c.iters, c.iters + 1)
-        return _Carry(c.it + 1, pick(q_new, c.q), pick(r2, c.r), pick(J2, c.J), pick(cost2, c.cost), pe, ae,
-                      jnp.where(c.done, c.lam, lam), done, iters)
+        pe, ae = pick(pe, c.pos_err), pick(ae, c.ang_err)
+        return _Carry(c.it + 1, pick(q_new, c.q), pick(H, c.H), pick(g, c.g), pick(cost, c.cost), pe, ae,
+                      jnp.where(c.done, c.lam, lam), c.done | frozen(pe, ae), c.iters + (~c.done).astype(jnp.int32))
 
-    c = jax.lax.while_loop(cond, body, c)
+    c = jax.lax.while_loop(lambda c: (c.it < max_iters) & ~jnp.all(c.done), body, c)
     conv = (c.pos_err < pos_tol) & (c.ang_err < ang_tol)
-    return IKResult(c.q, c.pos_err, c.ang_err, conv, c.iters)
+    return IKResult(c.q.T.reshape(B, K, n), *(x.reshape(B, K) for x in (c.pos_err, c.ang_err, conv, c.iters)))
 
 
-_solve_core = jax.jit(_solve, static_argnames=("mode", "n_seeds", "max_iters"))
+_solve_core = jax.jit(_solve, static_argnames=("mode", "max_iters"))
 
 
 # ---------------------------------------------------------------------------------------------
 # Host-side validation.
 
 
-def _target_keys(key: Any, batch_shape: tuple[int, ...]) -> Array:
-    """[B] typed keys, one per flat target (see the module docstring)."""
+def _seeds(arm: Arm, key: Any, batch_shape: tuple[int, ...], q_seed: np.ndarray, n_seeds: int) -> Array:
+    """Validates ``key`` and returns the [B, K, n] seeds (see the module docstring for the key split)."""
     if key is None:
         raise InputError("key is required: pass key=jax.random.key(seed) (IK seeds are random)")
     try:
@@ -190,12 +214,13 @@ def _target_keys(key: Any, batch_shape: tuple[int, ...]) -> Array:
         if key.dtype != jnp.uint32 or key.ndim == 0 or key.shape[-1] != 2:
             raise InputError(f"key must be a jax.random.key or PRNGKey, got dtype {key.dtype} shape {key.shape}")
         key = jax.random.wrap_key_data(key)
-    B = math.prod(batch_shape)
-    if key.shape == batch_shape:
-        return key.reshape(B)
-    if key.shape == ():
-        return jax.vmap(jax.random.fold_in, (None, 0))(key, jnp.arange(B, dtype=jnp.uint32))
-    raise InputError(f"key must be one key or one per target (batch shape {batch_shape}), got shape {key.shape}")
+    if key.shape != () and key.shape != batch_shape:
+        raise InputError(f"key must be one key or one per target (batch shape {batch_shape}), got shape {key.shape}")
+    per_target = key.shape == batch_shape
+    key = key.reshape(-1) if per_target else key
+    dtype = arm.T_parent_joint.dtype
+    return _sample_core(key, jnp.asarray(q_seed, dtype), arm.lower.astype(dtype), arm.upper.astype(dtype),
+                        n_seeds=n_seeds, per_target=per_target)
 
 
 def _batched(x: np.ndarray, name: str, batch_shape: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
@@ -223,6 +248,19 @@ def _check_arm(arm: Any) -> Arm:
     if not isinstance(arm, Arm):
         raise InputError(f"arm must be a jaxplan Arm, got {type(arm).__name__}")
     return arm
+
+
+def _unit(approach: Any, batch_shape: tuple[int, ...]) -> np.ndarray:
+    a = _batched(as_float_array(approach, "approach", (3,)), "approach", batch_shape, (3,))
+    norm = np.linalg.norm(a, axis=-1, keepdims=True)
+    if np.any(norm < 1e-9):
+        raise InputError(f"approach must be non-zero, got {a[np.unravel_index(np.argmin(norm[..., 0]), batch_shape)]}")
+    return a / norm
+
+
+def _tolerances(arm: Arm, **kw: Any) -> list[Array]:
+    """Positive traced scalars in the arm's dtype, named in the error when not."""
+    return [jnp.asarray(_positive(v, k), arm.T_parent_joint.dtype) for k, v in kw.items()]
 
 
 def solve_ik(
@@ -267,7 +305,6 @@ def solve_ik(
     """
     arm = _check_arm(arm)
     n = arm.n_joints
-    dtype = arm.T_parent_joint.dtype
     t = as_float_array(target, "target")
     if t.ndim >= 2 and t.shape[-2:] == (4, 4):
         if approach is not None:
@@ -279,16 +316,11 @@ def solve_ik(
     elif t.ndim >= 1 and t.shape[-1] == 3:
         batch_shape, p_t = t.shape[:-1], t
         mode = "position" if approach is None else "approach"
-        R_t = np.broadcast_to(np.eye(3), batch_shape + (3, 3)).copy()
+        R_t = np.zeros(batch_shape + (3, 3))
         if approach is not None:
-            a = _batched(as_float_array(approach, "approach", (3,)), "approach", batch_shape, (3,))
-            norm = np.linalg.norm(a, axis=-1, keepdims=True)
-            if np.any(norm < 1e-9):
-                raise InputError(f"approach must be non-zero, got {a[np.argmin(norm[..., 0])]}")
-            R_t[..., :, 2] = a / norm  # only the z column is used in this mode
+            R_t[..., :, 2] = _unit(approach, batch_shape)  # only the z column is used in this mode
     else:
         raise InputError(f"target must have shape [..., 3] (positions) or [..., 4, 4] (poses), got {t.shape}")
-    keys = _target_keys(key, batch_shape)
     B = math.prod(batch_shape)
     if q_seed is None:
         qs = np.zeros((B, 0, n))
@@ -299,17 +331,11 @@ def solve_ik(
         qs = _batched(qs, "q_seed", batch_shape, qs.shape[-2:]).reshape(B, -1, n)
     n_seeds = _count(n_seeds, "n_seeds", 0 if qs.shape[1] else 1)
     max_iters = _count(max_iters, "max_iters", 1)
-    scalars = [_positive(v, k) for k, v in (("pos_tol", pos_tol), ("ang_tol", ang_tol), ("damping", damping),
-                                            ("max_step", max_step))]
-    rw = float(as_float_array(rot_weight, "rot_weight"))
-    if rw < 0:
-        raise InputError(f"rot_weight must be >= 0, got {rw}")
-    f = functools.partial(jnp.asarray, dtype=dtype)
-    res = _solve_core(arm, keys, f(p_t.reshape(B, 3)), f(R_t.reshape(B, 3, 3)), f(qs), *map(f, scalars[:3]),
-                      f(rw), f(scalars[3]), mode=mode, n_seeds=n_seeds, max_iters=max_iters)
-    K = res.q.shape[1]
-    return IKResult(*(x.reshape(batch_shape + x.shape[1:]) for x in res))._replace(
-        q=res.q.reshape(batch_shape + (K, n)))
+    tols = _tolerances(arm, pos_tol=pos_tol, ang_tol=ang_tol, damping=damping, rot_weight=rot_weight, max_step=max_step)
+    q0 = _seeds(arm, key, batch_shape, qs, n_seeds)
+    f = functools.partial(jnp.asarray, dtype=arm.T_parent_joint.dtype)
+    res = _solve_core(arm, q0, f(p_t.reshape(B, 3)), f(R_t.reshape(B, 3, 3)), *tols, mode=mode, max_iters=max_iters)
+    return IKResult(*(x.reshape(batch_shape + x.shape[1:]) for x in res))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -323,20 +349,25 @@ def default_approach(arm: Arm, fruit_xyz: Array) -> Array:
     fruit is within 1 mm of straight above or below the base.
 
     Args:
-      fruit_xyz: [..., 3] m. Returns: [..., 3] unit vectors.
+      fruit_xyz: [..., 3] m.
+
+    Returns:
+      [..., 3] unit vectors.
     """
     fruit_xyz = jnp.asarray(fruit_xyz)
-    d = fruit_xyz - arm.T_world_base[:3, 3].astype(fruit_xyz.dtype).reshape((1,) * (fruit_xyz.ndim - 1) + (3,))
-    d = d * jnp.asarray([1.0, 1.0, 0.0], d.dtype).reshape((1,) * (d.ndim - 1) + (3,))
+    shape = (1,) * (fruit_xyz.ndim - 1) + (3,)
+    d = fruit_xyz - arm.T_world_base[:3, 3].astype(fruit_xyz.dtype).reshape(shape)
+    d = d * jnp.asarray([1.0, 1.0, 0.0], d.dtype).reshape(shape)
     norm = jnp.linalg.norm(d, axis=-1, keepdims=True)
-    x = jnp.asarray([1.0, 0.0, 0.0], d.dtype).reshape((1,) * (d.ndim - 1) + (3,))
-    return jnp.where(norm > 1e-3, d / jnp.maximum(norm, 1e-3), x)
+    return jnp.where(norm > 1e-3, d / jnp.maximum(norm, 1e-3), jnp.asarray([1.0, 0.0, 0.0], d.dtype).reshape(shape))
 
 
-def select_nearest(arm: Arm, scene: Scene, q_candidates: Array, ok_mask: Array, q_near: Array, margin) -> tuple[Array, Array]:
+def select_nearest(arm: Arm, scene: Scene, q_candidates: Array, ok_mask: Array, q_near: Array,
+                   margin: Array | float) -> tuple[Array, Array]:
     """The candidate nearest ``q_near`` among those that are ok, within limits and collision-free.
 
     Args:
+      arm: the arm. scene: an unbatched scene.
       q_candidates: [..., K, n] rad. ok_mask: [..., K] bool (e.g. ``IKResult.converged``).
       q_near: [..., n] rad; nearness is the Euclidean joint-space distance.
       margin: clearance a candidate must exceed, m (``clearance(arm, scene, q) > margin``).
@@ -353,17 +384,20 @@ def select_nearest(arm: Arm, scene: Scene, q_candidates: Array, ok_mask: Array, 
     return q, jnp.any(valid, axis=-1)
 
 
-def _ik(arm, scene, keys, p_t, R_t, q_seed, q_near, pos_tol, ang_tol, damping, rot_weight, max_step, margin, *,
-        n_seeds, max_iters):
-    res = _solve(arm, keys, p_t, R_t, q_seed, pos_tol, ang_tol, damping, rot_weight, max_step, mode="approach",
-                 n_seeds=n_seeds, max_iters=max_iters)
-    q, ok = select_nearest(arm, scene, res.q, res.converged, q_near, margin)
+def _ik(arm, scene, q0, p_t, R_t, q_near, pos_tol, ang_tol, damping, rot_weight, max_step, margin, *, max_iters):
+    """q0 [B, K, n], p_t [B, 3], R_t [B, 3, 3] (z column = approach), q_near [B, n] -> q [B, n], ok [B]."""
+    res = _solve(arm, q0, p_t, R_t, pos_tol, ang_tol, damping, rot_weight, max_step, mode="approach",
+                 max_iters=max_iters)
+    # One target at a time (in blocks of 16): clearance of [B, K] configurations at once would hold a
+    # [B, K, spheres, obstacles] array.
+    q, ok = jax.lax.map(lambda x: select_nearest(arm, scene, x[0], x[1], x[2], margin),
+                        (res.q, res.converged, q_near), batch_size=16)
     best = jnp.argmin(res.pos_err / pos_tol + res.ang_err / ang_tol, axis=-1)
     q_best = jnp.take_along_axis(res.q, best[:, None, None], axis=1)[:, 0]
     return jnp.where(ok[:, None], q, q_best), ok
 
 
-_ik_core = jax.jit(_ik, static_argnames=("n_seeds", "max_iters"))
+_ik_core = jax.jit(_ik, static_argnames=("max_iters",))
 
 
 def ik(
@@ -384,9 +418,9 @@ def ik(
     """Goal configurations for picking fruit: IK (eq. 3–5, numerically) + collision-aware selection.
 
     The tool point is sent to ``fruit_xyz − standoff · approach`` with its z axis along ``approach``
-    (5-DOF); among the converged seeds, those within limits with ``clearance > margin`` qualify and
-    the one nearest ``q_near`` is returned. The scene's pick targets are not obstacles, so the fruit
-    itself never blocks its own goal.
+    (5-DOF, :func:`solve_ik`); among the converged seeds, those within limits with
+    ``clearance > margin`` qualify and the one nearest ``q_near`` is returned. The scene's pick
+    targets are not obstacles, so the fruit never blocks its own goal.
 
     Args:
       arm: the arm. scene: an unbatched scene (vmap over scenes yourself).
@@ -420,25 +454,21 @@ def ik(
     if approach is None:
         a = np.asarray(default_approach(arm, jnp.asarray(fruit, dtype)), float)
     else:
-        a = _batched(as_float_array(approach, "approach", (3,)), "approach", batch_shape, (3,))
-        norm = np.linalg.norm(a, axis=-1, keepdims=True)
-        if np.any(norm < 1e-9):
-            raise InputError(f"approach must be non-zero, got {a[np.argmin(norm[..., 0])]}")
-        a = a / norm
+        a = _unit(approach, batch_shape)
     so = _batched(as_float_array(standoff, "standoff"), "standoff", batch_shape, ())
     if q_near is None:
         qn = np.broadcast_to(np.clip(0.0, np.asarray(arm.lower), np.asarray(arm.upper)), batch_shape + (n,))
     else:
         qn = _batched(as_float_array(q_near, "q_near", (n,)), "q_near", batch_shape, (n,))
-    keys = _target_keys(key, batch_shape)
-    n_seeds = _count(n_seeds, "n_seeds", 1)
+    qn = qn.reshape(B, n)
     max_iters = _count(max_iters, "max_iters", 1)
-    m = float(as_float_array(margin, "margin"))
+    tols = _tolerances(arm, pos_tol=pos_tol, ang_tol=ang_tol, damping=1e-2, rot_weight=0.1, max_step=0.5)
+    m = jnp.asarray(float(as_float_array(margin, "margin")), dtype)
+    q0 = _seeds(arm, key, batch_shape, qn[:, None], _count(n_seeds, "n_seeds", 1))
     R_t = np.zeros(batch_shape + (3, 3))
     R_t[..., :, 2] = a
     p_t = fruit - so[..., None] * a
     f = functools.partial(jnp.asarray, dtype=dtype)
-    q, ok = _ik_core(arm, scene, keys, f(p_t.reshape(B, 3)), f(R_t.reshape(B, 3, 3)), f(qn.reshape(B, 1, n)),
-                     f(qn.reshape(B, n)), f(_positive(pos_tol, "pos_tol")), f(_positive(ang_tol, "ang_tol")),
-                     f(1e-2), f(0.1), f(0.5), f(m), n_seeds=n_seeds, max_iters=max_iters)
+    q, ok = _ik_core(arm, scene, q0, f(p_t.reshape(B, 3)), f(R_t.reshape(B, 3, 3)), f(qn), *tols, m,
+                     max_iters=max_iters)
     return q.reshape(batch_shape + (n,)), ok.reshape(batch_shape)

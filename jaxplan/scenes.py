@@ -9,3 +9,5 @@ from .scene import save as save
 from .scene import stack as stack
 from .mbm import iter_mbm as iter_mbm
 from .mbm import load_mbm as load_mbm
+from .orchard import measure_obstacle_ratio as measure_obstacle_ratio
+from .orchard import orchard as orchard

@@ -32,23 +32,10 @@ from .scene import Scene
 Array = jax.Array
 
 __all__ = [
-    "SmoothResult",
-    "motion_bound",
-    "segment_free",
-    "path_free",
-    "shortcut",
-    "clamped_knots",
-    "bspline_basis",
-    "bspline",
-    "reduce_inflections",
-    "resample",
-    "fit_bspline_lsq",
-    "smooth",
-    "time_scale",
-    "sample_trajectory",
-    "path_length",
-    "ee_path_length",
-]
+    "SmoothResult", "motion_bound", "segment_free", "path_free", "shortcut", "clamped_knots",
+    "bspline_basis", "bspline", "reduce_inflections", "resample", "fit_bspline_lsq", "smooth",
+    "time_scale", "sample_trajectory", "path_length", "ee_path_length",
+]  # fmt: skip
 
 
 def _canonical(path: Array, n_waypoints: Array) -> tuple[Array, Array]:
@@ -108,14 +95,8 @@ def motion_bound(arm: Arm, resolution: Array | float) -> Array:
 
 
 def segment_free(
-    arm: Arm,
-    scene: Scene,
-    qa: Array,
-    qb: Array,
-    resolution: Array | float,
-    margin: Array | float = 0.0,
-    *,
-    max_samples: int = 64,
+    arm: Arm, scene: Scene, qa: Array, qb: Array, resolution: Array | float, margin: Array | float = 0.0,
+    *, max_samples: int = 64,
 ) -> Array:
     """Dense check of the straight joint-space segment ``qa → qb``.
 
@@ -142,16 +123,10 @@ def segment_free(
 
 
 def path_free(
-    arm: Arm,
-    scene: Scene,
-    path: Array,
-    n_waypoints: Array,
-    resolution: Array | float,
-    margin: Array | float = 0.0,
-    *,
-    max_samples: int = 64,
+    arm: Arm, scene: Scene, path: Array, n_waypoints: Array, resolution: Array | float,
+    margin: Array | float = 0.0, *, max_samples: int = 64,
 ) -> Array:
-    """[] bool: every segment of the padded path is :func:`segment_free` (and the start is free)."""
+    """[] bool: the start of ``path [W, n]`` rad and every valid segment are :func:`segment_free`."""
     path, c = _canonical(path, n_waypoints)
     seg = jax.vmap(lambda a, b: segment_free(arm, scene, a, b, resolution, margin, max_samples=max_samples))(
         path[:-1], path[1:]
@@ -165,16 +140,8 @@ def path_free(
 
 
 def shortcut(
-    arm: Arm,
-    scene: Scene,
-    path: Array,
-    n_waypoints: Array,
-    key: Array,
-    n_iters: int = 64,
-    resolution: Array | float = 0.05,
-    margin: Array | float = 0.0,
-    *,
-    max_samples: int = 64,
+    arm: Arm, scene: Scene, path: Array, n_waypoints: Array, key: Array, n_iters: int = 64,
+    resolution: Array | float = 0.05, margin: Array | float = 0.0, *, max_samples: int = 64,
 ) -> tuple[Array, Array]:
     """Random shortcutting: pick waypoints i < j − 1; if ``i → j`` is free, drop those between.
 
@@ -374,23 +341,11 @@ class SmoothResult(NamedTuple):
 
 
 def smooth(
-    arm: Arm,
-    scene: Scene,
-    path: Array,
-    n_waypoints: Array,
-    key: Array,
-    *,
-    n_out: int = 64,
-    resolution: Array | float = 0.05,
-    margin: Array | float = 0.0,
-    n_iters: int = 64,
-    n_control: int = 12,
-    degree: int = 4,
-    n_fit: int = 128,
-    angle_threshold: Array | float = np.pi / 4,
-    strength: Array | float = 0.25,
-    max_samples: int = 64,
-    curve_samples: int = 8,
+    arm: Arm, scene: Scene, path: Array, n_waypoints: Array, key: Array, *,
+    n_out: int = 64, resolution: Array | float = 0.05, margin: Array | float = 0.0,
+    n_iters: int = 64, n_control: int = 12, degree: int = 4, n_fit: int = 128,
+    angle_threshold: Array | float = np.pi / 4, strength: Array | float = 0.25,
+    max_samples: int = 64, curve_samples: int = 8,
 ) -> SmoothResult:
     """Shortcut → inflection reduction → degree-4 B-spline LSQ fit → dense resample, re-checked (§III.C).
 
@@ -455,8 +410,10 @@ def time_scale(arm: Arm, path: Array, n_waypoints: Array) -> tuple[Array, Array]
     trapezoidal (or triangular, when the velocity limit is not reached) profile of the joint with
     the largest displacement relative to its limits, the other joints scaled in sync. Stopping at
     each waypoint is what exact tracking of a polyline requires (a corner is a velocity
-    discontinuity), so it is simple and safe; on a densely resampled smooth curve it is
-    conservative (many short stops). Evaluate the trajectory with :func:`sample_trajectory`.
+    discontinuity), so it is simple and safe; on a densely resampled smooth curve it is very
+    conservative (one stop per sample: a 32-point smoothed path takes ~2.5× as long as the
+    5-waypoint path it came from). A non-stop parametrisation of the curve itself is the next
+    step. Evaluate the trajectory with :func:`sample_trajectory`.
 
     Args:
       arm: limits ``velocity_limit`` [n] rad/s, ``acceleration_limit`` [n] rad/s².

@@ -17,7 +17,9 @@ the arm riding on a platform):
   lies behind the cup's bottom. The attractive field pulls the tool straight into the bottom
   wall and the side walls stop it sliding sideways, so plain APF descent (eq. 6–8, 12) settles in
   the cup — a local minimum (eq. 9) — and the straight joint-space segment start → goal collides.
-  A solution must first back out and go up and over the wall. ``meta`` holds ``q_start``,
+  A solution must first back out and go up and over the wall. (Checked: the straight segment's
+  obstacle clearance falls to -0.06 m; normalised gradient descent of ``jaxplan.potential`` with
+  default ``APFParams`` from the start settles with the tool 0.43 m from the target.) ``meta`` holds ``q_start``,
   ``target`` and ``q_goal``: a collision-free (clearance > 0.01 m) configuration with the tool
   point at the target, found by :func:`search_q` (seeded random restarts + gradient descent).
 """
@@ -39,16 +41,18 @@ from jaxplan.scene import from_primitives, save  # noqa: E402
 
 EMPTY_TARGET = (0.55, 0.10, 0.30)  # m, 0.53 m from the shoulder
 
-# U trap: bottom wall at x ≈ 0.56 m, side walls at y = ±0.22 m reaching back to x = 0.26 m, z ∈ [-0.07, 0.43] m.
+# U trap: bottom wall 3 cm thick at x = 0.52 m, side walls at y = ±0.22 m reaching back to x = 0.22 m,
+# all spanning z ∈ [-0.07, 0.35] m.
 TRAP_BOXES = {
-    "center": [[0.56, 0.0, 0.18], [0.41, 0.22, 0.18], [0.41, -0.22, 0.18]],
-    "half": [[0.015, 0.235, 0.25], [0.15, 0.015, 0.25], [0.15, 0.015, 0.25]],
+    "center": [[0.52, 0.0, 0.14], [0.37, 0.22, 0.14], [0.37, -0.22, 0.14]],
+    "half": [[0.015, 0.235, 0.21], [0.15, 0.015, 0.21], [0.15, 0.015, 0.21]],
 }
-TRAP_TARGET = (0.70, 0.0, 0.18)  # m, behind the bottom wall; 0.71 m from the shoulder
-TRAP_START_TOOL = (0.40, 0.0, 0.18)  # m, tool point inside the cup, approach axis +x
-# Found by `python scenes/make_scenes.py --search` (search_q, seeds 0 and 1); rad.
-TRAP_Q_START = None
-TRAP_Q_GOAL = None
+TRAP_TARGET = (0.66, 0.0, 0.22)  # m, 0.13 m behind the bottom wall, 0.13 m below its top; 0.67 m from the shoulder
+TRAP_START_TOOL = (0.38, 0.0, 0.15)  # m, tool point inside the cup, tool axis +x (pointing at the bottom wall)
+# Found by `python scenes/make_scenes.py --search` (search_q, seeds 0 and 1); rad. Checked by the tests:
+# tool point within 1 mm of its target, obstacle clearance 0.09 m (start) / 0.03 m (goal), no self-collision.
+TRAP_Q_START = (2.4802, -1.9998, 2.6295, -0.6297, 0.9094, 2.1727)
+TRAP_Q_GOAL = (2.8679, -1.0091, 1.0524, -1.233, -1.2216, -2.1528)
 
 
 def empty_scene():
@@ -93,43 +97,62 @@ def build():
     return {"empty.json": empty_scene(), "single_tree.json": single_tree_scene(), "u_trap.json": u_trap_scene()}
 
 
-def search_q(arm, scene, tool_xyz, *, approach=None, seed=0, n_random=20000, n_refine=64, iters=400, margin=0.02):
+def trap_clearances(arm, scene, q):
+    """(obstacle clearance, self clearance) of q [..., 6], m, by jaxplan.geometry."""
+    import jax.numpy as jnp
+
+    from jaxplan.geometry import self_distances, sphere_clearance
+    from jaxplan.kinematics import sphere_centers
+
+    return jnp.min(sphere_clearance(arm, scene, q), -1), jnp.min(self_distances(arm, sphere_centers(arm, q)), -1)
+
+
+def search_q(arm, scene, tool_xyz, *, approach=None, seed=0, n_random=20000, n_refine=64, iters=600, margin=0.03):
     """Seeded numerical search for a collision-free q with the tool point at ``tool_xyz``.
 
-    Random configurations within the joint limits are ranked by tool-point error and clearance; the
-    best ``n_refine`` are refined by gradient descent on
-    ``‖p_tool − x‖² + w_a (1 − z_tool·approach) + w_c relu(margin − clearance)²``.
+    Random configurations within the joint limits are ranked by cost; the best ``n_refine`` are
+    refined by Adam on ``‖p_tool − x‖² + w_a (1 − z_tool·approach) + w_c relu(margin − d_obs)² +
+    w_c relu(−d_self)²`` (``d_obs``: obstacle clearance; ``d_self``: self clearance).
+    The obstacle clearance is required > 0.01 m and the self clearance > 0 (the UR5 sphere model
+    has a link-4/link-6 sphere pair that is never more than ~1.7 mm apart, so the combined
+    ``jaxplan.clearance`` cannot exceed that).
 
     Returns:
-      ``(q [6] rad, position error m, clearance m)`` of the best refined configuration.
+      ``(q [6] rad, tool position error m, obstacle clearance m, self clearance m)``.
     """
     import jax
     import jax.numpy as jnp
+    import optax
 
     x = jnp.asarray(tool_xyz, jnp.float32)
     a = None if approach is None else jnp.asarray(approach, jnp.float32)
 
     def cost(q):
         T = jp.tool_pose(arm, q)
-        c = jp.clearance(arm, scene, q)
+        d_obs, d_self = trap_clearances(arm, scene, q)
         e = jnp.sum(jnp.square(T[:3, 3] - x))
         if a is not None:
             e = e + 0.05 * (1.0 - jnp.dot(T[:3, 2], a))
-        return e + 10.0 * jnp.square(jax.nn.relu(margin - c))
+        return e + 100.0 * (jnp.square(jax.nn.relu(margin - d_obs)) + jnp.square(jax.nn.relu(1e-3 - d_self)))
 
     key = jax.random.PRNGKey(seed)
     q0 = jax.random.uniform(key, (n_random, 6), minval=arm.lower, maxval=arm.upper)
-    c0 = jax.vmap(cost)(q0)
-    q = q0[jnp.argsort(c0)[:n_refine]]
-    grad = jax.jit(jax.vmap(jax.grad(cost)))
-    for i in range(iters):
-        q = jnp.clip(q - 0.5 * grad(q) / (1.0 + 0.01 * i), arm.lower, arm.upper)
-    T = jp.tool_pose(arm, q)
-    err = jnp.linalg.norm(T[:, :3, 3] - x, axis=-1)
-    clr = jp.clearance(arm, scene, q)
-    score = jnp.where(clr > 0.01, err, 1e3 + err)
-    i = int(jnp.argmin(score))
-    return np.asarray(q[i], float), float(err[i]), float(clr[i])
+    q = q0[jnp.argsort(jax.jit(jax.vmap(cost))(q0))[:n_refine]]
+    opt = optax.adam(0.01)
+
+    @jax.jit
+    def step(q, st):
+        g = jax.vmap(jax.grad(cost))(q)
+        up, st = opt.update(g, st)
+        return jnp.clip(q + up, arm.lower, arm.upper), st
+
+    st = opt.init(q)
+    for _ in range(iters):
+        q, st = step(q, st)
+    err = jnp.linalg.norm(jp.tool_pose(arm, q)[:, :3, 3] - x, axis=-1)
+    d_obs, d_self = trap_clearances(arm, scene, q)
+    i = int(jnp.argmin(jnp.where((d_obs > 0.01) & (d_self > 0), err, 1e3 + err)))
+    return np.asarray(q[i], float), float(err[i]), float(d_obs[i]), float(d_self[i])
 
 
 def main(argv=None):
@@ -142,8 +165,8 @@ def main(argv=None):
         trap, _ = u_trap_scene()
         qs = search_q(arm, trap, TRAP_START_TOOL, approach=(1.0, 0.0, 0.0), seed=0)
         qg = search_q(arm, trap, TRAP_TARGET, seed=1)
-        print("TRAP_Q_START =", np.round(qs[0], 4).tolist(), "err %.4f clr %.4f" % qs[1:])
-        print("TRAP_Q_GOAL =", np.round(qg[0], 4).tolist(), "err %.4f clr %.4f" % qg[1:])
+        for name, r in (("TRAP_Q_START", qs), ("TRAP_Q_GOAL", qg)):
+            print(f"{name} = {np.round(r[0], 4).tolist()}  # err {r[1]:.4f} m, d_obs {r[2]:.4f} m, d_self {r[3]:.4f} m")
         return
     for name, (scene, meta) in build().items():
         save(scene, os.path.join(args.out, name), meta=meta)

@@ -286,15 +286,20 @@ def test_time_scale_respects_limits(ur5, rng):
     t, dur = sm.time_scale(arm, path, n)
     t = np.asarray(t)
     assert t[0] == 0.0 and np.all(np.diff(t) >= 0) and float(dur) == pytest.approx(t[4]) and np.all(t[4:] == t[4])
-    np.testing.assert_allclose(np.asarray(sm.sample_trajectory(arm, path, n, jnp.asarray(t, jnp.float32))), np.asarray(path), atol=1e-5)
-    h = 2e-3  # s; float32 second differences err by ~4·6e-8·|q|/h² ≈ 0.1 % of the limits here
-    tq = np.arange(-2 * h, float(dur) + 2 * h, h)
-    q = np.asarray(sm.sample_trajectory(arm, path, n, jnp.asarray(tq, jnp.float32)), np.float64)
+    traj = jax.jit(sm.sample_trajectory)
+    h = 1e-2  # s
+    tq = -2 * h + h * np.arange(int(np.ceil(float(dur) / h)) + 5)  # one query shape, one compile
+    at_t = np.asarray(traj(arm, path, n, jnp.asarray(np.resize(t, len(tq)), jnp.float32)))[:6]
+    np.testing.assert_allclose(at_t, np.asarray(path), atol=1e-5)  # passes every waypoint on time
+    q = np.asarray(traj(arm, path, n, jnp.asarray(tq, jnp.float32)), np.float64)
     v = np.diff(q, axis=0) / h
     a = np.diff(q, 2, axis=0) / h**2
     vmax, amax = np.asarray(arm.velocity_limit), np.asarray(arm.acceleration_limit)
-    assert np.all(np.abs(v) <= vmax * (1 + 1e-3) + 1e-3)
-    assert np.all(np.abs(a) <= amax * (1 + 1e-2) + 1e-2)
+    # float32 rounding of the query time (ulp at the duration, times the speed) and of q itself,
+    # amplified by the finite differences: the named tolerance of this oracle.
+    dq = vmax * np.spacing(np.float32(tq[-1])) + np.spacing(np.float32(np.max(np.abs(q))))
+    assert np.all(np.abs(v) <= vmax + 2 * dq / h + 1e-6)
+    assert np.all(np.abs(a) <= amax + 4 * dq / h**2 + 1e-6)
     # Minimal time: on every segment some joint reaches its velocity or acceleration limit.
     for i in range(4):
         m = (tq[1:-1] > t[i] + h) & (tq[1:-1] < t[i + 1] - h)

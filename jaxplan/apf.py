@@ -1,0 +1,326 @@
+"""APF stepping through joint space (paper §III.B), the local-minimum test (eq. 9) and the
+temporary target (eq. 10, Fig. 4).
+
+One problem at a time, pure and jit-able; :mod:`jaxplan.batch` vmaps it once. Each step evaluates
+the total potential (eq. 12) of a neighbourhood of candidate configurations around the current one
+in one vectorised call and moves to the collision-free candidate of least potential — even when
+that is uphill, so a trap shows up as a stall, which eq. 9 then detects.
+
+Neighbourhoods (static choice, ``APFConfig.neighbourhood``):
+
+* ``"paper36"`` (default) — the paper's 36 candidates. The paper does not say which 36; jaxplan
+  reads them as every joint moved alone by one of six steps ``{±δ/3, ±2δ/3, ±δ}`` (6 × 6 = 36): the
+  field picks the joint *and* the step length, so the arm slows down near obstacles by itself.
+* ``"axes"`` — the 2n moves ±δ of one joint.
+* ``"full"`` — all 3ⁿ − 1 combinations of {−δ, 0, +δ} (728 for six joints).
+
+With ``goal_step=True`` the candidate set also holds the step of length δ (∞-norm) straight
+towards the goal, which lets the field run straight where nothing is in the way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import ConfigError
+from .geometry import FAR, is_free, obstacle_distances
+from .kinematics import Arm, fk, sphere_centers
+from .potentials import REPULSIVE_FORMS, APFParams, potential
+from .scene import Scene
+from .types import Status
+
+Array = jax.Array
+
+NEIGHBOURHOODS = ("paper36", "axes", "full")
+
+
+@dataclasses.dataclass(frozen=True)
+class APFConfig:
+    """Static knobs of the APF stage (they set shapes or code paths; changing one recompiles).
+
+    Attributes:
+      max_steps: step budget of one APF run (path buffer = max_steps + 2).
+      neighbourhood: ``"paper36"``, ``"axes"`` or ``"full"`` (see the module docstring).
+      goal_step: add the straight step towards the goal to the candidates.
+      repulsive: ``"improved"`` (eq. 11) or ``"classic"`` (eq. 7–8).
+      window: eq. 9's n — steps over which the stall test looks back.
+      connect_samples: samples of the dense check of the final straight connection to the goal.
+      edge_checks: interior samples checked on every step (besides the candidate itself).
+    """
+
+    max_steps: int = 300
+    neighbourhood: str = "paper36"
+    goal_step: bool = True
+    repulsive: str = "improved"
+    window: int = 12
+    connect_samples: int = 24
+    edge_checks: int = 1
+
+    def __post_init__(self):
+        if self.neighbourhood not in NEIGHBOURHOODS:
+            raise ConfigError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {self.neighbourhood!r}")
+        if self.repulsive not in REPULSIVE_FORMS:
+            raise ConfigError(f"repulsive must be one of {REPULSIVE_FORMS}, got {self.repulsive!r}")
+        for name in ("max_steps", "window", "connect_samples"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
+def neighbourhood_offsets(n: int, kind: str) -> np.ndarray:
+    """[K, n] candidate offsets in units of the step δ (see the module docstring)."""
+    if kind == "axes":
+        return np.concatenate([np.eye(n), -np.eye(n)])
+    if kind == "paper36":
+        steps = np.array([1 / 3, 2 / 3, 1.0, -1 / 3, -2 / 3, -1.0])
+        return (np.eye(n)[:, None, :] * steps[None, :, None]).reshape(-1, n)
+    if kind == "full":
+        return np.array([c for c in itertools.product((-1.0, 0.0, 1.0), repeat=n) if any(c)])
+    raise ConfigError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {kind!r}")
+
+
+class APFResult(NamedTuple):
+    """One APF run. ``path [max_steps + 2, n]`` rad padded with its last entry; ``n_waypoints``;
+    ``status`` (REACHED, LOCAL_MINIMUM, MAX_STEPS, START_IN_COLLISION); ``steps``; ``potential``
+    (final U); ``q_prev`` — the configuration one step before the end (eq. 10's history)."""
+
+    path: Array
+    n_waypoints: Array
+    status: Array
+    steps: Array
+    potential: Array
+    q_prev: Array
+
+
+class _Carry(NamedTuple):
+    q: Array
+    i: Array
+    path: Array
+    count: Array
+    status: Array
+    U: Array
+
+
+def _segment_free(arm: Arm, scene: Scene, qa: Array, qb: Array, n_samples: int, margin: Array) -> Array:
+    """Whether ``n_samples`` evenly spaced points of segment qa→qb (both ends included) are free."""
+    t = jnp.linspace(0.0, 1.0, n_samples)[:, None]
+    return jnp.all(is_free(arm, scene, qa[None] + t * (qb - qa)[None], margin))
+
+
+def tool_point(arm: Arm, q: Array) -> Array:
+    """[..., 3] the end point ``C_end`` (tool frame origin), m."""
+    return fk(arm, q)[..., -1, :3, 3]
+
+
+def apf(
+    arm: Arm,
+    scene: Scene,
+    q_start: Array,
+    q_goal: Array,
+    params: APFParams,
+    margin: Array | float = 0.0,
+    *,
+    config: APFConfig = APFConfig(),
+) -> APFResult:
+    """Plans by steepest descent of the potential field over a candidate neighbourhood (§III.B).
+
+    Stops when the goal is reached (``‖q − q_goal‖∞ ≤ goal_tol``, or the end point is within
+    ``d1`` of the goal's and the straight joint-space connection is free), at a local minimum
+    (eq. 9: over the last ``window`` steps the end point moved less than ``η`` while farther than
+    ``d1`` from the goal; or no candidate is collision-free), or when ``max_steps`` run out.
+
+    Args:
+      arm, scene: the arm and one (unbatched) scene.
+      q_start, q_goal: [n] rad.
+      params: gains and thresholds (traced).
+      margin: clearance every visited configuration keeps, m.
+      config: static knobs.
+
+    Returns:
+      :class:`APFResult`.
+
+    Example:
+      >>> res = jax.jit(apf, static_argnames="config")(arm, scene, q0, q1, jp.APFParams())
+    """
+    n = arm.n_joints
+    dtype = jnp.result_type(float)
+    q_start, q_goal = jnp.asarray(q_start, dtype), jnp.asarray(q_goal, dtype)
+    offsets = jnp.asarray(neighbourhood_offsets(n, config.neighbourhood), dtype)
+    L = config.max_steps + 2
+    margin = jnp.asarray(margin, dtype)
+    C_goal = tool_point(arm, q_goal)
+
+    def U_of(q):
+        return potential(arm, scene, q, jnp.broadcast_to(q_goal, q.shape), params, config.repulsive)
+
+    path0 = jnp.broadcast_to(q_start, (L, n))
+    start_ok = is_free(arm, scene, q_start, margin)
+    init = _Carry(
+        q=q_start,
+        i=jnp.int32(0),
+        path=path0,
+        count=jnp.int32(1),
+        status=jnp.where(start_ok, jnp.int32(Status.NOT_RUN), jnp.int32(Status.START_IN_COLLISION)),
+        U=U_of(q_start),
+    )
+
+    def cond(c: _Carry) -> Array:
+        return (c.status == Status.NOT_RUN) & (c.i < config.max_steps)
+
+    def body(c: _Carry) -> _Carry:
+        cands = c.q[None] + params.step * offsets
+        if config.goal_step:
+            dq = q_goal - c.q
+            size = jnp.max(jnp.abs(dq))
+            toward = c.q + dq * jnp.minimum(1.0, params.step / jnp.maximum(size, 1e-12))
+            cands = jnp.concatenate([cands, toward[None]])
+        cands = jnp.clip(cands, arm.lower[None], arm.upper[None])
+        free = is_free(arm, scene, cands, margin)
+        for k in range(1, config.edge_checks + 1):
+            t = k / (config.edge_checks + 1)
+            free &= is_free(arm, scene, c.q[None] + t * (cands - c.q[None]), margin)
+        U = jnp.where(free, U_of(cands), jnp.inf)
+        best = jnp.argmin(U)
+        q_new = cands[best]
+        any_free = jnp.any(free)
+        path = c.path.at[c.count].set(q_new)
+        count = c.count + 1
+        # Goal tests: joint-space tolerance, or within the effective range d1 and a free straight connection.
+        C_new = tool_point(arm, q_new)
+        d_goal = jnp.linalg.norm(C_new - C_goal)
+        close = jnp.max(jnp.abs(q_new - q_goal)) <= params.goal_tol
+        span = jnp.max(jnp.abs(q_goal - q_new))
+        connect = (d_goal <= params.d1) & (span <= config.connect_samples * params.step / 2)
+        connect = connect & _segment_free(arm, scene, q_new, q_goal, config.connect_samples, margin)
+        reached = any_free & (close | connect)
+        path = jnp.where(reached, path.at[count].set(q_goal), path)
+        count = jnp.where(reached, count + 1, count)
+        # Eq. 9: d(C_i, C_{i-n}) <= η while d(C_i, C_goal) > d1.
+        back = jnp.maximum(count - 1 - config.window, 0)
+        moved = jnp.linalg.norm(C_new - tool_point(arm, c.path[back]))
+        stalled = (c.i + 1 >= config.window) & (moved <= params.eta) & (d_goal > params.d1)
+        status = jnp.where(
+            ~any_free,
+            Status.LOCAL_MINIMUM,
+            jnp.where(reached, Status.REACHED, jnp.where(stalled, Status.LOCAL_MINIMUM, Status.NOT_RUN)),
+        ).astype(jnp.int32)
+        # With no free candidate the arm stays where it is.
+        keep = ~any_free
+        return _Carry(
+            q=jnp.where(keep, c.q, q_new),
+            i=c.i + 1,
+            path=jnp.where(keep, c.path, path),
+            count=jnp.where(keep, c.count, count),
+            status=status,
+            U=jnp.where(keep, c.U, U[best]),
+        )
+
+    c = jax.lax.while_loop(cond, body, init)
+    status = jnp.where(c.status == Status.NOT_RUN, jnp.int32(Status.MAX_STEPS), c.status)
+    idx = jnp.arange(L)
+    last = c.path[c.count - 1]
+    path = jnp.where((idx < c.count)[:, None], c.path, last[None])
+    q_prev = c.path[jnp.maximum(c.count - 2, 0)]
+    return APFResult(path, c.count, status, c.i, c.U, q_prev)
+
+
+# ---------------------------------------------------------------------------------------------
+# Eq. 10 / Fig. 4: the temporary target.
+
+
+def obstacle_envelopes(scene: Scene) -> tuple[Array, Array]:
+    """Bounding spheres of every obstacle slot, in :func:`jaxplan.geometry.obstacle_distances`'s column order.
+
+    Returns:
+      ``(centers [K, 3], radii [K])`` m; the ground column has radius :data:`FAR` (never chosen).
+    """
+    cap_c = 0.5 * (scene.capsule_a + scene.capsule_b)
+    cap_r = 0.5 * jnp.linalg.norm(scene.capsule_b - scene.capsule_a, axis=-1) + scene.capsule_radius
+    centers = jnp.concatenate(
+        [scene.sphere_center, cap_c, scene.box_center, scene.cylinder_center, scene.ellipsoid_center, jnp.zeros((1, 3))]
+    )
+    radii = jnp.concatenate(
+        [
+            scene.sphere_radius,
+            cap_r,
+            jnp.linalg.norm(scene.box_half, axis=-1),
+            jnp.sqrt(scene.cylinder_radius**2 + scene.cylinder_half_length**2),
+            jnp.max(scene.ellipsoid_radii, axis=-1),
+            jnp.full((1,), FAR),
+        ]
+    )
+    return centers, radii
+
+
+def _unit(v: Array) -> Array:
+    return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
+def temporary_target_point(arm: Arm, scene: Scene, q: Array, q_goal: Array, params: APFParams) -> Array:
+    """Eq. 10 / Fig. 4: the workspace temporary target ``C_temp`` of the end point, m.
+
+    Reading of Fig. 4 (the paper's text is terse): ``C_i`` is the end point (tool), ``C_{i-1}`` the
+    joint before it in the chain (the last joint's origin), ``O`` the centre of the obstacle nearest to
+    the last two links, whose envelope is its bounding sphere grown by ``d0``. The normal of the plane
+    ``C_{i-1} C_i C_goal`` through ``O`` meets the envelope at ``D`` (on the side of the plane where the
+    end point already is); the temporary target lies on the ray ``C_{i-1} → D`` at distance
+    ``m · d(C_{i-1}, C_i)`` from ``C_{i-1}`` — with m = 1 the last link simply swings to point at D,
+    out of the plane in which the field is trapped.
+
+    Args:
+      q, q_goal: [n] rad. params: uses ``m`` and ``d0``.
+
+    Returns:
+      [3] m.
+    """
+    frames = fk(arm, q)
+    C_prev, C = frames[-2, :3, 3], frames[-1, :3, 3]
+    C_goal = tool_point(arm, q_goal)
+    centers, radii = obstacle_envelopes(scene)
+    sc = sphere_centers(arm, q, frames)
+    d = obstacle_distances(scene, sc, arm.sphere_radius.astype(sc.dtype))  # [S, K]
+    near_end = (arm.sphere_link >= arm.n_joints - 1)[:, None]
+    k = jnp.argmin(jnp.min(jnp.where(near_end, d, FAR), axis=0))
+    O, R = centers[k], radii[k] + params.d0
+    normal = jnp.cross(C - C_prev, C_goal - C_prev)
+    # Collinear points leave the plane undefined: use the horizontal normal of the last link instead.
+    fallback = jnp.cross(C - C_prev, jnp.array([0.0, 0.0, 1.0], C.dtype))
+    normal = _unit(jnp.where(jnp.linalg.norm(normal) > 1e-6, normal, fallback))
+    side = jnp.where(jnp.dot(C - O, normal) >= 0, 1.0, -1.0)
+    D = O + side * R * normal
+    return C_prev + params.m * jnp.linalg.norm(C - C_prev) * _unit(D - C_prev)
+
+
+def reach_point(arm: Arm, q: Array, target: Array, iters: int = 40, damping: float = 0.05) -> Array:
+    """Local position IK: damped least squares from ``q`` moving the end point to ``target``.
+
+    It stays near ``q`` (the temporary target must be a small detour, not a new posture), clips to
+    the joint limits, and returns the best iterate. For global, multi-seed IK use :mod:`jaxplan.ik`.
+
+    Args:
+      q: [n] rad (the seed). target: [3] m.
+
+    Returns:
+      [n] rad.
+    """
+
+    def step(qi, _):
+        J = jax.jacobian(lambda x: tool_point(arm, x))(qi)  # [3, n]
+        e = target - tool_point(arm, qi)
+        dq = J.T @ jnp.linalg.solve(J @ J.T + damping**2 * jnp.eye(3, dtype=J.dtype), e)
+        dq = dq / jnp.maximum(1.0, jnp.max(jnp.abs(dq)) / 0.2)  # at most 0.2 rad a joint per iteration
+        return jnp.clip(qi + dq, arm.lower, arm.upper), None
+
+    q_out, _ = jax.lax.scan(step, q, None, length=iters)
+    return q_out
+
+
+def temporary_target(arm: Arm, scene: Scene, q: Array, q_goal: Array, params: APFParams) -> tuple[Array, Array]:
+    """Eq. 10 and its IK: ``(q_temp [n] rad, C_temp [3] m)`` for an arm stuck at ``q``."""
+    C_temp = temporary_target_point(arm, scene, q, q_goal, params)
+    return reach_point(arm, q, C_temp), C_temp

@@ -1,0 +1,458 @@
+"""Batched planning: the pipeline of DESIGN §1 run for B problems at once.
+
+``plan_batch`` runs every stage for the whole batch, vmapping the single-problem algorithms once
+and regrouping on the host between stages (DESIGN §2, "Batching rules"):
+
+1. APF (:func:`jaxplan.apf.apf`) for all problems, one device call;
+2. for the problems at a local minimum: temporary target (eq. 10, vmapped) → A* escape
+   (:func:`jaxplan.astar.astar_batch`, host loop over batched device calls) → APF again from the
+   escape point; up to ``max_escapes`` rounds;
+3. a dense JAX re-check of the APF/A* paths; IRRT (:func:`jaxplan.rrt.rrt`, vmapped) re-plans the
+   problems that are still unsolved or whose path collides;
+4. shortcut + 4th-degree B-spline smoothing (vmapped), re-checked;
+5. statistics (lengths, execution time) and, if asked, validation in MuJoCo (MJX or native).
+
+Batches are padded to power-of-two buckets so a new batch size rarely compiles anew, and every
+gain lives in traced pytrees, so a sweep over gains never recompiles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import smoothing
+from ._checks import as_float_array
+from .apf import APFConfig, apf, temporary_target
+from .astar import AStarConfig, astar_batch
+from .errors import CollisionError, ConfigError, InputError
+from .geometry import clearance, within_limits
+from .kinematics import Arm
+from .potentials import APFParams
+from .rrt import RRTConfig, RRTParams, plain_rrt_params, rrt_core
+from .scene import Scene
+from .types import PlanResult, Status
+
+METHODS = ("research", "apf", "iapf", "astar", "rrt", "irrt")
+Progress = Callable[[str, int, int], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """Static configuration of the pipeline (hashable; changing it may recompile).
+
+    Attributes:
+      method: ``"research"`` (APF + A* escape + IRRT + smoothing, the paper's method), or a baseline:
+        ``"apf"`` (classic repulsive eq. 7, no escape), ``"iapf"`` (improved repulsive + temporary
+        target reached by the field itself, no A*), ``"astar"`` (joint-space A* alone), ``"rrt"``,
+        ``"irrt"``.
+      apf, astar, rrt: stage configurations.
+      max_escapes: local-minimum escapes per problem.
+      capacity: waypoint capacity W of the returned paths.
+      smooth: run shortcut + B-spline smoothing on solved paths.
+      resolution: joint-space resolution of every dense JAX re-check, rad (∞-norm).
+      validate: ``"none"``, ``"native"`` (MuJoCo) or ``"mjx"``: solved paths must also pass it.
+    """
+
+    method: str = "research"
+    apf: APFConfig = APFConfig()
+    astar: AStarConfig = AStarConfig()
+    rrt: RRTConfig = RRTConfig()
+    max_escapes: int = 3
+    capacity: int = 256
+    smooth: bool = True
+    resolution: float = 0.02
+    validate: str = "none"
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.validate not in ("none", "native", "mjx"):
+            raise ConfigError(f"validate must be 'none', 'native' or 'mjx', got {self.validate!r}")
+        if self.capacity < 2:
+            raise ConfigError(f"capacity must be >= 2, got {self.capacity}")
+
+
+def for_method(method: str, **kw) -> PlannerConfig:
+    """The :class:`PlannerConfig` of one of :data:`METHODS` (classic APF switches to eq. 7)."""
+    cfg = PlannerConfig(method=method, **kw)
+    if method == "apf":
+        cfg = dataclasses.replace(cfg, apf=dataclasses.replace(cfg.apf, repulsive="classic"), max_escapes=0)
+    return cfg
+
+
+def bucket(n: int) -> int:
+    """Padded batch size: the next power of two (at least 1)."""
+    return 1 << max(0, int(n - 1).bit_length())
+
+
+def _scene_batched(scene: Scene) -> bool:
+    return np.ndim(scene.ground_z) == 1
+
+
+def _take(scene: Scene, idx: np.ndarray) -> Scene:
+    return jax.tree.map(lambda x: x[idx], scene)
+
+
+# ---------------------------------------------------------------------------------------------
+# Jitted, vmapped single-problem stages (cached by jax.jit on the static arguments).
+
+
+@functools.partial(jax.jit, static_argnames=("config", "scene_axis"))
+def _apf_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_axis):
+    return jax.vmap(lambda s, a, b: apf(arm, s, a, b, params, margin, config=config), in_axes=(scene_axis, 0, 0))(scene, qs, qg)
+
+
+@functools.partial(jax.jit, static_argnames=("scene_axis",))
+def _temp_batch(arm, scene, q, qg, params, *, scene_axis):
+    return jax.vmap(lambda s, a, b: temporary_target(arm, s, a, b, params), in_axes=(scene_axis, 0, 0))(scene, q, qg)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "scene_axis"))
+def _rrt_batch(arm, scene, qs, qg, keys, params, *, config: RRTConfig, scene_axis):
+    return jax.vmap(lambda s, a, b, k: rrt_core(arm, s, a, b, k, params, config), in_axes=(scene_axis, 0, 0, 0))(scene, qs, qg, keys)
+
+
+@functools.partial(jax.jit, static_argnames=("scene_axis", "n_out", "do_smooth"))
+def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, n_out, do_smooth):
+    """Dense re-check, smoothing, lengths and timing of B padded paths."""
+
+    def one(s, p, c, k):
+        free = smoothing.path_free(arm, s, p, c, resolution, margin)
+        if do_smooth:
+            sm = smoothing.smooth(arm, s, p, c, k, n_out=n_out, resolution=resolution, margin=margin)
+            p2, c2, used = sm.path, sm.n_waypoints, sm.used_smoothed
+        else:
+            p2, c2, used = p, c, jnp.bool_(False)
+        _, duration = smoothing.time_scale(arm, p2, c2)
+        return dict(
+            free=free,
+            path=p2,
+            n=c2,
+            smoothed=used,
+            joint_path_length=smoothing.path_length(p2, c2),
+            ee_path_length=smoothing.ee_path_length(arm, p2, c2),
+            execution_time=duration,
+        )
+
+    return jax.vmap(one, in_axes=(scene_axis, 0, 0, 0))(scene, path, n, keys)
+
+
+# ---------------------------------------------------------------------------------------------
+# Host helpers.
+
+
+def _check_problems(arm: Arm, scene: Scene, q_starts: Any, q_goals: Any) -> tuple[np.ndarray, np.ndarray]:
+    n = arm.n_joints
+    qs = as_float_array(q_starts, "q_starts", (n,))
+    qg = as_float_array(q_goals, "q_goals", (n,))
+    if qs.ndim != 2 or qg.ndim != 2 or len(qs) != len(qg) or len(qs) == 0:
+        raise InputError(f"q_starts and q_goals must both be [B, {n}] with the same B >= 1, got {qs.shape} and {qg.shape}")
+    if _scene_batched(scene) and np.shape(scene.ground_z)[0] != len(qs):
+        raise InputError(f"a batched scene must have one scene per problem: {np.shape(scene.ground_z)[0]} scenes for {len(qs)} problems")
+    return qs, qg
+
+
+def _input_status(arm, scene, qs, qg, margin, scene_axis, on_invalid: str) -> np.ndarray:
+    """Status per problem from start/goal limits and collisions; raises when ``on_invalid='raise'``."""
+    lim = np.asarray(within_limits(arm, jnp.asarray(np.concatenate([qs, qg]), jnp.float32)))
+    d = jax.vmap(lambda s, q: clearance(arm, s, q), in_axes=(scene_axis, 0))
+    B = len(qs)
+    free_s = np.asarray(d(scene, jnp.asarray(qs, jnp.float32))) > 0
+    free_g = np.asarray(d(scene, jnp.asarray(qg, jnp.float32))) > 0
+    status = np.full(B, Status.NOT_RUN, np.int32)
+    status[~free_g] = Status.GOAL_IN_COLLISION
+    status[~free_s] = Status.START_IN_COLLISION
+    status[~(lim[:B] & lim[B:])] = Status.OUT_OF_LIMITS
+    bad = np.where(status != Status.NOT_RUN)[0]
+    if on_invalid == "raise" and len(bad):
+        i = int(bad[0])
+        which = "start" if status[i] in (Status.START_IN_COLLISION,) or (status[i] == Status.OUT_OF_LIMITS and not lim[i]) else "goal"
+        q = (qs if which == "start" else qg)[i]
+        if status[i] == Status.OUT_OF_LIMITS:
+            lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+            j = int(np.argmax((q < lo) | (q > hi)))
+            raise InputError(
+                f"problem {i}: {which} joint {arm.joint_names[j]} = {q[j]:.4f} rad is outside its limits [{lo[j]:.4f}, {hi[j]:.4f}]"
+            )
+        raise CollisionError(f"problem {i}: {which} configuration {np.round(q, 4).tolist()} is in collision{_contact_text(arm, scene, q, i)}")
+    return status
+
+
+def _contact_text(arm: Arm, scene: Scene, q: np.ndarray, i: int) -> str:
+    try:
+        from .validate import first_contact
+
+        s = _take(scene, np.array(i)) if _scene_batched(scene) else scene
+        c = first_contact(arm, s, q)
+        return f" ({c[0]} touches {c[1]})" if c else ""
+    except Exception:  # the message is a courtesy; never mask the real error
+        return ""
+
+
+def _pad_rows(x: np.ndarray, size: int) -> np.ndarray:
+    return np.concatenate([x, np.repeat(x[-1:], size - len(x), 0)]) if size > len(x) else x
+
+
+def _to_capacity(segments: list[np.ndarray], W: int) -> tuple[np.ndarray, int]:
+    """Joins path segments (dropping repeated joints) and fits them into W rows.
+
+    Too long a path is thinned to W waypoints, keeping both ends; the dense re-check that follows
+    catches any thinned segment that would cut a corner.
+    """
+    p = np.concatenate(segments)
+    keep = np.concatenate([[True], np.any(np.abs(np.diff(p, axis=0)) > 1e-9, axis=1)])
+    p = p[keep]
+    if len(p) > W:
+        p = p[np.round(np.linspace(0, len(p) - 1, W)).astype(int)]
+    return _pad_rows(p, W), len(p)
+
+
+def _problem_keys(key: Any, B: int) -> jax.Array:
+    if key is None:
+        raise InputError("key is required (a jax.random.PRNGKey): planning uses randomness (IRRT, shortcutting)")
+    key = jnp.asarray(key)
+    return jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(B))
+
+
+def plan_batch(
+    arm: Arm,
+    scene: Scene,
+    q_starts: Any,
+    q_goals: Any,
+    *,
+    key: Any,
+    params: APFParams | None = None,
+    rrt_params: RRTParams | None = None,
+    config: PlannerConfig = PlannerConfig(),
+    margin: float = 0.01,
+    on_invalid: str = "raise",
+    progress: Progress | None = None,
+) -> PlanResult:
+    """Plans B problems at once with the paper's method (or a baseline, ``config.method``).
+
+    Args:
+      arm: the arm.
+      scene: one scene shared by all problems, or a batched scene (leading axis B, :func:`jaxplan.scenes.stack`).
+      q_starts, q_goals: [B, n] rad.
+      key: PRNG key; problem i uses ``jax.random.fold_in(key, i)``, so
+        ``plan_batch(...)[i] == plan(..., key=fold_in(key, i))``.
+      params: APF gains (traced; default :class:`APFParams`). rrt_params: IRRT gains.
+      config: static pipeline configuration.
+      margin: obstacle clearance every configuration of a path keeps, m.
+      on_invalid: ``"raise"`` (default: a start/goal out of limits or in collision raises
+        :class:`~jaxplan.errors.InputError` / :class:`~jaxplan.errors.CollisionError`) or
+        ``"status"`` (mark those problems with a :class:`Status` and plan the rest).
+      progress: optional callback ``progress(stage, done, total)``.
+
+    Returns:
+      :class:`PlanResult` with ``[B, W, n]`` paths; ``stats`` also holds ``q_start`` and ``q_goal``.
+
+    Example:
+      >>> res = jp.plan_batch(arm, scene, q_starts, q_goals, key=jax.random.PRNGKey(0))
+      >>> res.success.mean()
+    """
+    qs, qg = _check_problems(arm, scene, q_starts, q_goals)
+    return _plan_batch(arm, scene, qs, qg, _problem_keys(key, len(qs)), params=params, rrt_params=rrt_params,
+                       config=config, margin=margin, on_invalid=on_invalid, progress=progress)
+
+
+def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin, on_invalid, progress) -> PlanResult:
+    """:func:`plan_batch` on checked [B, n] numpy inputs with one PRNG key per problem ([B] keys)."""
+    t_begin = time.perf_counter()
+    if on_invalid not in ("raise", "status"):
+        raise ConfigError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
+    params = APFParams() if params is None else params
+    B, n, W = len(qs), arm.n_joints, config.capacity
+    method = config.method
+    if rrt_params is None:
+        rrt_params = plain_rrt_params() if method == "rrt" else RRTParams()
+    batched = _scene_batched(scene)
+    ax = 0 if batched else None
+    tick = progress or (lambda *_: None)
+
+    status = _input_status(arm, scene, qs, qg, margin, ax, on_invalid)
+    valid = status == Status.NOT_RUN
+    stats = {k: np.zeros(B, np.int64) for k in ("apf_steps", "escapes", "astar_nodes", "rrt_iterations")}
+    stats["stage"] = np.full(B, -1, np.int64)
+    t_done = np.full(B, np.nan)
+    segments: list[list[np.ndarray]] = [[qs[i : i + 1]] for i in range(B)]
+    margin_j = jnp.float32(margin)
+
+    def sub(idx: np.ndarray):
+        """Scene, starts and goals of the problems ``idx``, padded to a bucket."""
+        P = bucket(len(idx))
+        pidx = _pad_rows(idx, P)
+        return (_take(scene, pidx) if batched else scene), pidx
+
+    def run_apf(idx: np.ndarray, q_from: np.ndarray, q_to: np.ndarray):
+        s, pidx = sub(idx)
+        P = len(pidx)
+        r = _apf_batch(arm, s, jnp.asarray(_pad_rows(q_from, P), jnp.float32), jnp.asarray(_pad_rows(q_to, P), jnp.float32),
+                       params, margin_j, config=config.apf, scene_axis=ax)
+        return jax.tree.map(lambda x: np.asarray(x)[: len(idx)], r)
+
+    # Stage 1: APF (+ escapes).
+    if method in ("research", "apf", "iapf"):
+        idx = np.where(valid)[0]
+        tick("apf", 0, len(idx))
+        if len(idx):
+            r = run_apf(idx, qs[idx], qg[idx])
+            stats["apf_steps"][idx] += r.steps
+            for j, i in enumerate(idx):
+                segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
+            status[idx] = r.status
+        tick("apf", len(idx), len(idx))
+        for _ in range(config.max_escapes if method != "apf" else 0):
+            stuck = np.where(status == Status.LOCAL_MINIMUM)[0]
+            if not len(stuck):
+                break
+            q_here = np.stack([segments[i][-1][-1] if len(segments[i][-1]) else segments[i][-2][-1] for i in stuck])
+            s, pidx = sub(stuck)
+            P = len(pidx)
+            q_temp, _ = _temp_batch(arm, s, jnp.asarray(_pad_rows(q_here, P), jnp.float32),
+                                    jnp.asarray(_pad_rows(qg[stuck], P), jnp.float32), params, scene_axis=ax)
+            q_temp = np.asarray(q_temp)[: len(stuck)]
+            stats["escapes"][stuck] += 1
+            if method == "iapf":  # the field itself carries the arm to the temporary target
+                r = run_apf(stuck, q_here, q_temp)
+                escaped = np.isin(r.status, (Status.REACHED,))
+                for j, i in enumerate(stuck):
+                    segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
+                stats["apf_steps"][stuck] += r.steps
+            else:
+                a = astar_batch(arm, _take(scene, stuck) if batched else scene, q_here, q_temp, config=config.astar, margin=margin)
+                escaped = np.asarray(a.success)
+                stats["astar_nodes"][stuck] += np.asarray(a.nodes_expanded)
+                for j, i in enumerate(stuck):
+                    if escaped[j]:
+                        segments[i].append(np.asarray(a.path)[j, 1 : int(a.n_waypoints[j])])
+            status[stuck[~escaped]] = Status.NO_ESCAPE
+            go = stuck[escaped]
+            tick("escape", int(escaped.sum()), len(stuck))
+            if len(go):
+                r = run_apf(go, np.stack([segments[i][-1][-1] for i in go]), qg[go])
+                stats["apf_steps"][go] += r.steps
+                for j, i in enumerate(go):
+                    segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
+                status[go] = r.status
+        stats["stage"][status == Status.REACHED] = np.where(stats["escapes"][status == Status.REACHED] > 0, 1, 0)
+    elif method == "astar":
+        idx = np.where(valid)[0]
+        tick("astar", 0, len(idx))
+        if len(idx):
+            a = astar_batch(arm, _take(scene, idx) if batched else scene, qs[idx], qg[idx], config=config.astar, margin=margin)
+            stats["astar_nodes"][idx] = np.asarray(a.nodes_expanded)
+            ok = np.asarray(a.success)
+            for j, i in enumerate(idx):
+                if ok[j]:
+                    segments[i].append(np.asarray(a.path)[j, 1 : int(a.n_waypoints[j])])
+            status[idx] = np.where(ok, Status.REACHED, np.asarray(a.status))
+            stats["stage"][idx[ok]] = 1
+        tick("astar", len(idx), len(idx))
+
+    # Assemble the APF/A* paths and re-check them densely (JAX); colliding ones go to IRRT.
+    path = np.zeros((B, W, n), np.float32)
+    count = np.ones(B, np.int32)
+    for i in range(B):
+        path[i], count[i] = _to_capacity(segments[i], W)
+    reached = np.where(status == Status.REACHED)[0]
+    t_done[reached] = time.perf_counter() - t_begin
+
+    # Stage 3: IRRT for what is left (or everything, for the RRT baselines).
+    if method in ("research", "rrt", "irrt"):
+        todo = np.where(valid & (status != Status.REACHED))[0]
+        tick("irrt", 0, len(todo))
+        if len(todo):
+            s, pidx = sub(todo)
+            P = len(pidx)
+            rr = _rrt_batch(arm, s, jnp.asarray(_pad_rows(qs[todo], P), jnp.float32), jnp.asarray(_pad_rows(qg[todo], P), jnp.float32),
+                            keys[jnp.asarray(pidx)], rrt_params, config=config.rrt, scene_axis=ax)
+            rr = jax.tree.map(lambda x: np.asarray(x)[: len(todo)], rr)
+            stats["rrt_iterations"][todo] = rr.iterations
+            for j, i in enumerate(todo):
+                if rr.success[j]:
+                    path[i], count[i] = _to_capacity([rr.path[j, : rr.n_waypoints[j]]], W)
+            status[todo] = np.where(rr.success, Status.REACHED, Status.RRT_FAILED)
+            stats["stage"][todo[rr.success]] = 2
+            t_done[todo[rr.success]] = time.perf_counter() - t_begin
+        tick("irrt", len(todo), len(todo))
+
+    # Stage 4: dense re-check, smoothing, statistics.
+    tick("smooth", 0, B)
+    s_all, pidx = sub(np.arange(B))
+    P = len(pidx)
+    fin = _finish_batch(arm, s_all, jnp.asarray(_pad_rows(path, P)), jnp.asarray(_pad_rows(count, P)), keys[jnp.asarray(pidx)],
+                        jnp.float32(config.resolution), margin_j, scene_axis=ax, n_out=W, do_smooth=config.smooth)
+    fin = jax.tree.map(lambda x: np.asarray(x)[:B], fin)
+    tick("smooth", B, B)
+    solved = status == Status.REACHED
+    collide = solved & ~fin["free"]
+    status[collide] = Status.PATH_IN_COLLISION
+    solved &= fin["free"]
+    out_path = np.where(solved[:, None, None], fin["path"], path)
+    out_n = np.where(solved, fin["n"], count).astype(np.int32)
+    status[solved] = Status.SUCCESS
+
+    if config.validate != "none":
+        from .validate import validate_mjx, validate_native
+
+        check = validate_mjx if config.validate == "mjx" else validate_native
+        tick("validate", 0, int(solved.sum()))
+        idx = np.where(solved)[0]
+        if len(idx):
+            ok = np.asarray(check(arm, _take(scene, idx) if batched else scene, out_path[idx], out_n[idx], qs[idx], qg[idx],
+                                  resolution=config.resolution))
+            status[idx[~ok]] = Status.VALIDATION_FAILED
+            solved[idx[~ok]] = False
+        tick("validate", int(solved.sum()), int(solved.sum()))
+
+    total = time.perf_counter() - t_begin
+    stats.update(
+        joint_path_length=np.where(solved, fin["joint_path_length"], np.nan),
+        ee_path_length=np.where(solved, fin["ee_path_length"], np.nan),
+        execution_time=np.where(solved, fin["execution_time"], np.nan),
+        smoothed=fin["smoothed"] & solved,
+        planning_time=np.where(np.isnan(t_done), total, t_done),
+        batch_time=np.full(B, total),
+        q_start=qs,
+        q_goal=qg,
+    )
+    stats["stage"][~solved] = -1
+    return PlanResult(path=out_path, n_waypoints=out_n, success=solved, status=status, stats=stats)
+
+
+def plan(arm: Arm, scene: Scene, q_start: Any, q_goal: Any, *, key: Any, **kw) -> PlanResult:
+    """Plans one problem (q_start, q_goal [n] rad); the result has no batch axis.
+
+    Same pipeline and arguments as :func:`plan_batch`; ``plan(..., key=k)`` equals row i of
+    ``plan_batch(..., key=key)`` when ``k = jax.random.fold_in(key, i)``.
+
+    Example:
+      >>> res = jp.plan(arm, scene, q0, q1, key=jax.random.PRNGKey(0)); res.success
+    """
+    n = arm.n_joints
+    qs = as_float_array(q_start, "q_start", (n,)).reshape(1, n)
+    qg = as_float_array(q_goal, "q_goal", (n,)).reshape(1, n)
+    if _scene_batched(scene):
+        raise InputError("plan takes one scene; use plan_batch for a batch of scenes")
+    if key is None:
+        raise InputError("key is required (a jax.random.PRNGKey): planning uses randomness (IRRT, shortcutting)")
+    kw.setdefault("params", None)
+    kw.setdefault("rrt_params", None)
+    kw.setdefault("config", PlannerConfig())
+    kw.setdefault("margin", 0.01)
+    kw.setdefault("on_invalid", "raise")
+    kw.setdefault("progress", None)
+    res = _plan_batch(arm, scene, qs, qg, jnp.asarray(key)[None], **kw)
+    return PlanResult(
+        path=res.path[0], n_waypoints=res.n_waypoints[0], success=res.success[0], status=res.status[0],
+        stats={k: v[0] for k, v in res.stats.items()},
+    )

@@ -1,0 +1,122 @@
+"""Figures: 3-D tool paths among the obstacles, joint angles over the steps of a plan.
+
+Matplotlib with the Agg backend (no display needed); every function writes PNGs and returns their paths.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .kinematics import Arm
+from .scene import Scene, as_primitives
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _surface_points(scene: Scene, per: int = 60, rng=None) -> dict[str, np.ndarray]:
+    """Points on the obstacles' surfaces, for a light scatter rendering, by role colour."""
+    rng = rng or np.random.default_rng(0)
+    p = as_primitives(scene)
+    out: dict[str, list] = {"fruit": [], "wood": [], "foliage": [], "box": []}
+
+    def sphere_pts(c, r, k):
+        u = rng.normal(size=(k, 3))
+        return c + r * u / np.linalg.norm(u, axis=1, keepdims=True)
+
+    for c, r in zip(p["sphere"]["center"], p["sphere"]["radius"]):
+        out["fruit" if r < 0.06 else "foliage"].append(sphere_pts(c, r, per // 3))
+    for a, b, r in zip(p["capsule"]["a"], p["capsule"]["b"], p["capsule"]["radius"]):
+        t = rng.uniform(size=(per, 1))
+        out["wood"].append(sphere_pts(a + t * (b - a), r, per))
+    for c, R, s in zip(p["ellipsoid"]["center"], p["ellipsoid"]["rot"], p["ellipsoid"]["radii"]):
+        u = rng.normal(size=(per, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        out["foliage"].append(c + (u * s) @ R.T)
+    for c, R, h in zip(p["box"]["center"], p["box"]["rot"], p["box"]["half"]):
+        out["box"].append(c + (rng.uniform(-1, 1, (per, 3)) * h) @ R.T)
+    for c, R, r, h in zip(p["cylinder"]["center"], p["cylinder"]["rot"], p["cylinder"]["radius"], p["cylinder"]["half_length"]):
+        a = rng.uniform(0, 2 * np.pi, per)
+        loc = np.stack([r * np.cos(a), r * np.sin(a), rng.uniform(-h, h, per)], 1)
+        out["wood"].append(c + loc @ R.T)
+    return {k: np.concatenate(v) if v else np.zeros((0, 3)) for k, v in out.items()}
+
+
+def paths_3d(arm: Arm, scene: Scene, paths: list[np.ndarray], path: str, title: str = "", max_paths: int = 60) -> str:
+    """3-D figure of tool-point paths (one line each, start ● goal ★) among the scene's obstacles."""
+    import jax.numpy as jnp
+
+    from .kinematics import tool_pose
+
+    plt = _plt()
+    fig = plt.figure(figsize=(8, 7))
+    ax = fig.add_subplot(projection="3d")
+    colours = {"fruit": "tab:red", "wood": "saddlebrown", "foliage": "forestgreen", "box": "grey"}
+    for k, pts in _surface_points(scene).items():
+        if len(pts):
+            ax.scatter(*pts.T, s=1, c=colours[k], alpha=0.25 if k == "foliage" else 0.6, depthshade=False)
+    tg = as_primitives(scene)["target"]["center"]
+    if len(tg):
+        ax.scatter(*tg.T, s=60, c="gold", edgecolors="k", marker="o", label="pick targets")
+    cmap = plt.get_cmap("viridis")
+    for i, q in enumerate(paths[:max_paths]):
+        x = np.asarray(tool_pose(arm, jnp.asarray(q, jnp.float32))[..., :3, 3])
+        ax.plot(*x.T, lw=1.0, color=cmap(i / max(1, min(len(paths), max_paths) - 1)))
+        ax.scatter(*x[0], s=8, c="k")
+        ax.scatter(*x[-1], s=25, c="tab:blue", marker="*")
+    ax.scatter([0], [0], [0], s=80, c="k", marker="s", label="arm base")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(title or f"{min(len(paths), max_paths)} tool paths")
+    ax.legend(loc="upper left")
+    ax.view_init(elev=22, azim=-120)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def joint_angles(arm: Arm, q: np.ndarray, path: str, title: str = "joint angles over the steps of one plan") -> str:
+    """Joint angles (rad) and tool x, y, z (m) against waypoint index (the paper's Fig. 15)."""
+    import jax.numpy as jnp
+
+    from .kinematics import tool_pose
+
+    plt = _plt()
+    x = np.asarray(tool_pose(arm, jnp.asarray(q, jnp.float32))[..., :3, 3])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    for j in range(q.shape[1]):
+        a1.plot(q[:, j], label=arm.joint_names[j])
+    a1.set_xlabel("waypoint")
+    a1.set_ylabel("angle (rad)")
+    a1.legend(fontsize=8)
+    a1.set_title(title)
+    for j, name in enumerate("xyz"):
+        a2.plot(x[:, j], label=name)
+    a2.set_xlabel("waypoint")
+    a2.set_ylabel("tool position (m)")
+    a2.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def demo_figures(arm: Arm, scene: Scene, res, out: str) -> list[str]:
+    """The demo's figures: ``paths_3d.png`` (successful paths) and ``joint_angles.png`` (one plan)."""
+    ok = np.where(np.asarray(res.success))[0]
+    paths = [np.asarray(res.path[i][: int(res.n_waypoints[i])]) for i in ok]
+    files = [paths_3d(arm, scene, paths, os.path.join(out, "paths_3d.png"), f"{len(ok)} successful picks (tool paths)")]
+    if len(paths):
+        longest = max(range(len(paths)), key=lambda i: len(paths[i]))
+        files.append(joint_angles(arm, paths[longest], os.path.join(out, "joint_angles.png")))
+    return files

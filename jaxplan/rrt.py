@@ -1,0 +1,451 @@
+"""Improved RRT-APF (IRRT) re-planner, paper §III.C, Fig. 7–8: an RRT whose sampling is biased by the field.
+
+One problem, pure JAX, fixed-capacity buffers, explicit PRNG key; :func:`rrt_batch` vmaps it once.
+The tree is ``nodes [C, n]`` rad, ``parent [C]`` int32 (root = 0, its own parent) and a ``count``;
+a ``lax.while_loop`` grows it until a new node connects straight to the goal, or ``max_iters`` /
+the capacity runs out.
+
+The paper says only that, for each sample, "the nearest obstacle, random point effect area and
+random effect intensity are calculated", and that the new node should be better "in path length
+and direction" than plain RRT's (Fig. 7). jaxplan reads that as three biases, each a traced gain
+of :class:`RRTParams` (all zero = plain RRT, :func:`plain_rrt_params`):
+
+1. **Goal bias** — with probability ``goal_bias`` the sample is ``q_goal``.
+2. **Random-point effect area** — a uniform sample ``q_rand`` whose nearest obstacle is closer than
+   ``effect_radius`` m (``min_i d(link_i, C_obs)`` at ``q_rand``, :func:`jaxplan.geometry.link_clearance`)
+   lies in that obstacle's effect area; it is pushed away from it along ``unit(∇_q d)`` by
+   ``effect_strength · (1 − d/effect_radius)`` rad (full strength at contact, 0 at the area's edge).
+   Samples then pile up less on obstacle surfaces, where plain RRT wastes them (the paper: "the
+   sampling points stay near obstacles").
+3. **APF-guided extension** — ``q_new = q_near + min(step, ‖q_rand − q_near‖) · unit(u)`` with
+   ``u = unit(q_rand − q_near) + w_att · unit(a) + w_rep · unit(−∇_q U_rep(q_near))``.
+   ``a`` is the attraction of eq. 6: by default (``attraction="joint"``) the joint-space direction
+   ``q_goal − q_near`` — exact, free, and it sees the wrist roll that eq. 6's joint positions miss;
+   ``attraction="workspace"`` uses ``−∇_q Σ_i U_att(C_i)`` (eq. 6 via ``jax.grad``) instead.
+   ``U_rep`` is eq. 11 (or eq. 7, ``repulsive="classic"``) with radius ``d0``; gains ``k_a, k_r``
+   do not matter since every term is normalised, only the weights ``w_*`` do.
+
+Every edge ``q_near → q_new`` is checked densely: ``⌈‖Δ‖∞/resolution⌉`` evenly spaced samples, each
+:func:`jaxplan.geometry.is_free` with ``margin``. The sample buffer is static
+(``config.edge_samples``), so a traced ``step`` larger than ``edge_samples · resolution`` is
+shortened to that (the check stays dense). After each new node (and once for the start) the
+straight segment to the goal is tried when it is within ``connect_range`` (∞-norm, rad; also capped
+at ``connect_samples · resolution``). See :func:`jaxplan.smoothing.motion_bound` for the margin that
+makes a dense check a certificate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._checks import as_float_array
+from .errors import ConfigError, InputError
+from .geometry import is_free, link_clearance, within_limits
+from .kinematics import Arm
+from .potentials import REPULSIVE_FORMS, APFParams, potential_terms
+from .scene import Scene
+from .types import Status
+
+Array = jax.Array
+
+__all__ = ["RRTParams", "RRTConfig", "RRTResult", "plain_rrt_params", "rrt", "rrt_batch", "rrt_core"]
+
+ATTRACTIONS = ("joint", "workspace")
+_EPS = 1e-9
+
+
+@functools.partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["step", "goal_bias", "w_att", "w_rep", "effect_radius", "effect_strength", "resolution", "margin", "d0"],
+    meta_fields=[],
+)
+@dataclasses.dataclass(frozen=True)
+class RRTParams:
+    """Traced knobs of the IRRT (pytree leaves: changing them never recompiles).
+
+    Attributes:
+      step: extension step, rad (2-norm in joint space); capped at ``edge_samples · resolution``.
+      goal_bias: probability of sampling ``q_goal``, in [0, 1].
+      w_att: weight of the attraction direction in the extension (bias 3).
+      w_rep: weight of the eq. 11 repulsion direction in the extension (bias 3).
+      effect_radius: obstacle effect area of a random point, m of link clearance (bias 2).
+      effect_strength: largest push of a random point out of the effect area, rad (bias 2).
+      resolution: largest joint change between dense collision samples (∞-norm), rad.
+      margin: required clearance at every checked configuration, m (≥ 0).
+      d0: repulsive radius of eq. 11 / 7 used for ``U_rep``, m.
+
+    Leaves may be Python floats or arrays; :func:`rrt_batch` also takes [B] leaves (one per problem).
+    """
+
+    step: Any = 0.3
+    goal_bias: Any = 0.1
+    w_att: Any = 0.5
+    w_rep: Any = 0.5
+    effect_radius: Any = 0.08
+    effect_strength: Any = 0.3
+    resolution: Any = 0.05
+    margin: Any = 0.01
+    d0: Any = 0.15
+
+    def replace(self, **kw) -> RRTParams:
+        """Returns a copy with fields replaced."""
+        return dataclasses.replace(self, **kw)
+
+
+def plain_rrt_params(**kw) -> RRTParams:
+    """The paper's plain-RRT baseline: every bias (goal, attraction, repulsion, effect area) zero."""
+    return RRTParams(**{"goal_bias": 0.0, "w_att": 0.0, "w_rep": 0.0, "effect_strength": 0.0, **kw})
+
+
+@dataclasses.dataclass(frozen=True)
+class RRTConfig:
+    """Static (shape-setting) configuration; a change recompiles.
+
+    Attributes:
+      capacity: tree buffer size C (nodes, root included).
+      max_iters: iteration budget (one sample per iteration).
+      max_path: waypoint capacity W of the returned path.
+      max_step: largest ``step`` the edge buffer is sized for, rad.
+      connect_range: largest ∞-norm distance to the goal at which a straight connection is tried, rad.
+      min_resolution: smallest ``resolution`` the buffers are sized for, rad.
+      attraction: ``"joint"`` (``q_goal − q``) or ``"workspace"`` (−∇ eq. 6).
+      repulsive: ``"improved"`` (eq. 11) or ``"classic"`` (eq. 7).
+    """
+
+    capacity: int = 2048
+    max_iters: int = 4096
+    max_path: int = 256
+    max_step: float = 0.5
+    connect_range: float = 1.5
+    min_resolution: float = 0.025
+    attraction: str = "joint"
+    repulsive: str = "improved"
+
+    def __post_init__(self):
+        for name, lo in (("capacity", 2), ("max_iters", 1), ("max_path", 2)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ConfigError(f"RRTConfig.{name} must be an int >= {lo}, got {v!r}")
+        for name in ("max_step", "connect_range", "min_resolution"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"RRTConfig.{name} must be a finite float > 0, got {v!r}")
+        if self.attraction not in ATTRACTIONS:
+            raise ConfigError(f"RRTConfig.attraction must be one of {ATTRACTIONS}, got {self.attraction!r}")
+        if self.repulsive not in REPULSIVE_FORMS:
+            raise ConfigError(f"RRTConfig.repulsive must be one of {REPULSIVE_FORMS}, got {self.repulsive!r}")
+
+    @property
+    def edge_samples(self) -> int:
+        """Static samples per tree edge: ``⌈max_step / min_resolution⌉``."""
+        return max(1, math.ceil(self.max_step / self.min_resolution - 1e-9))
+
+    @property
+    def connect_samples(self) -> int:
+        """Static samples of the goal connection: ``⌈connect_range / min_resolution⌉``."""
+        return max(1, math.ceil(self.connect_range / self.min_resolution - 1e-9))
+
+
+class RRTResult(NamedTuple):
+    """Result of :func:`rrt` (leading axis B for :func:`rrt_batch`).
+
+    Attributes:
+      path: [W, n] rad, start → goal; entries at/after ``n_waypoints`` repeat ``q_goal``
+        (on failure every entry is ``q_goal`` and ``n_waypoints`` is 0).
+      n_waypoints: [] int32.
+      success: [] bool.
+      status: [] int32 :class:`jaxplan.types.Status` (SUCCESS, RRT_FAILED, START_IN_COLLISION,
+        GOAL_IN_COLLISION, OUT_OF_LIMITS).
+      iterations: [] int32, samples drawn.
+      tree_size: [] int32, nodes in the tree (root included).
+    """
+
+    path: Array
+    n_waypoints: Array
+    success: Array
+    status: Array
+    iterations: Array
+    tree_size: Array
+
+
+class _Carry(NamedTuple):
+    key: Array
+    nodes: Array  # [C, n]
+    parent: Array  # [C] int32
+    count: Array  # [] int32
+    it: Array  # [] int32
+    done: Array  # [] bool, connected to the goal
+    last: Array  # [] int32, node that connects to the goal
+
+
+def _unit(x: Array) -> Array:
+    """x / ‖x‖ over the last axis, 0 for a (near-)zero vector."""
+    n = jnp.sqrt(jnp.sum(x * x, -1, keepdims=True))
+    return jnp.where(n > _EPS, x / jnp.maximum(n, _EPS), 0.0)
+
+
+def _segment_free(arm: Arm, scene: Scene, qa: Array, qb: Array, res: Array, margin: Array, k_max: int) -> Array:
+    """[] bool: ``⌈‖qb − qa‖∞/res⌉`` (≤ k_max) evenly spaced points of qa→qb (qa excluded, qb included) are free."""
+    span = jnp.max(jnp.abs(qb - qa))
+    k_need = jnp.clip(jnp.ceil(span / res), 1.0, float(k_max))
+    t = jnp.minimum(jnp.arange(1, k_max + 1, dtype=qa.dtype), k_need) / k_need  # [k_max], repeats the end
+    q = qa[None, :] + t[:, None] * (qb - qa)[None, :]
+    assert q.shape == (k_max, qa.shape[0])
+    return jnp.all(is_free(arm, scene, q, margin))
+
+
+def _effect_push(arm: Arm, scene: Scene, q: Array, p: RRTParams) -> Array:
+    """Bias 2: push a sample inside its nearest obstacle's effect area away from it (rad)."""
+    d, g = jax.value_and_grad(lambda x: jnp.min(link_clearance(arm, scene, x)))(q)
+    depth = 1.0 - jnp.clip(d / jnp.maximum(p.effect_radius, _EPS), 0.0, 1.0)
+    push = jnp.where(d < p.effect_radius, p.effect_strength * depth, 0.0)
+    return jnp.clip(q + push * _unit(g), arm.lower.astype(q.dtype), arm.upper.astype(q.dtype))
+
+
+def _field_directions(arm: Arm, scene: Scene, q: Array, q_goal: Array, p: RRTParams, config: RRTConfig):
+    """Bias 3: unit attraction and repulsion directions at q, each [n] (0 where the field is flat)."""
+    apf = APFParams(k_a=1.0, k_r=1.0, d0=p.d0, k_q=0.0)
+    rep = jax.grad(lambda x: potential_terms(arm, scene, x, q_goal, apf, config.repulsive)[1])(q)
+    if config.attraction == "joint":
+        att = q_goal - q
+    else:
+        att = -jax.grad(lambda x: potential_terms(arm, scene, x, q_goal, apf, config.repulsive)[0])(q)
+    return _unit(att), _unit(-rep)
+
+
+def rrt_core(
+    arm: Arm, scene: Scene, q_start: Array, q_goal: Array, key: Array, params: RRTParams, config: RRTConfig
+) -> RRTResult:
+    """Traceable IRRT for one problem, no host checks (for composition under jit/vmap; see :func:`rrt`)."""
+    n, C, W = arm.n_joints, config.capacity, config.max_path
+    dtype = q_start.dtype
+    p = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
+    lo, hi = arm.lower.astype(dtype), arm.upper.astype(dtype)
+    k_edge, k_conn = config.edge_samples, config.connect_samples
+    step = jnp.minimum(p.step, k_edge * p.resolution)  # keeps the edge check dense
+    reach = jnp.minimum(config.connect_range, k_conn * p.resolution)
+
+    def try_connect(q: Array, ok: Array) -> Array:
+        near = ok & (jnp.max(jnp.abs(q_goal - q)) <= reach)
+        return jax.lax.cond(
+            near, lambda: _segment_free(arm, scene, q, q_goal, p.resolution, p.margin, k_conn), lambda: jnp.array(False)
+        )
+
+    in_limits = within_limits(arm, q_start) & within_limits(arm, q_goal)
+    start_ok = is_free(arm, scene, q_start, p.margin)
+    goal_ok = is_free(arm, scene, q_goal, p.margin)
+    active = start_ok & goal_ok
+
+    def body(c: _Carry) -> _Carry:
+        key, k_goal, k_rand = jax.random.split(c.key, 3)
+        q_unif = jax.random.uniform(k_rand, (n,), dtype, lo, hi)
+        use_goal = jax.random.uniform(k_goal, (), dtype) < p.goal_bias
+        q_rand = jnp.where(use_goal, q_goal, _effect_push(arm, scene, q_unif, p))
+        d2 = jnp.where(jnp.arange(C) < c.count, jnp.sum((c.nodes - q_rand[None, :]) ** 2, -1), jnp.inf)
+        i_near = jnp.argmin(d2).astype(jnp.int32)
+        q_near = c.nodes[i_near]
+        att, rep = _field_directions(arm, scene, q_near, q_goal, p, config)
+        diff = q_rand - q_near
+        u = _unit(_unit(diff) + p.w_att * att + p.w_rep * rep)
+        length = jnp.minimum(step, jnp.sqrt(jnp.sum(diff * diff)))
+        q_new = jnp.clip(q_near + length * u, lo, hi)
+        moved = jnp.max(jnp.abs(q_new - q_near)) > 1e-6
+        ok = moved & _segment_free(arm, scene, q_near, q_new, p.resolution, p.margin, k_edge)
+        i = c.count  # < C by the loop condition (out-of-range writes are dropped under vmap)
+        nodes = c.nodes.at[i].set(jnp.where(ok, q_new, c.nodes[i]))
+        parent = c.parent.at[i].set(jnp.where(ok, i_near, c.parent[i]))
+        done = try_connect(q_new, ok)
+        return _Carry(key, nodes, parent, c.count + ok.astype(jnp.int32), c.it + 1, done, jnp.where(done, i, c.last))
+
+    def cond(c: _Carry) -> Array:
+        return active & ~c.done & (c.it < config.max_iters) & (c.count < C)
+
+    nodes0 = jnp.broadcast_to(q_start, (C, n)).astype(dtype)
+    done0 = try_connect(q_start, active)
+    zero = jnp.array(0, jnp.int32)
+    c = jax.lax.while_loop(cond, body, _Carry(key, nodes0, jnp.zeros(C, jnp.int32), zero + 1, zero, done0, zero))
+
+    # Walk parents back from the connecting node (root 0 is its own parent), then reverse.
+    _, chain = jax.lax.scan(lambda i, _: (c.parent[i], i), c.last, None, length=W)  # [W] node indices
+    at_root = chain == 0
+    fits = jnp.any(at_root[: W - 1])  # room for the goal after the root→last chain
+    depth = jnp.argmax(at_root).astype(jnp.int32) + 1  # nodes on the chain
+    j = jnp.arange(W, dtype=jnp.int32)
+    src = chain[jnp.clip(depth - 1 - j, 0, W - 1)]
+    success = c.done & fits
+    path = jnp.where((j < depth)[:, None] & success, c.nodes[src], q_goal[None, :])
+    ends_at_goal = jnp.all(c.nodes[c.last] == q_goal)  # a goal sample landed exactly: no repeat
+    n_wp = jnp.where(success, depth + 1 - ends_at_goal.astype(jnp.int32), 0)
+    assert path.shape == (W, n)
+    status = jnp.where(
+        ~in_limits,
+        Status.OUT_OF_LIMITS,
+        jnp.where(
+            ~start_ok,
+            Status.START_IN_COLLISION,
+            jnp.where(~goal_ok, Status.GOAL_IN_COLLISION, jnp.where(success, Status.SUCCESS, Status.RRT_FAILED)),
+        ),
+    ).astype(jnp.int32)
+    return RRTResult(path, n_wp.astype(jnp.int32), success, status, c.it, c.count)
+
+
+_rrt_jit = jax.jit(rrt_core, static_argnames=("config",))
+
+
+@functools.partial(jax.jit, static_argnames=("config", "scene_batched"))
+def _rrt_batch_jit(arm, scene, q_starts, q_goals, key, params, config, scene_batched):
+    keys = jax.random.split(key, q_starts.shape[0])
+    f = functools.partial(rrt_core, config=config)
+    return jax.vmap(f, in_axes=(None, 0 if scene_batched else None, 0, 0, 0, 0))(arm, scene, q_starts, q_goals, keys, params)
+
+
+# ---------------------------------------------------------------------------------------------
+# Host wrappers: validate, convert, call the jitted core.
+
+_PARAM_RANGES = {  # field -> (lowest, highest, lowest allowed strictly)
+    "step": (0.0, None, True), "goal_bias": (0.0, 1.0, False), "w_att": (0.0, None, False),
+    "w_rep": (0.0, None, False), "effect_radius": (0.0, None, False), "effect_strength": (0.0, None, False),
+    "resolution": (0.0, None, True), "margin": (0.0, None, False), "d0": (0.0, None, True),
+}  # fmt: skip
+
+
+def _check_inputs(arm: Any, scene: Any, config: Any) -> None:
+    if not isinstance(arm, Arm):
+        raise InputError(f"arm must be a jaxplan Arm, got {type(arm).__name__}")
+    if not isinstance(scene, Scene):
+        raise InputError(f"scene must be a jaxplan Scene, got {type(scene).__name__}")
+    if not isinstance(config, RRTConfig):
+        raise InputError(f"config must be an RRTConfig, got {type(config).__name__}")
+
+
+def _check_key(key: Any) -> Array:
+    try:
+        key = jnp.asarray(key)
+    except TypeError as e:
+        raise InputError(f"key must be a jax.random.key or PRNGKey, got {type(key).__name__}: {e}") from None
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if key.shape != ():
+            raise InputError(f"key must be a single key, got shape {key.shape}")
+        return key
+    if key.dtype != jnp.uint32 or key.shape != (2,):
+        raise InputError(f"key must be a jax.random.key or PRNGKey, got dtype {key.dtype} shape {key.shape}")
+    return jax.random.wrap_key_data(key)
+
+
+def _check_params(params: Any, batch: int | None) -> RRTParams:
+    """Validates ranges; returns leaves as default-float arrays of shape () (or [B] when batch is set)."""
+    if not isinstance(params, RRTParams):
+        raise InputError(f"params must be an RRTParams, got {type(params).__name__}")
+    dtype = jnp.result_type(float)
+    out = {}
+    for name, (lo, hi, strict) in _PARAM_RANGES.items():
+        a = as_float_array(getattr(params, name), f"params.{name}")
+        if a.shape not in ((),) + (((batch,),) if batch is not None else ()):
+            allowed = "()" if batch is None else f"() or ({batch},)"
+            raise InputError(f"params.{name} must have shape {allowed}, got {a.shape}")
+        bad = (a <= lo) if strict else (a < lo)
+        if hi is not None:
+            bad = bad | (a > hi)
+        if np.any(bad):
+            rng = f"{'>' if strict else '>='} {lo}" + (f" and <= {hi}" if hi is not None else "")
+            raise InputError(f"params.{name} must be {rng}, got {a[bad].ravel()[0] if a.ndim else float(a)}")
+        out[name] = jnp.asarray(np.broadcast_to(a, (batch,)) if batch is not None else a, dtype)
+    return RRTParams(**out)
+
+
+def _check_q(q: Any, name: str, n: int, lead: tuple[int, ...]) -> Array:
+    a = as_float_array(q, name)
+    if a.shape != lead + (n,):
+        want = ", ".join(map(str, lead + (n,)))
+        raise InputError(f"{name} must have shape [{want}], got {a.shape}")
+    return jnp.asarray(a, jnp.result_type(float))
+
+
+def rrt(
+    arm: Arm,
+    scene: Scene,
+    q_start: Any,
+    q_goal: Any,
+    key: Any,
+    params: RRTParams = RRTParams(),
+    *,
+    config: RRTConfig = RRTConfig(),
+) -> RRTResult:
+    """Plans one problem with the improved RRT-APF of §III.C (Fig. 7–8); see the module docstring.
+
+    Args:
+      arm: the arm. scene: an unbatched scene.
+      q_start, q_goal: [n] rad.
+      key: a ``jax.random.key`` (or legacy ``PRNGKey``); the same key gives the same tree.
+      params: traced gains (:class:`RRTParams`; :func:`plain_rrt_params` for the RRT baseline).
+      config: static sizes (:class:`RRTConfig`).
+
+    Returns:
+      :class:`RRTResult` with ``path [W, n]``; failures are a status, never an exception.
+
+    Raises:
+      InputError: wrong shapes, NaN/inf, a batched scene, a bad key or a parameter out of range.
+
+    Example:
+      >>> res = jp.rrt.rrt(arm, scene, q_start, q_goal, jax.random.key(0))
+      >>> res.path[: res.n_waypoints]          # start ... goal
+    """
+    _check_inputs(arm, scene, config)
+    if scene.ground_z.ndim != 0:
+        raise InputError(f"rrt takes an unbatched scene, got a batch of {scene.ground_z.shape}; use rrt_batch")
+    n = arm.n_joints
+    qs, qg = _check_q(q_start, "q_start", n, ()), _check_q(q_goal, "q_goal", n, ())
+    return _rrt_jit(arm, scene, qs, qg, _check_key(key), _check_params(params, None), config=config)
+
+
+def rrt_batch(
+    arm: Arm,
+    scene: Scene,
+    q_starts: Any,
+    q_goals: Any,
+    key: Any,
+    params: RRTParams = RRTParams(),
+    *,
+    config: RRTConfig = RRTConfig(),
+) -> RRTResult:
+    """Plans B problems at once: :func:`rrt` vmapped once, jitted with static ``config``.
+
+    Problem b uses key ``jax.random.split(key, B)[b]``, so it equals ``rrt(..., keys[b])``.
+
+    Args:
+      arm: the arm.
+      scene: one scene shared by all problems, or a batch (every leaf with leading axis B).
+      q_starts, q_goals: [B, n] rad.
+      key: one key for the whole batch.
+      params: :class:`RRTParams` with scalar leaves (shared) or [B] leaves (one per problem).
+      config: static sizes.
+
+    Returns:
+      :class:`RRTResult` with a leading B axis on every field.
+
+    Raises:
+      InputError: as :func:`rrt`, or batch sizes that disagree.
+    """
+    _check_inputs(arm, scene, config)
+    n = arm.n_joints
+    if np.ndim(q_starts) != 2:
+        raise InputError(f"q_starts must have shape [B, {n}], got {np.shape(q_starts)}")
+    B = np.shape(q_starts)[0]
+    qs = _check_q(q_starts, "q_starts", n, (B,))
+    if B == 0:
+        raise InputError("q_starts must hold at least one problem, got B = 0")
+    qg = _check_q(q_goals, "q_goals", n, (B,))
+    scene_batched = scene.ground_z.ndim == 1
+    if scene_batched and any(x.shape[:1] != (B,) for x in jax.tree.leaves(scene)):
+        raise InputError(f"a batched scene must have leading axis B = {B} on every field, got {scene.ground_z.shape}")
+    if scene.ground_z.ndim > 1:
+        raise InputError(f"scene must be unbatched or batched over one axis, got ground_z shape {scene.ground_z.shape}")
+    p = _check_params(params, B)
+    return _rrt_batch_jit(arm, scene, qs, qg, _check_key(key), p, config=config, scene_batched=scene_batched)
