@@ -1,7 +1,16 @@
 """jaxplan: batched, differentiable obstacle-avoiding motion planning for fruit-picking arms in JAX."""
 
+import os as _os
+
+# jaxlib 0.10's CPU backend miscompiles some large broadcast-multiply-sum patterns in its YNNPACK
+# fusion (silently wrong values). Turn that fusion off unless the user set it; XLA reads the flag
+# when the CPU backend starts, which is after this import in any normal program.
+if "xla_cpu_experimental_ynn_fusion_type" not in _os.environ.get("XLA_FLAGS", ""):
+    _os.environ["XLA_FLAGS"] = (_os.environ.get("XLA_FLAGS", "") + " --xla_cpu_experimental_ynn_fusion_type=").strip()
+
 from . import apf as apf
 from . import arms as arms
+from . import astar as astar
 from . import cli as cli
 from . import batch as batch
 from . import geometry as geometry
@@ -11,7 +20,10 @@ from . import urdf as urdf
 from . import orchard as orchard
 from . import potentials as potentials
 from . import problems as problems
+from . import rrt as rrt
 from . import smoothing as smoothing
+from .validate import first_contact as first_contact
+from .validate import validate as validate
 from . import scene as scene
 from . import scenes as scenes
 from .errors import (

@@ -29,10 +29,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import ConfigError
-from .geometry import FAR, is_free, obstacle_distances
+from .geometry import FAR, is_free, near_distances, near_obstacles, obstacle_distances, per_link_min, self_distances, within_limits
 from .kinematics import Arm, fk, sphere_centers
-from .potentials import REPULSIVE_FORMS, APFParams, potential
+from .potentials import REPULSIVE_FORMS, APFParams, potential, potential_terms
 from .scene import Scene
+from .smoothing import motion_bound
 from .types import Status
 
 Array = jax.Array
@@ -50,8 +51,10 @@ class APFConfig:
       goal_step: add the straight step towards the goal to the candidates.
       repulsive: ``"improved"`` (eq. 11) or ``"classic"`` (eq. 7–8).
       window: eq. 9's n — steps over which the stall test looks back.
-      connect_samples: samples of the dense check of the final straight connection to the goal.
       edge_checks: interior samples checked on every step (besides the candidate itself).
+      near_k: broad phase — obstacles kept per arm sphere at each step
+        (:func:`jaxplan.geometry.near_obstacles`); a step that finds more within reach refuses to move
+        (a local minimum, which the A* escape then handles against the full scene).
     """
 
     max_steps: int = 300
@@ -59,15 +62,15 @@ class APFConfig:
     goal_step: bool = True
     repulsive: str = "improved"
     window: int = 12
-    connect_samples: int = 24
     edge_checks: int = 1
+    near_k: int = 16
 
     def __post_init__(self):
         if self.neighbourhood not in NEIGHBOURHOODS:
             raise ConfigError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {self.neighbourhood!r}")
         if self.repulsive not in REPULSIVE_FORMS:
             raise ConfigError(f"repulsive must be one of {REPULSIVE_FORMS}, got {self.repulsive!r}")
-        for name in ("max_steps", "window", "connect_samples"):
+        for name in ("max_steps", "window"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
 
@@ -106,12 +109,6 @@ class _Carry(NamedTuple):
     U: Array
 
 
-def _segment_free(arm: Arm, scene: Scene, qa: Array, qb: Array, n_samples: int, margin: Array) -> Array:
-    """Whether ``n_samples`` evenly spaced points of segment qa→qb (both ends included) are free."""
-    t = jnp.linspace(0.0, 1.0, n_samples)[:, None]
-    return jnp.all(is_free(arm, scene, qa[None] + t * (qb - qa)[None], margin))
-
-
 def tool_point(arm: Arm, q: Array) -> Array:
     """[..., 3] the end point ``C_end`` (tool frame origin), m."""
     return fk(arm, q)[..., -1, :3, 3]
@@ -129,8 +126,9 @@ def apf(
 ) -> APFResult:
     """Plans by steepest descent of the potential field over a candidate neighbourhood (§III.B).
 
-    Stops when the goal is reached (``‖q − q_goal‖∞ ≤ goal_tol``, or the end point is within
-    ``d1`` of the goal's and the straight joint-space connection is free), at a local minimum
+    Stops when the goal is reached: ``‖q − q_goal‖∞ ≤ goal_tol`` (the path then ends exactly at
+    ``q_goal``) or the end point is within ``d1`` of the goal's (status REACHED, the path ends short
+    of the goal; the pipeline connects the rest, see :mod:`jaxplan.batch`); at a local minimum
     (eq. 9: over the last ``window`` steps the end point moved less than ``η`` while farther than
     ``d1`` from the goal; or no candidate is collision-free), or when ``max_steps`` run out.
 
@@ -158,6 +156,8 @@ def apf(
     def U_of(q):
         return potential(arm, scene, q, jnp.broadcast_to(q_goal, q.shape), params, config.repulsive)
 
+    slack = motion_bound(arm, params.step)  # [S] m: how far each sphere can move in one step
+    reach = params.d0 + margin  # beyond d0 an obstacle neither repels nor (with the margin) collides
     path0 = jnp.broadcast_to(q_start, (L, n))
     start_ok = is_free(arm, scene, q_start, margin)
     init = _Carry(
@@ -180,26 +180,35 @@ def apf(
             toward = c.q + dq * jnp.minimum(1.0, params.step / jnp.maximum(size, 1e-12))
             cands = jnp.concatenate([cands, toward[None]])
         cands = jnp.clip(cands, arm.lower[None], arm.upper[None])
-        free = is_free(arm, scene, cands, margin)
+        # Broad phase once per step: each sphere keeps the few obstacles it can reach within one step.
+        near = near_obstacles(scene, sphere_centers(arm, c.q), slack + arm.sphere_radius, reach, config.near_k)
+        frames = fk(arm, cands)
+        sc = sphere_centers(arm, cands, frames)
+        d_link = per_link_min(arm, near_distances(near, sc, arm.sphere_radius))  # [K, n+1], shared by field and test
+        d_self = jnp.min(self_distances(arm, sc), axis=-1)
+        free = within_limits(arm, cands) & (jnp.min(d_link, -1) > margin) & (d_self > 0.0) & ~near.overflow
         for k in range(1, config.edge_checks + 1):
             t = k / (config.edge_checks + 1)
-            free &= is_free(arm, scene, c.q[None] + t * (cands - c.q[None]), margin)
-        U = jnp.where(free, U_of(cands), jnp.inf)
+            mid = sphere_centers(arm, c.q[None] + t * (cands - c.q[None]))
+            free &= (jnp.min(near_distances(near, mid, arm.sphere_radius), -1) > margin) & (jnp.min(self_distances(arm, mid), -1) > 0.0)
+        U_att, U_rep, U_q = potential_terms(
+            arm, scene, cands, jnp.broadcast_to(q_goal, cands.shape), params, config.repulsive, frames=frames, d_link=d_link
+        )
+        U = jnp.where(free, U_att + U_rep + U_q, jnp.inf)
         best = jnp.argmin(U)
         q_new = cands[best]
         any_free = jnp.any(free)
         path = c.path.at[c.count].set(q_new)
         count = c.count + 1
-        # Goal tests: joint-space tolerance, or within the effective range d1 and a free straight connection.
+        # Goal tests: the joint-space tolerance (then step onto the goal), or the effective range d1
+        # of the end point (the caller connects the last stretch: a dense check under vmap would
+        # cost every problem every step).
         C_new = tool_point(arm, q_new)
         d_goal = jnp.linalg.norm(C_new - C_goal)
         close = jnp.max(jnp.abs(q_new - q_goal)) <= params.goal_tol
-        span = jnp.max(jnp.abs(q_goal - q_new))
-        connect = (d_goal <= params.d1) & (span <= config.connect_samples * params.step / 2)
-        connect = connect & _segment_free(arm, scene, q_new, q_goal, config.connect_samples, margin)
-        reached = any_free & (close | connect)
-        path = jnp.where(reached, path.at[count].set(q_goal), path)
-        count = jnp.where(reached, count + 1, count)
+        reached = any_free & (close | (d_goal <= params.d1))
+        path = jnp.where(close, path.at[count].set(q_goal), path)
+        count = jnp.where(close & any_free, count + 1, count)
         # Eq. 9: d(C_i, C_{i-n}) <= η while d(C_i, C_goal) > d1.
         back = jnp.maximum(count - 1 - config.window, 0)
         moved = jnp.linalg.norm(C_new - tool_point(arm, c.path[back]))
@@ -261,19 +270,22 @@ def _unit(v: Array) -> Array:
     return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
 
 
-def temporary_target_point(arm: Arm, scene: Scene, q: Array, q_goal: Array, params: APFParams) -> Array:
+def temporary_target_point(
+    arm: Arm, scene: Scene, q: Array, q_goal: Array, params: APFParams, side: Array | float = 1.0, scale: Array | float = 1.0
+) -> Array:
     """Eq. 10 / Fig. 4: the workspace temporary target ``C_temp`` of the end point, m.
 
     Reading of Fig. 4 (the paper's text is terse): ``C_i`` is the end point (tool), ``C_{i-1}`` the
     joint before it in the chain (the last joint's origin), ``O`` the centre of the obstacle nearest to
     the last two links, whose envelope is its bounding sphere grown by ``d0``. The normal of the plane
-    ``C_{i-1} C_i C_goal`` through ``O`` meets the envelope at ``D`` (on the side of the plane where the
-    end point already is); the temporary target lies on the ray ``C_{i-1} → D`` at distance
-    ``m · d(C_{i-1}, C_i)`` from ``C_{i-1}`` — with m = 1 the last link simply swings to point at D,
-    out of the plane in which the field is trapped.
+    ``C_{i-1} C_i C_goal`` through ``O`` meets the envelope at ``D``; the temporary target lies on the ray
+    ``C_{i-1} → D`` at distance ``m · d(C_{i-1}, C_i)`` from ``C_{i-1}`` — with m = 1 the last link
+    simply swings to point at D, out of the plane in which the field is trapped.
 
     Args:
       q, q_goal: [n] rad. params: uses ``m`` and ``d0``.
+      side: +1 takes the envelope point on the side of the plane where the end point already is,
+        −1 the other one. scale: multiplies ``m`` (the caller tries a few when a target is blocked).
 
     Returns:
       [3] m.
@@ -291,16 +303,16 @@ def temporary_target_point(arm: Arm, scene: Scene, q: Array, q_goal: Array, para
     # Collinear points leave the plane undefined: use the horizontal normal of the last link instead.
     fallback = jnp.cross(C - C_prev, jnp.array([0.0, 0.0, 1.0], C.dtype))
     normal = _unit(jnp.where(jnp.linalg.norm(normal) > 1e-6, normal, fallback))
-    side = jnp.where(jnp.dot(C - O, normal) >= 0, 1.0, -1.0)
-    D = O + side * R * normal
-    return C_prev + params.m * jnp.linalg.norm(C - C_prev) * _unit(D - C_prev)
+    here = jnp.where(jnp.dot(C - O, normal) >= 0, 1.0, -1.0)
+    D = O + side * here * R * normal
+    return C_prev + scale * params.m * jnp.linalg.norm(C - C_prev) * _unit(D - C_prev)
 
 
 def reach_point(arm: Arm, q: Array, target: Array, iters: int = 40, damping: float = 0.05) -> Array:
     """Local position IK: damped least squares from ``q`` moving the end point to ``target``.
 
     It stays near ``q`` (the temporary target must be a small detour, not a new posture), clips to
-    the joint limits, and returns the best iterate. For global, multi-seed IK use :mod:`jaxplan.ik`.
+    the joint limits, and returns the last iterate. For global, multi-seed IK use :mod:`jaxplan.ik`.
 
     Args:
       q: [n] rad (the seed). target: [3] m.
@@ -320,7 +332,22 @@ def reach_point(arm: Arm, q: Array, target: Array, iters: int = 40, damping: flo
     return q_out
 
 
-def temporary_target(arm: Arm, scene: Scene, q: Array, q_goal: Array, params: APFParams) -> tuple[Array, Array]:
-    """Eq. 10 and its IK: ``(q_temp [n] rad, C_temp [3] m)`` for an arm stuck at ``q``."""
-    C_temp = temporary_target_point(arm, scene, q, q_goal, params)
-    return reach_point(arm, q, C_temp), C_temp
+# Tried in this order until one is collision-free: (side, scale of m).
+_TEMP_TRIES = ((1.0, 1.0), (-1.0, 1.0), (1.0, 0.5), (-1.0, 0.5), (1.0, 1.5), (-1.0, 1.5))
+
+
+def temporary_target(
+    arm: Arm, scene: Scene, q: Array, q_goal: Array, params: APFParams, margin: Array | float = 0.0
+) -> tuple[Array, Array, Array]:
+    """Eq. 10 and its IK: ``(q_temp [n] rad, C_temp [3] m, ok [])`` for an arm stuck at ``q``.
+
+    A temporary target whose configuration would collide is no use to the A* escape, so both sides of
+    the plane and m scaled by ½ and 1½ are tried too; the first collision-free one wins (``ok`` False
+    when none is free; then the first try is returned).
+    """
+    tries = jnp.asarray(_TEMP_TRIES, q.dtype)
+    C = jax.vmap(lambda t: temporary_target_point(arm, scene, q, q_goal, params, t[0], t[1]))(tries)
+    Q = jax.vmap(lambda c: reach_point(arm, q, c))(C)
+    free = is_free(arm, scene, Q, margin)
+    i = jnp.where(jnp.any(free), jnp.argmax(free), 0)
+    return Q[i], C[i], jnp.any(free)

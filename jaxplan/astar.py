@@ -300,7 +300,8 @@ def astar_batch(
             s.status, s.done = int(Status.OUT_OF_LIMITS), True
         root = (0,) * n
         s.best_g[root], s.parent[root] = 0.0, None
-        heapq.heappush(s.heap, (float(np.linalg.norm(s.q0 - s.target)), 0.0, next(tie), root))
+        h0 = float(np.linalg.norm(s.q0 - s.target))
+        heapq.heappush(s.heap, (h0, h0, next(tie), root))
         searches.append(s)
 
     n_calls, first = 0, True
@@ -309,14 +310,14 @@ def astar_batch(
         rows, row_b = [], []  # blocks of [k, n] configurations and their problem index
         n_rows = [0]
 
-        def add(q):
-            rows.append(q), row_b.append(np.full(len(q), s.b, np.int32))
+        def add(q, b):
+            rows.append(q), row_b.append(np.full(len(q), b, np.int32))
             n_rows[0] += len(q)
             return n_rows[0] - len(q)
 
         plans = {}  # s.b -> (start row, goal checks [(key, r0, r1)], candidates [(key, g, parent, r_node, r0, r1)])
         for s in active:
-            start_row = add(np.stack([s.q0, s.target])) if first else -1
+            start_row = add(np.stack([s.q0, s.target]), s.b) if first else -1
             goals, cands = [], []
             budget = min(E, cfg.max_nodes - s.expanded)
             while budget > 0 and s.heap:
@@ -329,7 +330,7 @@ def astar_batch(
                 if np.max(np.abs(q - s.target)) <= cfg.radius:
                     m = math.ceil(np.linalg.norm(q - s.target) / cfg.resolution)
                     t = np.arange(1, m)[:, None] / max(m, 1)
-                    r0 = add(q + t * (s.target - q)) if m > 1 else n_rows[0]
+                    r0 = add(q + t * (s.target - q), s.b) if m > 1 else n_rows[0]
                     goals.append((key, r0, n_rows[0]))
                 nk = k + offs
                 nq = s.q0 + cfg.step * nk
@@ -338,8 +339,8 @@ def astar_batch(
                     nkey, gn = tuple(nk[i].tolist()), g + step_len[i]
                     if nkey in s.closed or nkey in s.bad or gn >= s.best_g.get(nkey, math.inf) - 1e-12:
                         continue
-                    r_node = -1 if nkey in s.good else add(nq[i][None])
-                    r0 = add(q + t_edge * (nq[i] - q)) if cfg.edge_samples else n_rows[0]
+                    r_node = -1 if nkey in s.good else add(nq[i][None], s.b)
+                    r0 = add(q + t_edge * (nq[i] - q), s.b) if cfg.edge_samples else n_rows[0]
                     cands.append((nkey, gn, key, r_node, r0, n_rows[0]))
             plans[s.b] = (start_row, goals, cands)
 

@@ -63,10 +63,10 @@ class PlannerConfig:
 
     method: str = "research"
     apf: APFConfig = APFConfig()
-    astar: AStarConfig = AStarConfig()
-    rrt: RRTConfig = RRTConfig()
+    astar: AStarConfig = AStarConfig(max_nodes=600, max_path=128)
+    rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=1500, max_path=128)
     max_escapes: int = 3
-    capacity: int = 256
+    capacity: int = 128
     smooth: bool = True
     resolution: float = 0.02
     validate: str = "none"
@@ -111,8 +111,13 @@ def _apf_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_a
 
 
 @functools.partial(jax.jit, static_argnames=("scene_axis",))
-def _temp_batch(arm, scene, q, qg, params, *, scene_axis):
-    return jax.vmap(lambda s, a, b: temporary_target(arm, s, a, b, params), in_axes=(scene_axis, 0, 0))(scene, q, qg)
+def _temp_batch(arm, scene, q, qg, params, margin, *, scene_axis):
+    return jax.vmap(lambda s, a, b: temporary_target(arm, s, a, b, params, margin), in_axes=(scene_axis, 0, 0))(scene, q, qg)
+
+
+@functools.partial(jax.jit, static_argnames=("scene_axis",))
+def _segment_batch(arm, scene, qa, qb, resolution, margin, *, scene_axis):
+    return jax.vmap(lambda s, a, b: smoothing.segment_free(arm, s, a, b, resolution, margin), in_axes=(scene_axis, 0, 0))(scene, qa, qb)
 
 
 @functools.partial(jax.jit, static_argnames=("config", "scene_axis"))
@@ -299,7 +304,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                        params, margin_j, config=config.apf, scene_axis=ax)
         return jax.tree.map(lambda x: np.asarray(x)[: len(idx)], r)
 
-    # Stage 1: APF (+ escapes).
+    # Stage 1: APF, then rounds of: connect the problems in the goal's range (d1), escape the stuck ones.
     if method in ("research", "apf", "iapf"):
         idx = np.where(valid)[0]
         tick("apf", 0, len(idx))
@@ -310,20 +315,33 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
             status[idx] = r.status
         tick("apf", len(idx), len(idx))
-        for _ in range(config.max_escapes if method != "apf" else 0):
+        to_goal = np.zeros(B, bool)  # stuck in the goal's range: escape straight to the goal
+        for round_ in range(config.max_escapes + 1):
+            last = np.stack([np.concatenate(seg)[-1] for seg in segments])
+            short = np.where((status == Status.REACHED) & np.any(np.abs(last - qg) > 1e-6, axis=1))[0]
+            if len(short):
+                s, pidx = sub(short)
+                P = len(pidx)
+                free = np.asarray(_segment_batch(arm, s, jnp.asarray(_pad_rows(last[short], P)), jnp.asarray(_pad_rows(qg[short], P), jnp.float32),
+                                                 jnp.float32(config.resolution), margin_j, scene_axis=ax))[: len(short)]
+                for i in short[free]:
+                    segments[i].append(qg[i : i + 1])
+                status[short[~free]] = Status.LOCAL_MINIMUM
+                to_goal[short[~free]] = True
             stuck = np.where(status == Status.LOCAL_MINIMUM)[0]
-            if not len(stuck):
+            if not len(stuck) or round_ == config.max_escapes or method == "apf":
                 break
-            q_here = np.stack([segments[i][-1][-1] if len(segments[i][-1]) else segments[i][-2][-1] for i in stuck])
+            q_here = last[stuck]
             s, pidx = sub(stuck)
             P = len(pidx)
-            q_temp, _ = _temp_batch(arm, s, jnp.asarray(_pad_rows(q_here, P), jnp.float32),
-                                    jnp.asarray(_pad_rows(qg[stuck], P), jnp.float32), params, scene_axis=ax)
-            q_temp = np.asarray(q_temp)[: len(stuck)]
+            q_temp, _, _ = _temp_batch(arm, s, jnp.asarray(_pad_rows(q_here, P), jnp.float32),
+                                       jnp.asarray(_pad_rows(qg[stuck], P), jnp.float32), params, margin_j, scene_axis=ax)
+            q_temp = np.where(to_goal[stuck, None], qg[stuck], np.asarray(q_temp)[: len(stuck)])
+            to_goal[stuck] = False
             stats["escapes"][stuck] += 1
             if method == "iapf":  # the field itself carries the arm to the temporary target
                 r = run_apf(stuck, q_here, q_temp)
-                escaped = np.isin(r.status, (Status.REACHED,))
+                escaped = r.status == Status.REACHED
                 for j, i in enumerate(stuck):
                     segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
                 stats["apf_steps"][stuck] += r.steps
@@ -335,14 +353,18 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                     if escaped[j]:
                         segments[i].append(np.asarray(a.path)[j, 1 : int(a.n_waypoints[j])])
             status[stuck[~escaped]] = Status.NO_ESCAPE
-            go = stuck[escaped]
             tick("escape", int(escaped.sum()), len(stuck))
+            go = stuck[escaped]
+            at_goal = np.array([np.all(np.abs(segments[i][-1][-1] - qg[i]) <= 1e-6) if len(segments[i][-1]) else False for i in go], bool)
+            status[go[at_goal]] = Status.REACHED
+            go = go[~at_goal]
             if len(go):
                 r = run_apf(go, np.stack([segments[i][-1][-1] for i in go]), qg[go])
                 stats["apf_steps"][go] += r.steps
                 for j, i in enumerate(go):
                     segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
                 status[go] = r.status
+        status[(status == Status.REACHED) & np.any(np.abs(np.stack([np.concatenate(g)[-1] for g in segments]) - qg) > 1e-6, axis=1)] = Status.LOCAL_MINIMUM
         stats["stage"][status == Status.REACHED] = np.where(stats["escapes"][status == Status.REACHED] > 0, 1, 0)
     elif method == "astar":
         idx = np.where(valid)[0]

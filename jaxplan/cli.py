@@ -106,7 +106,8 @@ def summary_table(res, validated: np.ndarray | None = None) -> str:
 def _demo(args: argparse.Namespace) -> int:
     import jax
 
-    from . import batch, orchard, plots, problems, validate
+    from . import batch, orchard, plots, problems
+    from .validate import validate_native
 
     if args.n < 1:
         raise InputError(f"--n must be >= 1, got {args.n}")
@@ -128,7 +129,7 @@ def _demo(args: argparse.Namespace) -> int:
     checked = np.zeros(len(ok), bool)
     idx = np.where(ok)[0]
     if len(idx):
-        checked[idx] = validate.validate_native(arm, scene, res.path[idx], res.n_waypoints[idx], probs.q_start[idx], probs.q_goal[idx])
+        checked[idx] = validate_native(arm, scene, res.path[idx], res.n_waypoints[idx], probs.q_start[idx], probs.q_goal[idx])
     bar("mujoco", int(ok.sum()), int(ok.sum()))
     print(summary_table(res, checked[ok]))
     results = os.path.join(args.out, "results.json")

@@ -12,6 +12,8 @@ gradient at a zero vector is 0, not NaN).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -36,6 +38,27 @@ def point_sphere(p: Array, center: Array, radius: Array) -> Array:
     return safe_norm(p - center) - radius
 
 
+def _capsule_local(l: Array, half_length: Array, radius: Array) -> Array:
+    """Capsule along local z from −half_length to +half_length."""
+    axis_pt = jnp.clip(l[..., 2], -half_length, half_length)
+    return safe_norm(l - jnp.stack([jnp.zeros_like(axis_pt), jnp.zeros_like(axis_pt), axis_pt], -1)) - radius
+
+
+def _box_local(l: Array, half: Array) -> Array:
+    d = jnp.abs(l) - half
+    return safe_norm(jnp.maximum(d, 0.0)) + jnp.minimum(jnp.max(d, -1), 0.0)
+
+
+def _cylinder_local(l: Array, radius: Array, half_length: Array) -> Array:
+    d = jnp.stack([safe_norm(l[..., :2]) - radius, jnp.abs(l[..., 2]) - half_length], -1)
+    return safe_norm(jnp.maximum(d, 0.0)) + jnp.minimum(jnp.max(d, -1), 0.0)
+
+
+def _ellipsoid_local(l: Array, radii: Array) -> Array:
+    s = safe_norm(l / radii)
+    return jnp.where(s >= 1.0, (s - 1.0) * jnp.min(radii, -1), (s - 1.0) * jnp.max(radii, -1))
+
+
 def point_capsule(p: Array, a: Array, b: Array, radius: Array) -> Array:
     """Signed distance to the capsule of segment a–b and ``radius``. Shapes broadcast, [..., 3]."""
     ab = b - a
@@ -45,23 +68,18 @@ def point_capsule(p: Array, a: Array, b: Array, radius: Array) -> Array:
 
 
 def _to_local(p: Array, center: Array, rot: Array) -> Array:
-    """World point(s) into a primitive's frame: ``Rᵀ (p − c)``."""
-    return jnp.einsum("...ji,...j->...i", rot, p - center)
+    """World point(s) into a primitive's frame: ``Rᵀ (p − c)`` (elementwise: no batched tiny matmul)."""
+    return jnp.sum(rot * (p - center)[..., :, None], axis=-2)
 
 
 def point_box(p: Array, center: Array, rot: Array, half: Array) -> Array:
     """Signed distance to an oriented box (``rot`` [..., 3, 3] box→world, ``half`` [..., 3])."""
-    d = jnp.abs(_to_local(p, center, rot)) - half
-    outside = safe_norm(jnp.maximum(d, 0.0))
-    inside = jnp.minimum(jnp.max(d, -1), 0.0)
-    return outside + inside
+    return _box_local(_to_local(p, center, rot), half)
 
 
 def point_cylinder(p: Array, center: Array, rot: Array, radius: Array, half_length: Array) -> Array:
     """Signed distance to a solid cylinder with axis = local z, ``radius``, ``half_length``."""
-    local = _to_local(p, center, rot)
-    d = jnp.stack([safe_norm(local[..., :2]) - radius, jnp.abs(local[..., 2]) - half_length], -1)
-    return safe_norm(jnp.maximum(d, 0.0)) + jnp.minimum(jnp.max(d, -1), 0.0)
+    return _cylinder_local(_to_local(p, center, rot), radius, half_length)
 
 
 def point_ellipsoid(p: Array, center: Array, rot: Array, radii: Array) -> Array:
@@ -71,8 +89,7 @@ def point_ellipsoid(p: Array, center: Array, rot: Array, radii: Array) -> Array:
     ``1/a_max`` and ``1/a_min``, so ``(s − 1)·a_min ≤ d`` outside and ``(s − 1)·a_max ≤ d`` inside.
     Exact for spheres; conservative (never larger than the true distance) otherwise.
     """
-    s = safe_norm(_to_local(p, center, rot) / radii)
-    return jnp.where(s >= 1.0, (s - 1.0) * jnp.min(radii, -1), (s - 1.0) * jnp.max(radii, -1))
+    return _ellipsoid_local(_to_local(p, center, rot), radii)
 
 
 def point_ground(p: Array, ground_z: Array) -> Array:
@@ -155,10 +172,7 @@ def link_clearance(arm: Arm, scene: Scene, q: Array, frames: Array | None = None
     if frames is None:
         frames = fk(arm, q)
     c = sphere_centers(arm, q, frames)
-    d = jnp.min(obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=-1)  # [..., S]
-    onehot = arm.sphere_link[:, None] == jnp.arange(arm.n_joints + 1)[None, :]  # [S, n+1]
-    onehot = onehot.reshape((1,) * (d.ndim - 1) + onehot.shape)
-    return jnp.min(jnp.where(onehot, d[..., :, None], FAR), axis=-2)
+    return per_link_min(arm, jnp.min(obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=-1))
 
 
 def clearance(arm: Arm, scene: Scene, q: Array) -> Array:
@@ -196,3 +210,121 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Ar
     d_obs = jnp.min(obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=(-2, -1))
     d_self = jnp.min(self_distances(arm, c), axis=-1)
     return within_limits(arm, q) & (d_obs > margin) & (d_self > 0.0)
+
+
+
+# ---------------------------------------------------------------------------------------------
+# Narrow-phase table: every obstacle slot as (centre, rotation, size, kind), for per-sphere gathers.
+
+KIND_ID = {"sphere": 0, "capsule": 1, "box": 2, "cylinder": 3, "ellipsoid": 4}
+
+
+class ObstacleTable(NamedTuple):
+    """Every obstacle slot of a scene in :func:`obstacle_distances`'s column order (ground excluded).
+
+    ``center [..., 3]`` m, ``rot [..., 3, 3]`` local→world, ``size [..., 3]`` (sphere ``(r, ·, ·)``,
+    capsule ``(r, half_length, ·)`` along local z, box half-extents, cylinder ``(r, half_length, ·)``,
+    ellipsoid semi-axes), ``kind [...]`` (:data:`KIND_ID`), ``mask [...]``.
+    """
+
+    center: Array
+    rot: Array
+    size: Array
+    kind: Array
+    mask: Array
+
+
+def _frame_z(axis: Array) -> Array:
+    """[N, 3, 3] rotations whose z column is the unit ``axis`` [N, 3]."""
+    z = axis / jnp.maximum(jnp.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
+    helper = jnp.where(jnp.abs(z[:, :1]) < 0.9, jnp.array([[1.0, 0.0, 0.0]]), jnp.array([[0.0, 1.0, 0.0]]))
+    x = jnp.cross(helper, z)
+    x = x / jnp.linalg.norm(x, axis=-1, keepdims=True)
+    return jnp.stack([x, jnp.cross(z, x), z], axis=-1)
+
+
+def obstacle_table(scene: Scene) -> ObstacleTable:
+    """The :class:`ObstacleTable` of an unbatched scene."""
+    ab = scene.capsule_b - scene.capsule_a
+    L = jnp.linalg.norm(ab, axis=-1)
+    cap_axis = jnp.where((L > 1e-9)[:, None], ab, jnp.array([[0.0, 0.0, 1.0]]))
+
+    def pad3(*cols):
+        return jnp.stack(list(cols) + [jnp.zeros_like(cols[0])] * (3 - len(cols)), -1)
+
+    parts = [
+        (scene.sphere_center, jnp.broadcast_to(jnp.eye(3), scene.sphere_center.shape[:1] + (3, 3)), pad3(scene.sphere_radius), scene.sphere_mask),
+        (0.5 * (scene.capsule_a + scene.capsule_b), _frame_z(cap_axis), pad3(scene.capsule_radius, 0.5 * L), scene.capsule_mask),
+        (scene.box_center, scene.box_rot, scene.box_half, scene.box_mask),
+        (scene.cylinder_center, scene.cylinder_rot, pad3(scene.cylinder_radius, scene.cylinder_half_length), scene.cylinder_mask),
+        (scene.ellipsoid_center, scene.ellipsoid_rot, scene.ellipsoid_radii, scene.ellipsoid_mask),
+    ]
+    kinds = [jnp.full(m.shape, KIND_ID[k], jnp.int32) for k, (_, _, _, m) in zip(KIND_ID, parts)]
+    return ObstacleTable(
+        center=jnp.concatenate([p[0] for p in parts]),
+        rot=jnp.concatenate([p[1] for p in parts]),
+        size=jnp.concatenate([p[2] for p in parts]),
+        kind=jnp.concatenate(kinds),
+        mask=jnp.concatenate([p[3] for p in parts]),
+    )
+
+
+def table_distance(p: Array, t: ObstacleTable) -> Array:
+    """Signed distance from points ``p [..., 3]`` to table rows broadcasting with them (same kernels)."""
+    l = _to_local(p, t.center, t.rot)
+    size = t.size
+    d = jnp.select(
+        [t.kind == 0, t.kind == 1, t.kind == 2, t.kind == 3],
+        [
+            safe_norm(l) - size[..., 0],
+            _capsule_local(l, size[..., 1], size[..., 0]),
+            _box_local(l, size),
+            _cylinder_local(l, size[..., 0], size[..., 1]),
+        ],
+        _ellipsoid_local(l, jnp.maximum(size, 1e-9)),
+    )
+    return jnp.where(t.mask, d, FAR)
+
+
+class NearObstacles(NamedTuple):
+    """Per-sphere nearest obstacles: ``table`` rows [S, k], ``ground_z``, ``has_ground``, ``overflow``."""
+
+    table: ObstacleTable
+    ground_z: Array
+    has_ground: Array
+    overflow: Array
+
+
+def near_obstacles(scene: Scene, centers: Array, slack: Array, reach: Array | float, k: int) -> NearObstacles:
+    """Broad phase for small steps: each sphere's ``k`` nearest obstacles that it can come within ``reach`` of.
+
+    With ``centers`` [S, 3] the sphere centres now and ``slack`` [S] (m) how far each may move plus its
+    radius, an obstacle farther than ``reach + slack`` from a centre can neither touch that sphere nor
+    repel it (for ``reach = d0 + margin``) before the next call, so only the ``k`` nearest per sphere
+    are kept. ``overflow`` is True when some sphere had more than ``k`` obstacles within reach —
+    callers must then not trust a "free" answer (the APF step refuses to move).
+    """
+    n_slots = n_obstacle_slots(scene) - 1
+    d = obstacle_distances(scene, centers, jnp.zeros(centers.shape[-2], centers.dtype))[:, :n_slots] - slack[:, None]
+    kk = min(k, n_slots)
+    neg, idx = jax.lax.top_k(-d, min(kk + 1, n_slots))
+    overflow = jnp.any(-neg[:, kk] <= reach) if kk < n_slots else jnp.bool_(False)
+    table = jax.tree.map(lambda x: x[idx[:, :kk]], obstacle_table(scene))
+    table = table._replace(mask=table.mask & (-neg[:, :kk] <= reach))
+    return NearObstacles(table, scene.ground_z, scene.has_ground, overflow)
+
+
+def near_distances(near: NearObstacles, centers: Array, radii: Array) -> Array:
+    """[..., S] each sphere's distance to its near obstacles and the ground, m (``centers`` [..., S, 3])."""
+    lead = (1,) * (centers.ndim - 2)
+    t = jax.tree.map(lambda x: x.reshape(lead + x.shape), near.table)
+    d = jnp.min(table_distance(centers[..., :, None, :], t), axis=-1)
+    d = jnp.minimum(d, jnp.where(near.has_ground, point_ground(centers, near.ground_z), FAR))
+    return d - radii.reshape(lead + radii.shape)
+
+
+def per_link_min(arm: Arm, d_sphere: Array) -> Array:
+    """[..., n + 1] the minimum of per-sphere values [..., S] over each link's spheres (FAR if none)."""
+    onehot = arm.sphere_link[:, None] == jnp.arange(arm.n_joints + 1)[None, :]  # [S, n+1]
+    onehot = onehot.reshape((1,) * (d_sphere.ndim - 1) + onehot.shape)
+    return jnp.min(jnp.where(onehot, d_sphere[..., :, None], FAR), axis=-2)

@@ -1,32 +1,37 @@
 """Batched numerical inverse kinematics and collision-aware goal selection (paper eq. 3–5).
 
 The paper solves IK in closed form: geometrically (eq. 3–4, the law of cosines on a planar
-three-link chain) and algebraically (eq. 5, peeling ``A_i⁻¹`` off the target pose matrix). jaxplan
-solves it numerically, for any serial chain: Levenberg–Marquardt (damped least squares) from many
-random seeds per target, every seed of every target advanced together in one ``lax.while_loop``.
+three-link chain) and algebraically (eq. 5, peeling ``A_i⁻¹`` off the target pose). jaxplan solves it
+numerically for any serial chain: Levenberg–Marquardt (damped least squares) from many random seeds
+per target, every seed of every target advanced together in one ``lax.while_loop``::
 
-Task, per seed (``p``, ``R`` = tool position and rotation at ``q``)::
+    r(q) = [p(q) − p_target,  w · (R(q)[:, c] − R_target[:, c]) for the constrained tool axes c]
+    Δq   = −(JᵀJ + λI)⁻¹ Jᵀ r,   ∂p/∂q_i = ω_i × (p − o_i),   ∂R[:, c]/∂q_i = ω_i × R[:, c]
 
-    r(q) = [p − p_target,  w · m_c (R[:, c] − R_target[:, c]) for c = x, y, z]          (12 rows)
-    Δq   = −(JᵀJ + λ I)⁻¹ Jᵀ r,   J = ∂r/∂q (geometric, exact: ∂p/∂q_i = ω_i × (p − o_i), ∂R[:, c]/∂q_i = ω_i × R[:, c])
-
-with ``m`` = (0, 0, 0) for a position target, (0, 0, 1) for a target with an ``approach`` direction
-(5-DOF: the tool z axis must point along ``approach``; roll about it is free) and (1, 1, 1) for a full
-[4, 4] pose. A step is accepted when it lowers ``‖r‖²`` (then λ shrinks) and rejected otherwise (λ
-grows); each step is capped at ``max_step`` rad and brought back into the joint limits (joints whose
-range spans a full turn are wrapped by 2π first, other joints are clipped). A seed freezes once its
+The constrained axes are none (position target), z (``approach`` given: 5-DOF, roll about the
+approach is free) or all three (a [4, 4] pose). A trial step is accepted when it lowers ``‖r‖²``
+(λ shrinks) and rejected otherwise (λ grows); steps are capped at ``max_step`` rad and brought back
+into the limits (joints spanning a full turn wrap by 2π, the others clip). A seed freezes once its
 errors are below a tenth of the tolerances, so converged answers sit well inside them; the loop ends
 when every seed is frozen or after ``max_iters`` steps.
 
-Keys: a single key for a batch of targets is split per target as ``fold_in(key, flat_index)``, so
-target ``i`` of a batch gets exactly the answer of the single problem solved with
-``key=jax.random.fold_in(key, i)``; a batch of keys (shape = the targets' batch shape) is used as is.
+Keys: one key for a batch gives target ``i`` (flat index) the key ``jax.random.fold_in(key, i)``, so
+it gets exactly the answer of the single problem solved with that key; a batch of keys (the targets'
+batch shape) is used as is. Seeds are padded to fixed multiples (:data:`_PAD`) so that every seed runs
+through the same compiled code whatever the batch size: a batch is bitwise equal to its loop.
+
+Implementation: the chain is evaluated batch-last ([3, 3, N] rotations, [n, N] angles), with every
+reduction written as explicit adds. On XLA:CPU that is ~10× faster than ``kinematics.fk``'s batched
+4×4 products, and it avoids a jaxlib 0.10.2 XLA:CPU (YNNPACK reduce fusion) miscompile that returns
+wrong sums for ``jnp.sum(a[:, :, None] * b[:, None], 0)`` beyond ~10⁵ elements. Tests check the
+results against ``kinematics.tool_pose``.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import operator
 from typing import Any, NamedTuple
 
 import jax
@@ -43,21 +48,21 @@ __all__ = ["IKResult", "solve_ik", "ik", "select_nearest", "default_approach"]
 
 Array = jax.Array
 
-_AXIS_MASK = {"position": (0.0, 0.0, 0.0), "approach": (0.0, 0.0, 1.0), "pose": (1.0, 1.0, 1.0)}
-# ‖R[:, c] − R_t[:, c]‖² summed over the masked axes equals _ANG_DIV · sin²(θ/2), θ = the angle error.
-_ANG_DIV = {"position": 1.0, "approach": 4.0, "pose": 8.0}
+_AXES = {"position": (), "approach": (2,), "pose": (0, 1, 2)}  # tool axes the task constrains
 _FREEZE = 0.1  # a seed stops once both errors are below this fraction of their tolerances
 _LAM_DOWN, _LAM_UP, _LAM_MIN, _LAM_MAX = 0.3, 5.0, 1e-6, 1e3
+_PAD = 64  # seeds are padded to a multiple of this (same vectorised code for every seed)
+_PAD_TARGETS = 8  # targets too, so nearby batch sizes share one compile (1 and 4 both run as 8)
 
 
 class IKResult(NamedTuple):
-    """Per-seed answers of :func:`solve_ik` (``K`` = ``n_seeds`` + given seeds).
+    """Per-seed answers of :func:`solve_ik` (``K`` = given seeds + ``n_seeds``).
 
     Attributes:
       q: [..., K, n] joint angles, rad, within limits.
       pos_err: [..., K] tool position error, m.
-      ang_err: [..., K] angle between tool z and ``approach`` (or full rotation angle for a pose), rad;
-        0 for a position-only target.
+      ang_err: [..., K] angle between tool z and ``approach`` (rotation angle for a pose target), rad;
+        0 for a position target.
       converged: [..., K] bool, ``pos_err < pos_tol & ang_err < ang_tol``.
       iters: [..., K] int32, LM steps taken before the seed froze (``max_iters`` if it never did).
     """
@@ -69,9 +74,20 @@ class IKResult(NamedTuple):
     iters: Array
 
 
+class _Chain(NamedTuple):
+    """The :class:`Arm` fields the solver reads: arms with the same joint count share its compile."""
+
+    T_world_base: Array
+    T_parent_joint: Array
+    axis: Array
+    lower: Array
+    upper: Array
+    T_link_tool: Array
+
+
 class _Carry(NamedTuple):
     it: Array
-    q: Array
+    q: Array  # [n, N] accepted point, and below its normal equations and errors
     H: Array
     g: Array
     cost: Array
@@ -80,21 +96,32 @@ class _Carry(NamedTuple):
     lam: Array
     done: Array
     iters: Array
+    q_try: Array  # [n, N] trial point, evaluated next
 
 
-def _into_limits(arm: Arm, q: Array) -> Array:
+def _add(terms) -> Array:
+    return functools.reduce(operator.add, terms)
+
+
+def _mm(A: Array, B: Array) -> Array:
+    """[3, 3, N] @ [3, 3, N] (either N may be 1) as explicit adds -> [3, 3, N]."""
+    return _add([A[:, m][:, None] * B[m][None] for m in range(3)])
+
+
+def _mv(R: Array, v: Array) -> Array:
+    """[3, 3, N] @ a constant [3] -> [3, N]."""
+    return _add([R[:, j] * v[j] for j in range(3)])
+
+
+def _into_limits(arm: _Chain, q: Array) -> Array:
     """Brings q [n, N] into the limits: wraps full-turn joints by 2π, clips the rest."""
     lo, hi = arm.lower.astype(q.dtype)[:, None], arm.upper.astype(q.dtype)[:, None]
-    full_turn = (hi - lo) >= 2 * math.pi - 1e-4
-    wrapped = lo + jnp.mod(q - lo, 2 * math.pi)
-    return jnp.clip(jnp.where(full_turn & ((q < lo) | (q > hi)), wrapped, q), lo, hi)
+    wrap = ((hi - lo) >= 2 * math.pi - 1e-4) & ((q < lo) | (q > hi))
+    return jnp.clip(jnp.where(wrap, lo + jnp.mod(q - lo, 2 * math.pi), q), lo, hi)
 
 
-def _terms(arm: Arm, q: Array, p_t: Array, t_cols: Array, rot_weight: Array, mode: str):
-    """Normal equations of the LM step at q [n, N] (structure of arrays: the batch is the last axis).
-
-    Args:
-      q: [n, N] rad. p_t: [3, N] m. t_cols: [3, 3, N], row c = target tool axis c (world).
+def _terms(arm: _Chain, q: Array, p_t: Array, t_cols: Array, rot_weight: Array, mode: str):
+    """Normal equations at q [n, N] for targets p_t [3, N] m, t_cols [3, 3, N] (row c = target axis c).
 
     Returns:
       ``JᵀJ [n, n, N]``, ``Jᵀr [n, N]``, ``‖r‖² [N]``, ``pos_err [N]`` m, ``ang_err [N]`` rad.
@@ -102,49 +129,47 @@ def _terms(arm: Arm, q: Array, p_t: Array, t_cols: Array, rot_weight: Array, mod
     n, N = q.shape
     dt = q.dtype
     ax = arm.axis.astype(dt)
-    zero = jnp.zeros_like(ax[:, 0])
-    K = jnp.stack([jnp.stack([zero, -ax[:, 2], ax[:, 1]], -1), jnp.stack([ax[:, 2], zero, -ax[:, 0]], -1),
-                   jnp.stack([-ax[:, 1], ax[:, 0], zero], -1)], -2)  # [n, 3, 3] cross-product matrices
+    z = jnp.zeros_like(ax[:, 0])
+    K = jnp.stack([jnp.stack([z, -ax[:, 2], ax[:, 1]], -1), jnp.stack([ax[:, 2], z, -ax[:, 0]], -1),
+                   jnp.stack([-ax[:, 1], ax[:, 0], z], -1)], -2)  # [n, 3, 3] cross-product matrices
     Rp, tp = arm.T_parent_joint[:, :3, :3].astype(dt), arm.T_parent_joint[:, :3, 3].astype(dt)
     M1 = Rp @ K
     M2 = M1 @ K  # Rp·Rot(axis, q) = Rp + sin q · Rp K + (1 − cos q) · Rp K²  (Rodrigues)
-    s, c1 = jnp.sin(q), 1.0 - jnp.cos(q)
 
-    def joint(carry, x):  # one joint of the chain; a scan (not an unrolled loop) keeps compiles short
+    def joint(carry, x):  # one joint; a scan rather than an unrolled loop keeps compiles short
         R, p = carry
-        Rp_k, tp_k, M1_k, M2_k, s_k, c_k, a_k = x
-        p = p + jnp.sum(R * tp_k[None, :, None], 1)
-        L = Rp_k[:, :, None] + s_k[None, None] * M1_k[:, :, None] + c_k[None, None] * M2_k[:, :, None]
-        R = jnp.sum(R[:, :, None, :] * L[None], 1)  # [3, 3, N]
-        return (R, p), (jnp.sum(R * a_k[None, :, None], 1), p)  # joint k's world axis and origin
+        Rp_k, tp_k, M1_k, M2_k, q_k, a_k = x
+        p = p + _mv(R, tp_k)
+        R = _mm(R, Rp_k[:, :, None] + jnp.sin(q_k)[None, None] * M1_k[:, :, None]
+                + (1.0 - jnp.cos(q_k))[None, None] * M2_k[:, :, None])
+        return (R, p), (_mv(R, a_k), p)  # joint k's world axis (its own rotation keeps it) and origin
 
     R0 = arm.T_world_base[:3, :3, None].astype(dt) + jnp.zeros((3, 3, N), dt)
     p0 = arm.T_world_base[:3, 3:].astype(dt) + jnp.zeros((3, N), dt)
-    (R, p), (omega, origin) = jax.lax.scan(joint, (R0, p0), (Rp, tp, M1, M2, s, c1, ax))
+    (R, p), (omega, origin) = jax.lax.scan(joint, (R0, p0), (Rp, tp, M1, M2, q, ax))
     omega, origin = jnp.moveaxis(omega, 0, 1), jnp.moveaxis(origin, 0, 1)  # [3, n, N]
     Tt = arm.T_link_tool.astype(dt)
-    p_tool = p + jnp.sum(R * Tt[:3, 3][None, :, None], 1)
-    R_tool = jnp.sum(R[:, :, None, :] * Tt[:3, :3][None, :, :, None], 1)
-    rows, jac = [p_tool - p_t], [jnp.cross(omega, p_tool[:, None] - origin, axis=0)]
+    p_tool, R_tool = p + _mv(R, Tt[:3, 3]), _mm(R, Tt[:3, :3, None])
+    e_p = p_tool - p_t
+    r, J = list(e_p), list(jnp.cross(omega, p_tool[:, None] - origin, axis=0))  # rows [N], [n, N]
     ang_sq = jnp.zeros((N,), dt)
-    for c, used in enumerate(_AXIS_MASK[mode]):
-        if used:
-            diff = R_tool[:, c] - t_cols[c]
-            ang_sq = ang_sq + jnp.sum(diff * diff, 0)
-            rows.append(rot_weight * diff)
-            jac.append(rot_weight * jnp.cross(omega, jnp.broadcast_to(R_tool[:, c][:, None], omega.shape), axis=0))
-    r, J = jnp.concatenate(rows, 0), jnp.concatenate(jac, 0)  # [m, N], [m, n, N]
-    assert J.shape == (3 + 3 * int(sum(_AXIS_MASK[mode])), n, N)
-    JtJ = jnp.sum(J[:, :, None] * J[:, None], 0)
-    Jtr = jnp.sum(J * r[:, None], 0)
-    ang_err = 2.0 * jnp.arcsin(jnp.sqrt(jnp.clip(ang_sq / _ANG_DIV[mode], 0.0, 1.0)))
-    return JtJ, Jtr, jnp.sum(r * r, 0), jnp.sqrt(jnp.sum(rows[0] * rows[0], 0)), ang_err
+    for c in _AXES[mode]:
+        diff = R_tool[:, c] - t_cols[c]
+        ang_sq = ang_sq + _add([d * d for d in diff])
+        r += list(rot_weight * diff)
+        J += list(rot_weight * jnp.cross(omega, jnp.broadcast_to(R_tool[:, c][:, None], omega.shape), axis=0))
+    assert len(r) == len(J) == 3 + 3 * len(_AXES[mode]) and J[0].shape == (n, N)
+    # Σ_c ‖R[:, c] − R_t[:, c]‖² = 4 sin²(θ/2) for one axis, 8 sin²(θ/2) for all three (θ = the error angle).
+    s = ang_sq / (4.0 if len(_AXES[mode]) == 1 else 8.0)
+    ang_err = 2.0 * jnp.arcsin(jnp.sqrt(jnp.clip(s, 0.0, 1.0)))
+    JtJ, Jtr = _add([Ji[:, None] * Ji[None] for Ji in J]), _add([Ji * ri[None] for Ji, ri in zip(J, r)])
+    return JtJ, Jtr, _add([ri * ri for ri in r]), jnp.sqrt(_add([e * e for e in e_p])), ang_err
 
 
 def _sample_seeds(key, q_seed, lower, upper, *, n_seeds, per_target):
     """q_seed [B, m, n] + ``n_seeds`` uniform seeds per target -> [B, m + n_seeds, n] rad.
 
-    ``key`` is [B] (one per target) when ``per_target``, else one key split as ``fold_in(key, b)``.
+    ``key`` is [B] keys when ``per_target``, else one key, split as ``fold_in(key, b)``.
     """
     B, _, n = q_seed.shape
     keys = key if per_target else jax.vmap(jax.random.fold_in, (None, 0))(key, jnp.arange(B, dtype=jnp.uint32))
@@ -157,53 +182,93 @@ _sample_core = jax.jit(_sample_seeds, static_argnames=("n_seeds", "per_target"))
 
 
 def _solve(arm, q0, p_t, R_t, pos_tol, ang_tol, damping, rot_weight, max_step, *, mode, max_iters):
-    """LM core on flat targets: q0 [B, K, n] seeds, p_t [B, 3], R_t [B, 3, 3] -> IKResult [B, K]."""
-    n, dtype = arm.n_joints, p_t.dtype
-    B, K = q0.shape[:2]
-    N = B * K
-    q0 = _into_limits(arm, q0.reshape(N, n).T)
-    p_t = jnp.repeat(p_t.T, K, axis=1)  # [3, N]
-    t_cols = jnp.repeat(jnp.transpose(R_t, (2, 1, 0)), K, axis=2)  # [3 (axis), 3 (xyz), N]
+    """LM core: q0 [B, K, n] seeds, p_t [B, 3], R_t [B, 3, 3] -> IKResult [B, K]."""
+    (B, K, n), dtype = q0.shape, p_t.dtype
+    N = -(-B * K // _PAD) * _PAD
+    pad = ((0, 0), (0, N - B * K))
+    q0 = _into_limits(arm, jnp.pad(q0.reshape(B * K, n).T, pad))
+    p_t = jnp.pad(jnp.repeat(p_t.T, K, axis=1), pad)  # [3, N]
+    t_cols = jnp.pad(jnp.repeat(jnp.transpose(R_t, (2, 1, 0)), K, axis=2), ((0, 0),) + pad)  # [3, 3, N]
     terms = functools.partial(_terms, arm, p_t=p_t, t_cols=t_cols, rot_weight=rot_weight, mode=mode)
 
-    def frozen(pe, ae):
-        return (pe < _FREEZE * pos_tol) & (ae < _FREEZE * ang_tol)
-
-    H, g, cost, pe, ae = terms(q0)
-    c = _Carry(jnp.int32(0), q0, H, g, cost, pe, ae, jnp.full((N,), damping, dtype), frozen(pe, ae),
-               jnp.zeros((N,), jnp.int32))
-
     def body(c: _Carry) -> _Carry:
-        A = jnp.moveaxis(c.H, -1, 0) + c.lam[:, None, None] * jnp.eye(n, dtype=dtype)[None]  # [N, n, n]
-        dq = -jax.scipy.linalg.cho_solve((jnp.linalg.cholesky(A), True), c.g.T[..., None])[..., 0].T
-        # A failed factorisation gives NaN; the step is then rejected (NaN < cost is False) and λ grows.
-        norm = jnp.sqrt(jnp.sum(dq * dq, 0))
-        q_new = _into_limits(arm, c.q + dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, 1e-12))[None])
-        H, g, cost, pe, ae = terms(q_new)
+        H, g, cost, pe, ae = terms(c.q_try)  # iteration 0 evaluates the seeds (against cost = inf)
         acc = (cost < c.cost) & ~c.done
+        q, H, g, cost, pe, ae = (jnp.where(acc.reshape((1,) * (new.ndim - 1) + (N,)), new, old)
+                                 for new, old in zip((c.q_try, H, g, cost, pe, ae), c[1:7]))
+        live = (c.it > 0) & ~c.done
+        lam = jnp.where(live, jnp.clip(jnp.where(acc, c.lam * _LAM_DOWN, c.lam * _LAM_UP), _LAM_MIN, _LAM_MAX), c.lam)
+        done = c.done | ((pe < _FREEZE * pos_tol) & (ae < _FREEZE * ang_tol))
+        A = jnp.moveaxis(H, -1, 0) + lam[:, None, None] * jnp.eye(n, dtype=dtype)[None]  # [N, n, n]
+        # A failed factorisation gives NaN: that trial is rejected (NaN < cost is False) and λ grows.
+        dq = -jax.scipy.linalg.cho_solve((jnp.linalg.cholesky(A), True), g.T[..., None])[..., 0].T
+        scale = jnp.minimum(1.0, max_step / jnp.maximum(jnp.sqrt(_add([d * d for d in dq])), 1e-12))
+        q_try = _into_limits(arm, q + dq * scale[None])
+        return _Carry(c.it + 1, q, H, g, cost, pe, ae, lam, done, c.iters + live.astype(jnp.int32), q_try)
 
-        def pick(new, old):
-            return jnp.where(acc.reshape((1,) * (new.ndim - 1) + (N,)), new, old)
-
-        lam = jnp.clip(jnp.where(acc, c.lam * _LAM_DOWN, c.lam * _LAM_UP), _LAM_MIN, _LAM_MAX)
-        pe, ae = pick(pe, c.pos_err), pick(ae, c.ang_err)
-        return _Carry(c.it + 1, pick(q_new, c.q), pick(H, c.H), pick(g, c.g), pick(cost, c.cost), pe, ae,
-                      jnp.where(c.done, c.lam, lam), c.done | frozen(pe, ae), c.iters + (~c.done).astype(jnp.int32))
-
-    c = jax.lax.while_loop(lambda c: (c.it < max_iters) & ~jnp.all(c.done), body, c)
+    zeros = jnp.zeros((N,), dtype)
+    padding = jnp.arange(N) >= B * K  # padding seeds start frozen: they never hold the loop open
+    c = _Carry(jnp.int32(0), q0, jnp.zeros((n, n, N), dtype), jnp.zeros((n, N), dtype), zeros + jnp.inf, zeros,
+               zeros, zeros + damping, padding, jnp.zeros((N,), jnp.int32), q0)
+    c = jax.lax.while_loop(lambda c: (c.it <= max_iters) & ~jnp.all(c.done), body, c)
     conv = (c.pos_err < pos_tol) & (c.ang_err < ang_tol)
-    return IKResult(c.q.T.reshape(B, K, n), *(x.reshape(B, K) for x in (c.pos_err, c.ang_err, conv, c.iters)))
+    flat = (x[: B * K].reshape(B, K) for x in (c.pos_err, c.ang_err, conv, c.iters))
+    return IKResult(c.q.T[: B * K].reshape(B, K, n), *flat)
 
 
 _solve_core = jax.jit(_solve, static_argnames=("mode", "max_iters"))
 
 
 # ---------------------------------------------------------------------------------------------
-# Host-side validation.
+# Host side: validation, padding, keys.
+
+
+def _check_arm(arm: Any) -> Arm:
+    if not isinstance(arm, Arm):
+        raise InputError(f"arm must be a jaxplan Arm, got {type(arm).__name__}")
+    return arm
+
+
+def _batched(x: np.ndarray, name: str, batch_shape: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
+    try:
+        return np.broadcast_to(x, batch_shape + tail)
+    except ValueError:
+        raise InputError(f"{name} of shape {x.shape} does not broadcast to {batch_shape + tail}") from None
+
+
+def _unit(approach: Any, batch_shape: tuple[int, ...]) -> np.ndarray:
+    a = _batched(as_float_array(approach, "approach", (3,)), "approach", batch_shape, (3,))
+    norm = np.linalg.norm(a, axis=-1, keepdims=True)
+    if np.any(norm < 1e-9):
+        raise InputError(f"approach must be non-zero, got {a.reshape(-1, 3)[np.argmin(norm.reshape(-1))]}")
+    return a / norm
+
+
+def _count(x: Any, name: str, minimum: int) -> int:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < minimum:
+        raise InputError(f"{name} must be an int >= {minimum}, got {x!r}")
+    return int(x)
+
+
+def _tolerances(dtype, **kw: Any) -> list[Array]:
+    """Positive scalars as traced arrays, each named in the error when it is not."""
+    out = []
+    for name, x in kw.items():
+        v = as_float_array(x, name)
+        if v.shape != () or not v > 0:
+            raise InputError(f"{name} must be a scalar > 0, got {x!r}")
+        out.append(jnp.asarray(v, dtype))
+    return out
+
+
+def _pad_rows(x: np.ndarray) -> np.ndarray:
+    """Pads the flat target axis to a multiple of _PAD_TARGETS with copies of target 0 (valid, no NaN)."""
+    extra = -len(x) % _PAD_TARGETS
+    return np.concatenate([x, np.repeat(x[:1], extra, axis=0)]) if extra else x
 
 
 def _seeds(arm: Arm, key: Any, batch_shape: tuple[int, ...], q_seed: np.ndarray, n_seeds: int) -> Array:
-    """Validates ``key`` and returns the [B, K, n] seeds (see the module docstring for the key split)."""
+    """Validates ``key``; returns the seeds [Bp, K, n] of the padded targets (q_seed [Bp, m, n] first)."""
     if key is None:
         raise InputError("key is required: pass key=jax.random.key(seed) (IK seeds are random)")
     try:
@@ -214,128 +279,83 @@ def _seeds(arm: Arm, key: Any, batch_shape: tuple[int, ...], q_seed: np.ndarray,
         if key.dtype != jnp.uint32 or key.ndim == 0 or key.shape[-1] != 2:
             raise InputError(f"key must be a jax.random.key or PRNGKey, got dtype {key.dtype} shape {key.shape}")
         key = jax.random.wrap_key_data(key)
-    if key.shape != () and key.shape != batch_shape:
+    if key.shape not in ((), batch_shape):
         raise InputError(f"key must be one key or one per target (batch shape {batch_shape}), got shape {key.shape}")
     per_target = key.shape == batch_shape
-    key = key.reshape(-1) if per_target else key
+    if per_target:
+        key = key.reshape(-1)
+        key = jnp.concatenate([key, jnp.broadcast_to(key[:1], (len(q_seed) - len(key),))])
     dtype = arm.T_parent_joint.dtype
     return _sample_core(key, jnp.asarray(q_seed, dtype), arm.lower.astype(dtype), arm.upper.astype(dtype),
                         n_seeds=n_seeds, per_target=per_target)
 
 
-def _batched(x: np.ndarray, name: str, batch_shape: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
-    """Broadcasts x [..., *tail] to batch_shape + tail, or raises naming the value."""
-    try:
-        return np.broadcast_to(x, batch_shape + tail)
-    except ValueError:
-        raise InputError(f"{name} of shape {x.shape} does not broadcast to {batch_shape + tail}") from None
+def _run(arm: Arm, key, batch_shape, q_seed, p_t, R_t, n_seeds, tols, mode, max_iters) -> IKResult:
+    """Pads the B targets, samples seeds and runs the solver -> IKResult [Bp, K] (padded)."""
+    f = functools.partial(jnp.asarray, dtype=arm.T_parent_joint.dtype)
+    q0 = _seeds(arm, key, batch_shape, _pad_rows(q_seed), n_seeds)
+    chain = _Chain(*(getattr(arm, name) for name in _Chain._fields))
+    return _solve_core(chain, q0, f(_pad_rows(p_t)), f(_pad_rows(R_t)), *tols, mode=mode, max_iters=max_iters)
 
 
-def _positive(x: Any, name: str) -> float:
-    v = float(as_float_array(x, name))
-    if not v > 0:
-        raise InputError(f"{name} must be > 0, got {v}")
-    return v
-
-
-def _count(x: Any, name: str, minimum: int) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < minimum:
-        raise InputError(f"{name} must be an int >= {minimum}, got {x!r}")
-    return int(x)
-
-
-def _check_arm(arm: Any) -> Arm:
-    if not isinstance(arm, Arm):
-        raise InputError(f"arm must be a jaxplan Arm, got {type(arm).__name__}")
-    return arm
-
-
-def _unit(approach: Any, batch_shape: tuple[int, ...]) -> np.ndarray:
-    a = _batched(as_float_array(approach, "approach", (3,)), "approach", batch_shape, (3,))
-    norm = np.linalg.norm(a, axis=-1, keepdims=True)
-    if np.any(norm < 1e-9):
-        raise InputError(f"approach must be non-zero, got {a[np.unravel_index(np.argmin(norm[..., 0]), batch_shape)]}")
-    return a / norm
-
-
-def _tolerances(arm: Arm, **kw: Any) -> list[Array]:
-    """Positive traced scalars in the arm's dtype, named in the error when not."""
-    return [jnp.asarray(_positive(v, k), arm.T_parent_joint.dtype) for k, v in kw.items()]
-
-
-def solve_ik(
-    arm: Arm,
-    target: Any,
-    *,
-    key: Any = None,
-    approach: Any = None,
-    q_seed: Any = None,
-    n_seeds: int = 32,
-    max_iters: int = 100,
-    pos_tol: float = 1e-3,
-    ang_tol: float = 0.02,
-    damping: float = 1e-2,
-    rot_weight: float = 0.1,
-    max_step: float = 0.5,
-) -> IKResult:
-    """Numerical IK (damped least squares / LM, the numerical stand-in for eq. 3–5), many seeds per target.
+def solve_ik(arm: Arm, target: Any, *, key: Any = None, approach: Any = None, q_seed: Any = None, n_seeds: int = 32,
+             max_iters: int = 100, pos_tol: float = 1e-3, ang_tol: float = 0.02, damping: float = 1e-2,
+             rot_weight: float = 0.1, max_step: float = 0.5) -> IKResult:
+    """Numerical IK (damped least squares / LM, standing in for eq. 3–5), many seeds per target.
 
     Args:
       arm: the arm (n joints).
-      target: [..., 3] tool positions, m, or [..., 4, 4] tool poses ``T_world_tool`` (full 6-DOF task).
-      key: PRNG key, or one key per target (shape = batch shape ``...``); see the module docstring.
-      approach: optional [..., 3] direction the gripper moves in to the fruit (normalised here); the tool
-        z axis is driven onto it (5-DOF: roll is free). Only with a position target.
-      q_seed: optional [..., m, n] extra seeds, rad (e.g. the current configuration), tried first.
+      target: [..., 3] tool positions, m, or [..., 4, 4] tool poses ``T_world_tool`` (6-DOF task).
+      key: PRNG key, or one per target (shape = the batch shape ``...``); see the module docstring.
+      approach: optional [..., 3] direction the gripper moves in to the fruit (normalised here): the tool
+        z axis is driven onto it, roll about it is free (5-DOF). Position targets only.
+      q_seed: optional [..., m, n] extra seeds, rad (e.g. the current configuration), placed first.
       n_seeds: random seeds per target, uniform within the limits (static).
       max_iters: maximum LM steps (static).
       pos_tol: m; ang_tol: rad — convergence tolerances (traced).
-      damping: initial LM damping λ, m² (traced). rot_weight: m per unit of axis error (traced).
+      damping: initial λ, m² (traced). rot_weight: m per unit of axis error (traced).
       max_step: largest joint step per iteration, rad (traced).
 
     Returns:
-      :class:`IKResult` with ``K = m + n_seeds`` seeds per target (given seeds first).
+      :class:`IKResult` with ``K = m + n_seeds`` seeds per target.
 
     Raises:
-      InputError: wrong shapes, NaN/inf, bad tolerances or counts, missing key.
+      InputError: wrong shapes, NaN/inf, bad tolerances or counts, missing or malformed key.
 
     Example:
       >>> res = solve_ik(arm, xyz, key=jax.random.key(0), n_seeds=16)   # xyz [100, 3]
-      >>> res.q.shape, res.converged.mean()                              # (100, 16, 6)
+      >>> res.q.shape, res.converged.any(-1).mean()                      # (100, 16, 6)
     """
     arm = _check_arm(arm)
     n = arm.n_joints
-    t = as_float_array(target, "target")
+    t = as_float_array(target, "target", allow_empty=False)
     if t.ndim >= 2 and t.shape[-2:] == (4, 4):
         if approach is not None:
             raise InputError("give either a [..., 4, 4] pose target or a position target with approach, not both")
         mode, batch_shape, p_t, R_t = "pose", t.shape[:-2], t[..., :3, 3], t[..., :3, :3]
-        err = np.abs(np.einsum("...ij,...kj->...ik", R_t, R_t) - np.eye(3)).max(initial=0.0)
+        err = np.abs(np.einsum("...ij,...kj->...ik", R_t, R_t) - np.eye(3)).max()
         if err > 1e-3 or np.any(np.linalg.det(R_t) < 0):
-            raise InputError(f"target poses must hold proper rotations (R Rᵀ = I); worst error {err:.2g}")
+            raise InputError(f"target poses must hold proper rotations (R Rᵀ = I, det = +1); worst error {err:.2g}")
     elif t.ndim >= 1 and t.shape[-1] == 3:
-        batch_shape, p_t = t.shape[:-1], t
-        mode = "position" if approach is None else "approach"
+        mode, batch_shape, p_t = ("position" if approach is None else "approach"), t.shape[:-1], t
         R_t = np.zeros(batch_shape + (3, 3))
         if approach is not None:
             R_t[..., :, 2] = _unit(approach, batch_shape)  # only the z column is used in this mode
     else:
         raise InputError(f"target must have shape [..., 3] (positions) or [..., 4, 4] (poses), got {t.shape}")
     B = math.prod(batch_shape)
-    if q_seed is None:
-        qs = np.zeros((B, 0, n))
-    else:
+    qs = np.zeros((B, 0, n))
+    if q_seed is not None:
         qs = as_float_array(q_seed, "q_seed")
         if qs.ndim < 2 or qs.shape[-1] != n:
             raise InputError(f"q_seed must have shape [..., m, {n}], got {qs.shape}")
         qs = _batched(qs, "q_seed", batch_shape, qs.shape[-2:]).reshape(B, -1, n)
     n_seeds = _count(n_seeds, "n_seeds", 0 if qs.shape[1] else 1)
-    max_iters = _count(max_iters, "max_iters", 1)
-    tols = _tolerances(arm, pos_tol=pos_tol, ang_tol=ang_tol, damping=damping, rot_weight=rot_weight, max_step=max_step)
-    q0 = _seeds(arm, key, batch_shape, qs, n_seeds)
-    f = functools.partial(jnp.asarray, dtype=arm.T_parent_joint.dtype)
-    res = _solve_core(arm, q0, f(p_t.reshape(B, 3)), f(R_t.reshape(B, 3, 3)), *tols, mode=mode, max_iters=max_iters)
-    return IKResult(*(x.reshape(batch_shape + x.shape[1:]) for x in res))
+    tols = _tolerances(arm.T_parent_joint.dtype, pos_tol=pos_tol, ang_tol=ang_tol, damping=damping,
+                       rot_weight=rot_weight, max_step=max_step)
+    res = _run(arm, key, batch_shape, qs, p_t.reshape(B, 3), R_t.reshape(B, 3, 3), n_seeds, tols, mode,
+               _count(max_iters, "max_iters", 1))
+    return IKResult(*(x[:B].reshape(batch_shape + x.shape[1:]) for x in res))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -343,20 +363,14 @@ def solve_ik(
 
 
 def default_approach(arm: Arm, fruit_xyz: Array) -> Array:
-    """Horizontal approach from the base's vertical axis toward the fruit.
+    """Horizontal approach from the base's vertical axis toward the fruit: [..., 3] m -> [..., 3] unit.
 
     The unit vector of the fruit's world-xy offset from the base origin (z = 0); world +x where the
     fruit is within 1 mm of straight above or below the base.
-
-    Args:
-      fruit_xyz: [..., 3] m.
-
-    Returns:
-      [..., 3] unit vectors.
     """
     fruit_xyz = jnp.asarray(fruit_xyz)
     shape = (1,) * (fruit_xyz.ndim - 1) + (3,)
-    d = fruit_xyz - arm.T_world_base[:3, 3].astype(fruit_xyz.dtype).reshape(shape)
+    d = (fruit_xyz - arm.T_world_base[:3, 3].astype(fruit_xyz.dtype).reshape(shape))
     d = d * jnp.asarray([1.0, 1.0, 0.0], d.dtype).reshape(shape)
     norm = jnp.linalg.norm(d, axis=-1, keepdims=True)
     return jnp.where(norm > 1e-3, d / jnp.maximum(norm, 1e-3), jnp.asarray([1.0, 0.0, 0.0], d.dtype).reshape(shape))
@@ -370,69 +384,55 @@ def select_nearest(arm: Arm, scene: Scene, q_candidates: Array, ok_mask: Array, 
       arm: the arm. scene: an unbatched scene.
       q_candidates: [..., K, n] rad. ok_mask: [..., K] bool (e.g. ``IKResult.converged``).
       q_near: [..., n] rad; nearness is the Euclidean joint-space distance.
-      margin: clearance a candidate must exceed, m (``clearance(arm, scene, q) > margin``).
+      margin: m; a candidate qualifies when ``clearance(arm, scene, q) > margin``.
 
     Returns:
-      ``(q [..., n], ok [...])``; where no candidate qualifies, ``ok`` is False and ``q`` is the
-      nearest candidate regardless of validity.
+      ``(q [..., n], ok [...])``; where none qualifies, ``ok`` is False and ``q`` is the nearest
+      candidate regardless.
     """
     valid = ok_mask & within_limits(arm, q_candidates) & (clearance(arm, scene, q_candidates) > margin)
     dist = jnp.linalg.norm(q_candidates - q_near[..., None, :], axis=-1)
-    i = jnp.argmin(jnp.where(valid, dist, jnp.inf), axis=-1)
-    i = jnp.where(jnp.any(valid, -1), i, jnp.argmin(dist, axis=-1))
-    q = jnp.take_along_axis(q_candidates, i[..., None, None], axis=-2)[..., 0, :]
-    return q, jnp.any(valid, axis=-1)
+    i = jnp.where(jnp.any(valid, -1), jnp.argmin(jnp.where(valid, dist, jnp.inf), -1), jnp.argmin(dist, -1))
+    return jnp.take_along_axis(q_candidates, i[..., None, None], axis=-2)[..., 0, :], jnp.any(valid, axis=-1)
 
 
-def _ik(arm, scene, q0, p_t, R_t, q_near, pos_tol, ang_tol, damping, rot_weight, max_step, margin, *, max_iters):
-    """q0 [B, K, n], p_t [B, 3], R_t [B, 3, 3] (z column = approach), q_near [B, n] -> q [B, n], ok [B]."""
-    res = _solve(arm, q0, p_t, R_t, pos_tol, ang_tol, damping, rot_weight, max_step, mode="approach",
-                 max_iters=max_iters)
-    # One target at a time (in blocks of 16): clearance of [B, K] configurations at once would hold a
-    # [B, K, spheres, obstacles] array.
-    q, ok = jax.lax.map(lambda x: select_nearest(arm, scene, x[0], x[1], x[2], margin),
-                        (res.q, res.converged, q_near), batch_size=16)
+def _ik(arm, scene, res: IKResult, q_near, pos_tol, ang_tol, margin):
+    """Selection after the solver: IKResult [B, K], q_near [B, n] -> (q [B, n], ok [B])."""
+    # Up to 64 targets at a time (B is a multiple of _PAD_TARGETS): all [B, K] candidates at once would
+    # hold a [B, K, spheres, obstacles] array.
+    size = next(c for c in (64, 32, 16, _PAD_TARGETS) if len(q_near) % c == 0)
+    chunks = [x.reshape((-1, size) + x.shape[1:]) for x in (res.q, res.converged, q_near)]
+    q, ok = jax.lax.map(lambda x: select_nearest(arm, scene, *x, margin), chunks)
+    q, ok = q.reshape(res.q.shape[:1] + q.shape[2:]), ok.reshape(-1)
     best = jnp.argmin(res.pos_err / pos_tol + res.ang_err / ang_tol, axis=-1)
     q_best = jnp.take_along_axis(res.q, best[:, None, None], axis=1)[:, 0]
     return jnp.where(ok[:, None], q, q_best), ok
 
 
-_ik_core = jax.jit(_ik, static_argnames=("max_iters",))
+# The solver before it is the same compiled _solve_core as solve_ik's, so the two share compiles.
+_ik_core = jax.jit(_ik)
 
 
-def ik(
-    arm: Arm,
-    scene: Scene,
-    fruit_xyz: Any,
-    *,
-    key: Any = None,
-    approach: Any = None,
-    standoff: Any = 0.0,
-    q_near: Any = None,
-    n_seeds: int = 32,
-    margin: float = 0.01,
-    max_iters: int = 100,
-    pos_tol: float = 1e-3,
-    ang_tol: float = 0.02,
-) -> tuple[Array, Array]:
+def ik(arm: Arm, scene: Scene, fruit_xyz: Any, *, key: Any = None, approach: Any = None, standoff: Any = 0.0,
+       q_near: Any = None, n_seeds: int = 32, margin: float = 0.01, max_iters: int = 100, pos_tol: float = 1e-3,
+       ang_tol: float = 0.02) -> tuple[Array, Array]:
     """Goal configurations for picking fruit: IK (eq. 3–5, numerically) + collision-aware selection.
 
     The tool point is sent to ``fruit_xyz − standoff · approach`` with its z axis along ``approach``
     (5-DOF, :func:`solve_ik`); among the converged seeds, those within limits with
-    ``clearance > margin`` qualify and the one nearest ``q_near`` is returned. The scene's pick
-    targets are not obstacles, so the fruit never blocks its own goal.
+    ``clearance > margin`` qualify and the one nearest ``q_near`` is returned (:func:`select_nearest`).
+    The scene's pick targets are not obstacles, so the fruit never blocks its own goal.
 
     Args:
       arm: the arm. scene: an unbatched scene (vmap over scenes yourself).
       fruit_xyz: [..., 3] fruit centres, m.
-      key: PRNG key or one per target; target i of a batch solved with one key equals the single
-        problem solved with ``key=jax.random.fold_in(key, i)`` (flat index).
+      key: PRNG key or one per target; with one key, target i (flat index) is solved exactly as the
+        single problem with ``key=jax.random.fold_in(key, i)``.
       approach: [..., 3] direction the gripper moves in; default :func:`default_approach` (horizontal,
         from the base's vertical axis toward the fruit).
       standoff: [...] m, distance the tool point stops short of the fruit along ``approach``.
       q_near: [..., n] rad, preferred configuration (default zeros clipped to the limits); also a seed.
-      n_seeds: random seeds per target (static). margin: m. max_iters: static.
-      pos_tol: m; ang_tol: rad.
+      n_seeds: random seeds per target (static). margin: m. max_iters: static. pos_tol: m. ang_tol: rad.
 
     Returns:
       ``(q_goal [..., n] rad, ok [...] bool)``; where ``ok`` is False, ``q_goal`` is the seed of least
@@ -448,27 +448,22 @@ def ik(
     if not isinstance(scene, Scene) or np.ndim(scene.sphere_mask) != 1:
         raise InputError(f"scene must be one unbatched jaxplan Scene, got {type(scene).__name__}")
     n, dtype = arm.n_joints, arm.T_parent_joint.dtype
-    fruit = as_float_array(fruit_xyz, "fruit_xyz", (3,))
+    fruit = as_float_array(fruit_xyz, "fruit_xyz", (3,), allow_empty=False)
     batch_shape = fruit.shape[:-1]
     B = math.prod(batch_shape)
-    if approach is None:
-        a = np.asarray(default_approach(arm, jnp.asarray(fruit, dtype)), float)
-    else:
-        a = _unit(approach, batch_shape)
-    so = _batched(as_float_array(standoff, "standoff"), "standoff", batch_shape, ())
+    a = np.asarray(default_approach(arm, jnp.asarray(fruit, dtype)), float) if approach is None else _unit(approach, batch_shape)
+    standoff = _batched(as_float_array(standoff, "standoff"), "standoff", batch_shape, ())
     if q_near is None:
-        qn = np.broadcast_to(np.clip(0.0, np.asarray(arm.lower), np.asarray(arm.upper)), batch_shape + (n,))
-    else:
-        qn = _batched(as_float_array(q_near, "q_near", (n,)), "q_near", batch_shape, (n,))
-    qn = qn.reshape(B, n)
-    max_iters = _count(max_iters, "max_iters", 1)
-    tols = _tolerances(arm, pos_tol=pos_tol, ang_tol=ang_tol, damping=1e-2, rot_weight=0.1, max_step=0.5)
-    m = jnp.asarray(float(as_float_array(margin, "margin")), dtype)
-    q0 = _seeds(arm, key, batch_shape, qn[:, None], _count(n_seeds, "n_seeds", 1))
-    R_t = np.zeros(batch_shape + (3, 3))
-    R_t[..., :, 2] = a
-    p_t = fruit - so[..., None] * a
-    f = functools.partial(jnp.asarray, dtype=dtype)
-    q, ok = _ik_core(arm, scene, q0, f(p_t.reshape(B, 3)), f(R_t.reshape(B, 3, 3)), f(qn), *tols, m,
-                     max_iters=max_iters)
-    return q.reshape(batch_shape + (n,)), ok.reshape(batch_shape)
+        q_near = np.clip(0.0, np.asarray(arm.lower), np.asarray(arm.upper))
+    qn = _batched(as_float_array(q_near, "q_near", (n,)), "q_near", batch_shape, (n,)).reshape(B, n)
+    margin = jnp.asarray(as_float_array(margin, "margin"), dtype)
+    if margin.shape != ():
+        raise InputError(f"margin must be a scalar, got shape {margin.shape}")
+    tols = _tolerances(dtype, pos_tol=pos_tol, ang_tol=ang_tol, damping=1e-2, rot_weight=0.1, max_step=0.5)
+    R_t = np.zeros((B, 3, 3))
+    R_t[:, :, 2] = a.reshape(B, 3)
+    p_t = (fruit - standoff[..., None] * a).reshape(B, 3)
+    res = _run(arm, key, batch_shape, qn[:, None], p_t, R_t, _count(n_seeds, "n_seeds", 1), tols, "approach",
+               _count(max_iters, "max_iters", 1))
+    q, ok = _ik_core(arm, scene, res, jnp.asarray(_pad_rows(qn), dtype), tols[0], tols[1], margin)
+    return q[:B].reshape(batch_shape + (n,)), ok[:B].reshape(batch_shape)

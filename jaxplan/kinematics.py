@@ -245,13 +245,16 @@ def default_self_pairs(
     *,
     centers_at_home: np.ndarray | None = None,
     radii: np.ndarray | None = None,
+    touch_tol: float = 0.01,
 ) -> np.ndarray:
     """Sphere pairs to check for self-collision.
 
     A pair of spheres is checked when their links are not adjacent in the chain (|i − j| > 1), the
     link pair is not in ``allowed_links`` (the SRDF's ``disable_collisions``), and — when home-pose
     centres are given — the two links do not already touch at the home pose (MoveIt's
-    "default collision" rule: such links are built to touch).
+    "default collision" rule: such links are built to touch). Links closer than ``touch_tol`` (m)
+    at home count as touching: compact wrists (the UR5's links 4 and 6) sit a few millimetres apart
+    in every pose, and checking them would only ever eat the clearance margin.
 
     Returns:
       [P, 2] int32 sphere index pairs.
@@ -265,7 +268,7 @@ def default_self_pairs(
                 if len(ia) == 0 or len(ib) == 0:
                     continue
                 d = np.linalg.norm(centers_at_home[ia, None] - centers_at_home[None, ib], axis=-1)
-                if np.any(d - radii[ia, None] - radii[None, ib] < 0.0):
+                if np.any(d - radii[ia, None] - radii[None, ib] < touch_tol):
                     allowed.add((a, b))
     pairs = [
         (i, j)

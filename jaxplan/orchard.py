@@ -16,7 +16,8 @@ Guarantees of every generated scene:
   are shrunk (foliage), trimmed from the tip (branches, twigs) or removed (fruit). Ellipsoids are
   cleared with :func:`jaxplan.geometry.point_ellipsoid`'s lower bound, so the JAX clearance sees
   the corridor free too (``info["approach"]`` holds the unit directions).
-* Nothing intersects the keep-out sphere of radius :data:`KEEP_OUT_RADIUS` around the base.
+* No obstacle overlaps a target fruit, and nothing intersects the keep-out sphere of radius
+  :data:`KEEP_OUT_RADIUS` around the base (start poses near home stay free).
 
 Only the host (numpy, ``default_rng(seed)``) builds scenes; the result is deterministic in ``seed``.
 """
@@ -113,17 +114,22 @@ def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class _Zones:
-    """The regions kept free: target corridors (solid cylinders) and the base keep-out sphere."""
+    """The regions kept free: target fruit, their corridors (solid cylinders), the base keep-out sphere."""
 
-    def __init__(self, targets: np.ndarray, approach: np.ndarray):
-        self.p, self.u = targets.reshape(-1, 3), approach.reshape(-1, 3)
+    def __init__(self, targets: np.ndarray, approach: np.ndarray, target_radius: float):
+        self.p, self.u, self.rt = targets.reshape(-1, 3), approach.reshape(-1, 3), target_radius
         t = np.arange(0.0, CORRIDOR_LENGTH + 1e-9, _STEP)
-        self.axis_pts = (self.p[:, None] + t[None, :, None] * self.u[:, None]).reshape(-1, 3)
+        axis = (self.p[:, None] + t[None, :, None] * self.u[:, None]).reshape(-1, 3)
+        # Points and required distances for the ellipsoid test: corridor axes, target centres, base.
+        self.pts = np.concatenate([axis, self.p, np.zeros((1, 3))])
+        self.need = _MARGIN + np.concatenate(
+            [np.full(len(axis), CORRIDOR_RADIUS + 0.5 * _STEP), np.full(len(self.p), target_radius), [KEEP_OUT_RADIUS]])
 
     def dist(self, q: np.ndarray) -> np.ndarray:
         """[M] exact distance from points q [M, 3] to the union of zones (negative inside)."""
         d = np.linalg.norm(q, axis=-1) - KEEP_OUT_RADIUS
         for p, u in zip(self.p, self.u):
+            d = np.minimum(d, np.linalg.norm(q - p, axis=-1) - self.rt)  # the target fruit itself
             v = q - p
             t = v @ u
             dr = np.linalg.norm(v - t[:, None] * u, axis=-1) - CORRIDOR_RADIUS
@@ -152,10 +158,8 @@ class _Zones:
                 return None
             return [a, a + s[i - 1] * (b - a), r]  # branch trimmed back to before the zone
         c, R, radii = prim  # ellipsoid: lower bound (s - f)·a_min of the scaled one must clear the zones
-        pts = np.concatenate([self.axis_pts, np.zeros((1, 3))])
-        need = np.concatenate([np.full(len(self.axis_pts), CORRIDOR_RADIUS + 0.5 * _STEP), [KEEP_OUT_RADIUS]]) + _MARGIN
-        s = np.linalg.norm(((pts - c) @ R) / radii, axis=-1)
-        f = min(1.0, float(np.min(s - need / radii.min())))
+        s = np.linalg.norm(((self.pts - c) @ R) / radii, axis=-1)
+        f = min(1.0, float(np.min(s - self.need / radii.min())))
         if f >= 1.0:
             return prim
         return [c, R, radii * f] if shrinkable and f >= 0.5 else None
@@ -226,7 +230,7 @@ def _cluster(rng: np.random.Generator, fam: FruitFamily, C: np.ndarray, u: np.nd
         while len(fruit) < k and tries < 300:
             tries += 1
             p = mid + rng.uniform(-fam.spread, fam.spread, 3)
-            if np.linalg.norm(p - mid) <= fam.spread and all(np.linalg.norm(p - f[1][0]) >= 2.02 * r for f in fruit):
+            if np.linalg.norm(p - mid) <= fam.spread and all(np.linalg.norm(p - f[1][0]) >= 2 * r + 0.006 for f in fruit):
                 fruit.append(("sphere", [p, r]))
         hang = mid + [0, 0, fam.spread + r + 0.02]
     else:  # bunch: hands of fingers (capsules) in rings about a hanging stalk; first = front top finger at C
@@ -309,6 +313,66 @@ def _scaled(blob: list, g: float) -> list:
     return [(k, [p[0], p[1] * g] if k == "sphere" else [p[0], p[1], p[2] * g]) for k, p in blob]
 
 
+def _structure(rng, fam: FruitFamily, trunk: list, branches: list, P: np.ndarray, U: np.ndarray) -> list:
+    """Trunk, branches, twigs/stalks, fruit as ``(part, kind, prim)``, in thinning order (fruit last)."""
+    parts = [("trunk", "capsule", trunk)] + [("branch", "capsule", b) for b in branches]
+    twigs, fruit = [], []
+    for p, u in zip(P, U):  # target clusters: front fruit = target (not an obstacle), twig from the trunk
+        f, hang, stalk = _cluster(rng, fam, p, u)
+        fruit += [("fruit", k, pr) for k, pr in f[1:]]
+        a = np.array([trunk[0][0], trunk[0][1], min(hang[2] - 0.05, trunk[1][2])])
+        twigs += [("twig", "capsule", [a, hang, 0.02 if stalk else 0.012])] + ([("twig", "capsule", stalk)] if stalk else [])
+    for _ in range(fam.n_clusters):  # obstacle clusters hanging under random branch points
+        br = branches[rng.integers(len(branches))]
+        anchor = br[0] + rng.uniform(0.3, 1.0) * (br[1] - br[0]) - [0, 0, br[2]]
+        f, hang, stalk = _cluster(rng, fam, np.zeros(3), _unit(np.append(rng.normal(size=2), 0.0)))
+        sh = anchor - hang
+        fruit += [("fruit", k, [pr[0] + sh, pr[1]] if k == "sphere" else [pr[0] + sh, pr[1] + sh, pr[2]]) for k, pr in f]
+        twigs += [("twig", "capsule", [stalk[0] + sh, stalk[1] + sh, stalk[2]])] if stalk else []
+    return parts + twigs + fruit
+
+
+def _fill(rng, fam: FruitFamily, parts: list, zones: _Zones, ratio: float, occ: _Occupancy, max_foliage: int):
+    """Thins the structure or adds clipped foliage blobs (in place) until the sample ratio is in band.
+
+    Returns:
+      ``(occupied samples, number of samples)``.
+    """
+    covered = [occ.inside(k, pr) for _, k, pr in parts]
+    for idx in covered:
+        occ.count[idx] += 1
+    while parts and occ.ratio > ratio + _TOL[1]:  # very low ratios: drop fruit, twigs, branches, trunk
+        parts.pop()
+        occ.count[covered.pop()] -= 1
+    occupied, N = occ.count > 0, len(occ.count)
+    n_occ, lo, hi = int(occupied.sum()), (ratio - _TOL[0]) * N, (ratio + _TOL[1]) * N
+    limbs = [pr for t, _, pr in parts if t in ("branch", "twig")]
+
+    def new_points(b: list) -> np.ndarray:
+        idx = np.unique(np.concatenate([occ.inside(k, pr) for k, pr in b] + [np.zeros(0, np.int64)]))
+        return idx[~occupied[idx]]
+
+    for _ in range(max_foliage):
+        if n_occ >= lo:
+            break
+        blob = [(k, c) for k, pr in _foliage(rng, fam, limbs) if (c := zones.clip(k, pr, True)) is not None]
+        new = new_points(blob)
+        if n_occ + len(new) > hi:  # overshoot: scale the blob down by bisection into the band
+            g_lo, g_hi = 0.0, 1.0
+            for _ in range(30):
+                g = 0.5 * (g_lo + g_hi)
+                new = new_points(_scaled(blob, g))
+                if lo <= n_occ + len(new) <= hi:
+                    break
+                g_lo, g_hi = (g_lo, g) if n_occ + len(new) > hi else (g, g_hi)
+            blob = _scaled(blob, g)
+        if len(new):
+            occupied[new] = True
+            n_occ += len(new)
+            parts += [("foliage", k, pr) for k, pr in blob]
+    return n_occ, N
+
+
 # ---------------------------------------------------------------------------------------------
 # Public API.
 
@@ -367,107 +431,32 @@ def orchard(
         raise ConfigError(f"obstacle_ratio must be finite and in {list(RATIO_RANGE)}, got {obstacle_ratio!r}")
     if fruit not in FRUIT_FAMILIES:
         raise ConfigError(f"unknown fruit {fruit!r}; allowed: {sorted(FRUIT_FAMILIES)}")
-    if isinstance(n_targets, bool) or not isinstance(n_targets, (int, np.integer)) or not 0 <= n_targets <= 12:
-        raise ConfigError(f"n_targets must be an int in [0, 12], got {n_targets!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigError(f"seed must be an int >= 0, got {seed!r}")
+    for name, v, hi in (("n_targets", n_targets, 12), ("seed", seed, None)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0 or (hi is not None and v > hi):
+            raise ConfigError(f"{name} must be an int {'in [0, %d]' % hi if hi else '>= 0'}, got {v!r}")
     fam = FRUIT_FAMILIES[fruit]
     rng = np.random.default_rng(int(seed))
 
     trunk, branches = _tree(rng, fam)
     P, U = _targets(rng, int(n_targets), trunk)
-    parts: list[tuple[str, str, list]] = [("trunk", "capsule", trunk)] + [("branch", "capsule", b) for b in branches]
-    twigs, fruit_parts = [], []
-    for p, u in zip(P, U):  # target clusters: front fruit = target, twig from the trunk
-        f, hang, stalk = _cluster(rng, fam, p, u)
-        fruit_parts += [("fruit", k, pr) for k, pr in f[1:]]
-        a = np.array([trunk[0][0], trunk[0][1], min(hang[2] - 0.05, trunk[1][2])])
-        twigs.append(("twig", "capsule", [a, hang, 0.02 if stalk else 0.012]))
-        if stalk:
-            twigs.append(("twig", "capsule", stalk))
-    for _ in range(fam.n_clusters):  # obstacle clusters hanging under branch points
-        br = branches[rng.integers(len(branches))]
-        anchor = br[0] + rng.uniform(0.3, 1.0) * (br[1] - br[0]) - [0, 0, br[2]]
-        f, hang, stalk = _cluster(rng, fam, np.zeros(3), _unit(np.append(rng.normal(size=2), 0.0)))
-        shift = anchor - hang
-        for k, pr in f:
-            fruit_parts.append(("fruit", k, [pr[0] + shift, pr[1]] if k == "sphere" else [pr[0] + shift, pr[1] + shift, pr[2]]))
-        if stalk:
-            twigs.append(("twig", "capsule", [stalk[0] + shift, stalk[1] + shift, stalk[2]]))
-    parts += twigs + fruit_parts
-
-    zones = _Zones(P, U)
-    parts = [(t, k, c) for t, k, pr in parts if (c := zones.clip(k, pr, t in ("branch", "twig"))) is not None]
-    occ = _Occupancy(CANOPY, n_measure, measure_seed)
-    covered = [occ.inside(k, pr) for _, k, pr in parts]
-    for idx in covered:
-        occ.count[idx] += 1
-    while parts and occ.ratio > ratio + _TOL[1]:  # thin the structure for very low ratios
-        parts.pop()
-        occ.count[covered.pop()] -= 1
-
-    occupied, n_occ, N = occ.count > 0, int(np.sum(occ.count > 0)), n_measure
-    limbs = [pr for t, _, pr in parts if t in ("branch", "twig")]
-    n_blobs = 0
-    while n_occ < (ratio - _TOL[0]) * N and n_blobs < max_foliage:
-        blob = [(k, c) for k, pr in _foliage(rng, fam, limbs) if (c := zones.clip(k, pr, True)) is not None]
-
-        def new_points(b: list) -> np.ndarray:
-            idx = np.unique(np.concatenate([occ.inside(k, pr) for k, pr in b] + [np.zeros(0, np.int64)]))
-            return idx[~occupied[idx]]
-
-        new = new_points(blob)
-        if not len(new):
-            n_blobs += 1
-            continue
-        if n_occ + len(new) > (ratio + _TOL[1]) * N:  # overshoot: scale the blob down by bisection
-            lo_g, hi_g = 0.0, 1.0
-            for _ in range(30):
-                g = 0.5 * (lo_g + hi_g)
-                new = new_points(_scaled(blob, g))
-                if n_occ + len(new) > (ratio + _TOL[1]) * N:
-                    hi_g = g
-                elif n_occ + len(new) < (ratio - _TOL[0]) * N:
-                    lo_g = g
-                else:
-                    break
-            blob = _scaled(blob, g)
-        occupied[new] = True
-        n_occ += len(new)
-        parts += [("foliage", k, pr) for k, pr in blob]
-        n_blobs += 1
-
-    by_kind: dict[str, list] = {"sphere": [], "capsule": [], "ellipsoid": []}
-    for _, k, pr in parts:
-        by_kind[k].append(pr)
+    zones = _Zones(P, U, fam.fruit_radius)
+    parts = [(t, k, c) for t, k, pr in _structure(rng, fam, trunk, branches, P, U)
+             if (c := zones.clip(k, pr, t in ("branch", "twig"))) is not None]
+    n_occ, N = _fill(rng, fam, parts, zones, ratio, _Occupancy(CANOPY, n_measure, measure_seed), max_foliage)
 
     def cols(kind: str, n: int):
-        return tuple(np.asarray([pr[i] for pr in by_kind[kind]]) for i in range(n)) if by_kind[kind] else None
+        prims = [pr for _, k, pr in parts if k == kind]
+        return tuple(np.asarray([pr[i] for pr in prims]) for i in range(n)) if prims else None
 
-    scene = from_primitives(
-        spheres=cols("sphere", 2),
-        capsules=cols("capsule", 3),
-        ellipsoids=cols("ellipsoid", 3),
-        ground_z=GROUND_Z,
-        targets=(P, np.full(len(P), fam.fruit_radius)) if len(P) else None,
-    )
+    scene = from_primitives(spheres=cols("sphere", 2), capsules=cols("capsule", 3), ellipsoids=cols("ellipsoid", 3),
+                            ground_z=GROUND_Z, targets=(P, np.full(len(P), fam.fruit_radius)) if len(P) else None)
     if not return_info:
         return scene
     counts = {t: sum(1 for p in parts if p[0] == t) for t in ("trunk", "branch", "twig", "fruit", "foliage")}
-    info = {
-        "obstacle_ratio": n_occ / N,
-        "requested_ratio": ratio,
-        "canopy": CANOPY,
-        "counts": dict(counts, target=len(P)),
-        "primitives": {k: scene.count(k) for k in KINDS},
-        "approach": U,
-        "family": fruit,
-        "seed": int(seed),
-        "ground_z": GROUND_Z,
-        "keep_out_radius": KEEP_OUT_RADIUS,
-        "corridor": (CORRIDOR_RADIUS, CORRIDOR_LENGTH),
-        "trunk_xy": (float(trunk[0][0]), float(trunk[0][1])),
-    }
+    info = dict(obstacle_ratio=n_occ / N, requested_ratio=ratio, canopy=CANOPY, counts=dict(counts, target=len(P)),
+                primitives={k: scene.count(k) for k in KINDS}, approach=U, family=fruit, seed=int(seed),
+                ground_z=GROUND_Z, keep_out_radius=KEEP_OUT_RADIUS, corridor=(CORRIDOR_RADIUS, CORRIDOR_LENGTH),
+                trunk_xy=(float(trunk[0][0]), float(trunk[0][1])))
     return scene, info
 
 
@@ -569,11 +558,10 @@ def measure_obstacle_ratio(scene: Scene, region=CANOPY, n_samples: int = 200_000
         K = int(touch.sum(1).max())
         if K == 0:
             continue
-        idx = np.zeros((G, _bucket(K)), int)
-        valid = np.zeros((G, _bucket(K)), bool)
-        for g in range(G):
-            m = np.nonzero(touch[g])[0]
-            idx[g, : len(m)], valid[g, : len(m)] = m, True
+        touch = np.pad(touch, ((0, 0), (0, max(0, _bucket(K) - touch.shape[1]))))  # enough columns for K slots
+        idx = np.argsort(~touch, axis=1, kind="stable")[:, : _bucket(K)]  # touching primitives first
+        valid = np.take_along_axis(touch, idx, 1)
+        idx = np.minimum(idx, len(p["center" if "center" in p else "a"]) - 1)
         prims[kind] = {k: jnp.asarray(v[idx], jnp.float32) for k, v in p.items()}
         prims[kind]["valid"] = jnp.asarray(valid)
     if not prims:

@@ -74,7 +74,7 @@ class APFParams:
     d_min: Array = 1e-3
     step: Array = 0.04
     eta: Array = 0.01
-    d1: Array = 0.05
+    d1: Array = 0.15
     m: Array = 1.5
     goal_tol: Array = 0.02
 
@@ -121,13 +121,24 @@ def improved_repulsive_potential(
 
 
 def potential_terms(
-    arm: Arm, scene: Scene, q: Array, q_goal: Array, params: APFParams, repulsive: str = "improved"
+    arm: Arm,
+    scene: Scene,
+    q: Array,
+    q_goal: Array,
+    params: APFParams,
+    repulsive: str = "improved",
+    *,
+    frames: Array | None = None,
+    d_link: Array | None = None,
 ) -> tuple[Array, Array, Array]:
     """The terms of eq. 12 for configurations ``q``.
 
     Args:
       q, q_goal: [..., n] rad (broadcast).
       repulsive: ``"improved"`` (eq. 11) or ``"classic"`` (eq. 7).
+      frames, d_link: optional precomputed ``fk(arm, q)`` and
+        :func:`~jaxplan.geometry.link_clearance` [..., n + 1] (the APF loop shares them with its
+        collision test).
 
     Returns:
       ``(U_att, U_rep, U_q)`` each [...]: Σ_i eq. 6, Σ_i eq. 11 (or 7), and the joint-space term.
@@ -137,13 +148,14 @@ def potential_terms(
 
         raise ConfigError(f"repulsive must be one of {REPULSIVE_FORMS}, got {repulsive!r}")
     q, q_goal = jnp.broadcast_arrays(jnp.asarray(q), jnp.asarray(q_goal))
-    frames = fk(arm, q)
+    if frames is None:
+        frames = fk(arm, q)
     C = frames[..., 1:-1, :3, 3]  # [..., n, 3]
     C_goal = fk(arm, q_goal)[..., 1:-1, :3, 3]
     # Joint 1's origin lies on its axis and never moves; its terms are constant 0 and kept for eq. 12's Σ over six.
     diff = C - C_goal
     d_goal = jnp.sqrt(jnp.sum(diff * diff, -1) + 1e-18)
-    d_obs = link_clearance(arm, scene, q, frames)[..., 1:]  # [..., n]
+    d_obs = (link_clearance(arm, scene, q, frames) if d_link is None else d_link)[..., 1:]  # [..., n]
     U_att = jnp.sum(attractive_potential(d_goal, params.k_a), -1)
     if repulsive == "improved":
         U_rep = improved_repulsive_potential(d_obs, d_goal, params.k_r, params.d0, params.d_min)

@@ -12,7 +12,8 @@ of :class:`RRTParams` (all zero = plain RRT, :func:`plain_rrt_params`):
 
 1. **Goal bias** — with probability ``goal_bias`` the sample is ``q_goal``.
 2. **Random-point effect area** — a uniform sample ``q_rand`` whose nearest obstacle is closer than
-   ``effect_radius`` m (``min_i d(link_i, C_obs)`` at ``q_rand``, :func:`jaxplan.geometry.link_clearance`)
+   ``effect_radius`` m (``min_i d(link_i, C_obs)`` at ``q_rand`` over the links that q can move away,
+   :func:`jaxplan.geometry.link_clearance`)
    lies in that obstacle's effect area; it is pushed away from it along ``unit(∇_q d)`` by
    ``effect_strength · (1 − d/effect_radius)`` rad (full strength at contact, 0 at the area's edge).
    Samples then pile up less on obstacle surfaces, where plain RRT wastes them (the paper: "the
@@ -47,9 +48,14 @@ import numpy as np
 
 from ._checks import as_float_array
 from .errors import ConfigError, InputError
-from .geometry import is_free, link_clearance, within_limits
-from .kinematics import Arm
-from .potentials import REPULSIVE_FORMS, APFParams, potential_terms
+from .geometry import is_free, link_clearance, safe_norm, within_limits
+from .kinematics import Arm, fk, joint_positions
+from .potentials import (
+    REPULSIVE_FORMS,
+    attractive_potential,
+    classic_repulsive_potential,
+    improved_repulsive_potential,
+)
 from .scene import Scene
 from .types import Status
 
@@ -85,8 +91,8 @@ class RRTParams:
     """
 
     step: Any = 0.3
-    goal_bias: Any = 0.1
-    w_att: Any = 0.5
+    goal_bias: Any = 0.2
+    w_att: Any = 1.0
     w_rep: Any = 0.5
     effect_radius: Any = 0.08
     effect_strength: Any = 0.3
@@ -191,33 +197,54 @@ def _unit(x: Array) -> Array:
     return jnp.where(n > _EPS, x / jnp.maximum(n, _EPS), 0.0)
 
 
-def _segment_free(arm: Arm, scene: Scene, qa: Array, qb: Array, res: Array, margin: Array, k_max: int) -> Array:
-    """[] bool: ``⌈‖qb − qa‖∞/res⌉`` (≤ k_max) evenly spaced points of qa→qb (qa excluded, qb included) are free."""
+def _segment_points(qa: Array, qb: Array, res: Array, k_max: int) -> Array:
+    """[k_max, n]: ``⌈‖qb − qa‖∞/res⌉`` (≤ k_max) evenly spaced points of qa→qb, qa excluded, qb repeated."""
     span = jnp.max(jnp.abs(qb - qa))
     k_need = jnp.clip(jnp.ceil(span / res), 1.0, float(k_max))
-    t = jnp.minimum(jnp.arange(1, k_max + 1, dtype=qa.dtype), k_need) / k_need  # [k_max], repeats the end
-    q = qa[None, :] + t[:, None] * (qb - qa)[None, :]
-    assert q.shape == (k_max, qa.shape[0])
-    return jnp.all(is_free(arm, scene, q, margin))
+    t = jnp.minimum(jnp.arange(1, k_max + 1, dtype=qa.dtype), k_need) / k_need
+    return qa[None, :] + t[:, None] * (qb - qa)[None, :]
 
 
 def _effect_push(arm: Arm, scene: Scene, q: Array, p: RRTParams) -> Array:
-    """Bias 2: push a sample inside its nearest obstacle's effect area away from it (rad)."""
-    d, g = jax.value_and_grad(lambda x: jnp.min(link_clearance(arm, scene, x)))(q)
-    depth = 1.0 - jnp.clip(d / jnp.maximum(p.effect_radius, _EPS), 0.0, 1.0)
-    push = jnp.where(d < p.effect_radius, p.effect_strength * depth, 0.0)
-    return jnp.clip(q + push * _unit(g), arm.lower.astype(q.dtype), arm.upper.astype(q.dtype))
+    """Bias 2: a sample inside its nearest obstacle's effect area is pushed away from it, [n] rad.
+
+    "Nearest" is over the links whose clearance changes with q (the Jacobian row is non-zero): the
+    base, or a shoulder turning about its own axis above the ground, cannot move away and is skipped.
+    """
+    J, d = jax.jacfwd(lambda x: (link_clearance(arm, scene, x)[1:],) * 2, has_aux=True)(q)  # [n, n], [n]
+    d = jnp.where(jnp.sum(J * J, -1) > 1e-12, d, jnp.inf)
+    i = jnp.argmin(d)
+    depth = 1.0 - jnp.clip(d[i] / jnp.maximum(p.effect_radius, _EPS), 0.0, 1.0)  # 1 at contact, 0 at the edge
+    push = jnp.where(d[i] < p.effect_radius, p.effect_strength * depth, 0.0)
+    return jnp.clip(q + push * _unit(J[i]), arm.lower.astype(q.dtype), arm.upper.astype(q.dtype))
 
 
-def _field_directions(arm: Arm, scene: Scene, q: Array, q_goal: Array, p: RRTParams, config: RRTConfig):
-    """Bias 3: unit attraction and repulsion directions at q, each [n] (0 where the field is flat)."""
-    apf = APFParams(k_a=1.0, k_r=1.0, d0=p.d0, k_q=0.0)
-    rep = jax.grad(lambda x: potential_terms(arm, scene, x, q_goal, apf, config.repulsive)[1])(q)
+def _field_directions(
+    arm: Arm, scene: Scene, q: Array, q_goal: Array, p: RRTParams, config: RRTConfig, C_goal: Array | None = None
+):
+    """Bias 3: unit attraction and repulsion directions at q, each [n] (0 where the field is flat).
+
+    Repulsion is ``−∇_q Σ_i U_rep`` (eq. 11, or eq. 7) with ``k_r = 1``; workspace attraction is
+    ``−∇_q Σ_i U_att`` (eq. 6) with ``k_a = 1`` — one FK/distance pass and one gradient for both.
+    ``C_goal`` [n, 3] m (the joints at q_goal) may be passed in to keep its FK out of the loop.
+    """
+    C_goal = joint_positions(arm, q_goal) if C_goal is None else C_goal
+
+    def energy(x: Array) -> Array:
+        frames = fk(arm, x)
+        d_obs = link_clearance(arm, scene, x, frames)[1:]  # [n], link i's body
+        d_goal = safe_norm(frames[1:-1, :3, 3] - C_goal)  # [n]
+        if config.repulsive == "improved":
+            rep = improved_repulsive_potential(d_obs, d_goal, 1.0, p.d0)
+        else:
+            rep = classic_repulsive_potential(d_obs, 1.0, p.d0)
+        return jnp.stack([jnp.sum(rep), jnp.sum(attractive_potential(d_goal, 1.0))])
+
     if config.attraction == "joint":
-        att = q_goal - q
-    else:
-        att = -jax.grad(lambda x: potential_terms(arm, scene, x, q_goal, apf, config.repulsive)[0])(q)
-    return _unit(att), _unit(-rep)
+        g_rep = jax.grad(lambda x: energy(x)[0])(q)
+        return _unit(q_goal - q), _unit(-g_rep)
+    J = jax.jacrev(energy)(q)  # [2, n]
+    return _unit(-J[1]), _unit(-J[0])
 
 
 def rrt_core(
@@ -231,46 +258,41 @@ def rrt_core(
     k_edge, k_conn = config.edge_samples, config.connect_samples
     step = jnp.minimum(p.step, k_edge * p.resolution)  # keeps the edge check dense
     reach = jnp.minimum(config.connect_range, k_conn * p.resolution)
-
-    def try_connect(q: Array, ok: Array) -> Array:
-        near = ok & (jnp.max(jnp.abs(q_goal - q)) <= reach)
-        return jax.lax.cond(
-            near, lambda: _segment_free(arm, scene, q, q_goal, p.resolution, p.margin, k_conn), lambda: jnp.array(False)
-        )
-
     in_limits = within_limits(arm, q_start) & within_limits(arm, q_goal)
-    start_ok = is_free(arm, scene, q_start, p.margin)
-    goal_ok = is_free(arm, scene, q_goal, p.margin)
+    start_ok, goal_ok = is_free(arm, scene, jnp.stack([q_start, q_goal]), p.margin)
     active = start_ok & goal_ok
+    C_goal = joint_positions(arm, q_goal)  # [n, 3], loop-invariant
 
     def body(c: _Carry) -> _Carry:
         key, k_goal, k_rand = jax.random.split(c.key, 3)
         q_unif = jax.random.uniform(k_rand, (n,), dtype, lo, hi)
         use_goal = jax.random.uniform(k_goal, (), dtype) < p.goal_bias
         q_rand = jnp.where(use_goal, q_goal, _effect_push(arm, scene, q_unif, p))
-        d2 = jnp.where(jnp.arange(C) < c.count, jnp.sum((c.nodes - q_rand[None, :]) ** 2, -1), jnp.inf)
-        i_near = jnp.argmin(d2).astype(jnp.int32)
+        i_near = _nearest(c.nodes, c.count, q_rand)
         q_near = c.nodes[i_near]
-        att, rep = _field_directions(arm, scene, q_near, q_goal, p, config)
+        att, rep = _field_directions(arm, scene, q_near, q_goal, p, config, C_goal)
         diff = q_rand - q_near
         u = _unit(_unit(diff) + p.w_att * att + p.w_rep * rep)
-        length = jnp.minimum(step, jnp.sqrt(jnp.sum(diff * diff)))
-        q_new = jnp.clip(q_near + length * u, lo, hi)
-        moved = jnp.max(jnp.abs(q_new - q_near)) > 1e-6
-        ok = moved & _segment_free(arm, scene, q_near, q_new, p.resolution, p.margin, k_edge)
+        q_new = jnp.clip(q_near + jnp.minimum(step, jnp.sqrt(jnp.sum(diff * diff))) * u, lo, hi)
+        first = c.it == 0  # iteration 0 only tries the straight start -> goal segment
+        q_from = jnp.where(first, q_start, q_new)
+        pts = jnp.concatenate([_segment_points(q_near, q_new, p.resolution, k_edge),
+                               _segment_points(q_from, q_goal, p.resolution, k_conn)])
+        free = is_free(arm, scene, pts, p.margin)  # one dense check for both segments
+        ok = ~first & (jnp.max(jnp.abs(q_new - q_near)) > 1e-6) & jnp.all(free[:k_edge])
+        done = (ok | first) & (jnp.max(jnp.abs(q_goal - q_from)) <= reach) & jnp.all(free[k_edge:])
         i = c.count  # < C by the loop condition (out-of-range writes are dropped under vmap)
         nodes = c.nodes.at[i].set(jnp.where(ok, q_new, c.nodes[i]))
         parent = c.parent.at[i].set(jnp.where(ok, i_near, c.parent[i]))
-        done = try_connect(q_new, ok)
-        return _Carry(key, nodes, parent, c.count + ok.astype(jnp.int32), c.it + 1, done, jnp.where(done, i, c.last))
+        last = jnp.where(done, jnp.where(first, 0, i), c.last)
+        return _Carry(key, nodes, parent, c.count + ok.astype(jnp.int32), c.it + 1, done, last)
 
     def cond(c: _Carry) -> Array:
         return active & ~c.done & (c.it < config.max_iters) & (c.count < C)
 
     nodes0 = jnp.broadcast_to(q_start, (C, n)).astype(dtype)
-    done0 = try_connect(q_start, active)
     zero = jnp.array(0, jnp.int32)
-    c = jax.lax.while_loop(cond, body, _Carry(key, nodes0, jnp.zeros(C, jnp.int32), zero + 1, zero, done0, zero))
+    c = jax.lax.while_loop(cond, body, _Carry(key, nodes0, jnp.zeros(C, jnp.int32), zero + 1, zero, jnp.array(False), zero))
 
     # Walk parents back from the connecting node (root 0 is its own parent), then reverse.
     _, chain = jax.lax.scan(lambda i, _: (c.parent[i], i), c.last, None, length=W)  # [W] node indices
@@ -284,16 +306,18 @@ def rrt_core(
     ends_at_goal = jnp.all(c.nodes[c.last] == q_goal)  # a goal sample landed exactly: no repeat
     n_wp = jnp.where(success, depth + 1 - ends_at_goal.astype(jnp.int32), 0)
     assert path.shape == (W, n)
-    status = jnp.where(
-        ~in_limits,
-        Status.OUT_OF_LIMITS,
-        jnp.where(
-            ~start_ok,
-            Status.START_IN_COLLISION,
-            jnp.where(~goal_ok, Status.GOAL_IN_COLLISION, jnp.where(success, Status.SUCCESS, Status.RRT_FAILED)),
-        ),
+    status = jnp.select(
+        [~in_limits, ~start_ok, ~goal_ok, success],
+        [Status.OUT_OF_LIMITS, Status.START_IN_COLLISION, Status.GOAL_IN_COLLISION, Status.SUCCESS],
+        Status.RRT_FAILED,
     ).astype(jnp.int32)
     return RRTResult(path, n_wp.astype(jnp.int32), success, status, c.it, c.count)
+
+
+def _nearest(nodes: Array, count: Array, q: Array) -> Array:
+    """[] int32 index of the tree node nearest to q (2-norm), brute force over the masked buffer."""
+    d2 = jnp.where(jnp.arange(nodes.shape[0]) < count, jnp.sum((nodes - q[None, :]) ** 2, -1), jnp.inf)
+    return jnp.argmin(d2).astype(jnp.int32)
 
 
 _rrt_jit = jax.jit(rrt_core, static_argnames=("config",))
@@ -307,64 +331,54 @@ def _rrt_batch_jit(arm, scene, q_starts, q_goals, key, params, config, scene_bat
 
 
 # ---------------------------------------------------------------------------------------------
-# Host wrappers: validate, convert, call the jitted core.
+# Host wrappers: validate, convert, call the jitted core (STYLE §7, §11).
 
-_PARAM_RANGES = {  # field -> (lowest, highest, lowest allowed strictly)
-    "step": (0.0, None, True), "goal_bias": (0.0, 1.0, False), "w_att": (0.0, None, False),
-    "w_rep": (0.0, None, False), "effect_radius": (0.0, None, False), "effect_strength": (0.0, None, False),
-    "resolution": (0.0, None, True), "margin": (0.0, None, False), "d0": (0.0, None, True),
+_PARAM_RANGES = {  # field -> (lower bound, strict, upper bound)
+    "step": (0.0, True, None), "goal_bias": (0.0, False, 1.0), "w_att": (0.0, False, None),
+    "w_rep": (0.0, False, None), "effect_radius": (0.0, False, None), "effect_strength": (0.0, False, None),
+    "resolution": (0.0, True, None), "margin": (0.0, False, None), "d0": (0.0, True, None),
 }  # fmt: skip
 
 
-def _check_inputs(arm: Any, scene: Any, config: Any) -> None:
-    if not isinstance(arm, Arm):
-        raise InputError(f"arm must be a jaxplan Arm, got {type(arm).__name__}")
-    if not isinstance(scene, Scene):
-        raise InputError(f"scene must be a jaxplan Scene, got {type(scene).__name__}")
-    if not isinstance(config, RRTConfig):
-        raise InputError(f"config must be an RRTConfig, got {type(config).__name__}")
-
-
-def _check_key(key: Any) -> Array:
+def _check(arm: Any, scene: Any, config: Any, key: Any, scene_ndim: int) -> Array:
+    """Checks types and the scene's batch rank; returns the key as a typed key."""
+    for name, v, cls in (("arm", arm, Arm), ("scene", scene, Scene), ("config", config, RRTConfig)):
+        if not isinstance(v, cls):
+            raise InputError(f"{name} must be a jaxplan {cls.__name__}, got {type(v).__name__}")
+    if scene.ground_z.ndim > scene_ndim:
+        raise InputError(f"scene must be unbatched{' or batched over one axis' * scene_ndim}, got ground_z shape {scene.ground_z.shape}")
     try:
         key = jnp.asarray(key)
     except TypeError as e:
         raise InputError(f"key must be a jax.random.key or PRNGKey, got {type(key).__name__}: {e}") from None
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        if key.shape != ():
-            raise InputError(f"key must be a single key, got shape {key.shape}")
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) and key.shape == ():
         return key
-    if key.dtype != jnp.uint32 or key.shape != (2,):
-        raise InputError(f"key must be a jax.random.key or PRNGKey, got dtype {key.dtype} shape {key.shape}")
-    return jax.random.wrap_key_data(key)
+    if key.dtype == jnp.uint32 and key.shape == (2,):
+        return jax.random.wrap_key_data(key)
+    raise InputError(f"key must be one jax.random.key or PRNGKey, got dtype {key.dtype} shape {key.shape}")
 
 
 def _check_params(params: Any, batch: int | None) -> RRTParams:
-    """Validates ranges; returns leaves as default-float arrays of shape () (or [B] when batch is set)."""
+    """Validates ranges; returns default-float leaves of shape () (or [B] broadcast when batch is set)."""
     if not isinstance(params, RRTParams):
         raise InputError(f"params must be an RRTParams, got {type(params).__name__}")
-    dtype = jnp.result_type(float)
     out = {}
-    for name, (lo, hi, strict) in _PARAM_RANGES.items():
+    for name, (lo, strict, hi) in _PARAM_RANGES.items():
         a = as_float_array(getattr(params, name), f"params.{name}")
-        if a.shape not in ((),) + (((batch,),) if batch is not None else ()):
-            allowed = "()" if batch is None else f"() or ({batch},)"
-            raise InputError(f"params.{name} must have shape {allowed}, got {a.shape}")
-        bad = (a <= lo) if strict else (a < lo)
-        if hi is not None:
-            bad = bad | (a > hi)
+        if a.shape != () and (batch is None or a.shape != (batch,)):
+            raise InputError(f"params.{name} must have shape (){'' if batch is None else f' or ({batch},)'}, got {a.shape}")
+        bad = ((a <= lo) if strict else (a < lo)) | (a > hi if hi is not None else False)
         if np.any(bad):
-            rng = f"{'>' if strict else '>='} {lo}" + (f" and <= {hi}" if hi is not None else "")
-            raise InputError(f"params.{name} must be {rng}, got {a[bad].ravel()[0] if a.ndim else float(a)}")
-        out[name] = jnp.asarray(np.broadcast_to(a, (batch,)) if batch is not None else a, dtype)
+            allowed = f"{'>' if strict else '>='} {lo}" + (f" and <= {hi}" if hi is not None else "")
+            raise InputError(f"params.{name} must be {allowed}, got {np.ravel(a)[np.ravel(bad)][0]}")
+        out[name] = jnp.asarray(a if batch is None else np.broadcast_to(a, (batch,)), jnp.result_type(float))
     return RRTParams(**out)
 
 
-def _check_q(q: Any, name: str, n: int, lead: tuple[int, ...]) -> Array:
+def _check_q(q: Any, name: str, shape: tuple[int, ...]) -> Array:
     a = as_float_array(q, name)
-    if a.shape != lead + (n,):
-        want = ", ".join(map(str, lead + (n,)))
-        raise InputError(f"{name} must have shape [{want}], got {a.shape}")
+    if a.shape != shape:
+        raise InputError(f"{name} must have shape {list(shape)}, got {list(a.shape)}")
     return jnp.asarray(a, jnp.result_type(float))
 
 
@@ -395,14 +409,12 @@ def rrt(
 
     Example:
       >>> res = jp.rrt.rrt(arm, scene, q_start, q_goal, jax.random.key(0))
-      >>> res.path[: res.n_waypoints]          # start ... goal
+      >>> res.path[: res.n_waypoints]          # q_start ... q_goal
     """
-    _check_inputs(arm, scene, config)
-    if scene.ground_z.ndim != 0:
-        raise InputError(f"rrt takes an unbatched scene, got a batch of {scene.ground_z.shape}; use rrt_batch")
+    key = _check(arm, scene, config, key, 0)
     n = arm.n_joints
-    qs, qg = _check_q(q_start, "q_start", n, ()), _check_q(q_goal, "q_goal", n, ())
-    return _rrt_jit(arm, scene, qs, qg, _check_key(key), _check_params(params, None), config=config)
+    qs, qg = _check_q(q_start, "q_start", (n,)), _check_q(q_goal, "q_goal", (n,))
+    return _rrt_jit(arm, scene, qs, qg, key, _check_params(params, None), config=config)
 
 
 def rrt_batch(
@@ -415,9 +427,9 @@ def rrt_batch(
     *,
     config: RRTConfig = RRTConfig(),
 ) -> RRTResult:
-    """Plans B problems at once: :func:`rrt` vmapped once, jitted with static ``config``.
+    """Plans B problems at once: :func:`rrt_core` vmapped once and jitted with static ``config``.
 
-    Problem b uses key ``jax.random.split(key, B)[b]``, so it equals ``rrt(..., keys[b])``.
+    Problem b uses key ``jax.random.split(key, B)[b]``, so it equals ``rrt(..., keys[b], ...)``.
 
     Args:
       arm: the arm.
@@ -433,19 +445,12 @@ def rrt_batch(
     Raises:
       InputError: as :func:`rrt`, or batch sizes that disagree.
     """
-    _check_inputs(arm, scene, config)
-    n = arm.n_joints
-    if np.ndim(q_starts) != 2:
-        raise InputError(f"q_starts must have shape [B, {n}], got {np.shape(q_starts)}")
-    B = np.shape(q_starts)[0]
-    qs = _check_q(q_starts, "q_starts", n, (B,))
+    key = _check(arm, scene, config, key, 1)
+    n, B = arm.n_joints, (np.shape(q_starts)[0] if np.ndim(q_starts) >= 1 else 0)
+    qs, qg = _check_q(q_starts, "q_starts", (B, n)), _check_q(q_goals, "q_goals", (B, n))
     if B == 0:
         raise InputError("q_starts must hold at least one problem, got B = 0")
-    qg = _check_q(q_goals, "q_goals", n, (B,))
-    scene_batched = scene.ground_z.ndim == 1
-    if scene_batched and any(x.shape[:1] != (B,) for x in jax.tree.leaves(scene)):
-        raise InputError(f"a batched scene must have leading axis B = {B} on every field, got {scene.ground_z.shape}")
-    if scene.ground_z.ndim > 1:
-        raise InputError(f"scene must be unbatched or batched over one axis, got ground_z shape {scene.ground_z.shape}")
-    p = _check_params(params, B)
-    return _rrt_batch_jit(arm, scene, qs, qg, _check_key(key), p, config=config, scene_batched=scene_batched)
+    batched = scene.ground_z.ndim == 1
+    if batched and any(x.shape[:1] != (B,) for x in jax.tree.leaves(scene)):
+        raise InputError(f"a batched scene needs leading axis B = {B} on every field, got {scene.ground_z.shape[0]}")
+    return _rrt_batch_jit(arm, scene, qs, qg, key, _check_params(params, B), config=config, scene_batched=batched)

@@ -371,6 +371,16 @@ def save(scene: Scene, path: str | os.PathLike, *, meta: dict[str, Any] | None =
     atomic_write_text(path, json.dumps(d, indent=1))
 
 
+def load_meta(path: str | os.PathLike) -> dict[str, Any]:
+    """The ``meta`` dictionary a JSON scene was saved with (``{}`` when none; MJCF has none)."""
+    path = os.fspath(path)
+    if path.endswith(".xml"):
+        return {}
+    load(path)  # validates the file first
+    with open(path) as f:
+        return dict(json.load(f).get("meta", {}))
+
+
 def load(path: str | os.PathLike) -> Scene:
     """Loads a scene written by :func:`save` (JSON) or an MJCF file (``.xml``, see :func:`jaxplan.mjcf.from_mjcf`).
 

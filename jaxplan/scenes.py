@@ -4,6 +4,7 @@ from .mjcf import from_mjcf as from_mjcf
 from .mjcf import to_mjcf as to_mjcf
 from .scene import from_primitives as from_primitives
 from .scene import load as load
+from .scene import load_meta as load_meta
 from .scene import pad as pad
 from .scene import save as save
 from .scene import stack as stack

@@ -122,17 +122,51 @@ def segment_free(
     return (step <= resolution) & jnp.all(is_free(arm, scene, q, margin))
 
 
+_SEG_EPS = 1e-6  # relative slack so float32 rounding never leaves a step above `resolution`
+
+
+def segment_counts(path: Array, n_waypoints: Array, resolution: Array) -> Array:
+    """[B, W-1] int32 samples per segment (its start included, its end not); 0 past the count."""
+    L = jnp.max(jnp.abs(path[:, 1:] - path[:, :-1]), axis=-1)
+    k = jnp.maximum(1.0, jnp.ceil(L / resolution * (1.0 + _SEG_EPS))).astype(jnp.int32)
+    return jnp.where(jnp.arange(path.shape[1] - 1)[None, :] < n_waypoints[:, None] - 1, k, 0)
+
+
+def densify_samples(path: Array, n_waypoints: Array, k: Array, M: int) -> tuple[Array, Array]:
+    """``k[b, j]`` samples on segment j, then the last waypoint, padded with it to ``M``."""
+    B, W, n = path.shape
+    last = path[jnp.arange(B), n_waypoints - 1]  # [B, n]
+    m = jnp.arange(M)
+    if W == 1:
+        return jnp.broadcast_to(last[:, None], (B, M, n)), jnp.broadcast_to(m[None] < 1, (B, M))
+    cum = jnp.cumsum(k, axis=-1)  # [B, W-1]
+    j = jnp.minimum(jax.vmap(lambda c: jnp.searchsorted(c, m, side="right"))(cum), W - 2)  # segment of m
+    kj = jnp.take_along_axis(k, j, -1)
+    t = (m[None] - (jnp.take_along_axis(cum, j, -1) - kj)) / jnp.maximum(kj, 1)
+    p0 = jnp.take_along_axis(path, j[..., None], 1)
+    p1 = jnp.take_along_axis(path, j[..., None] + 1, 1)
+    q = p0 + t[..., None].astype(path.dtype) * (p1 - p0)
+    q = jnp.where((m[None] >= cum[:, -1:])[..., None], last[:, None], q)  # final sample and padding
+    return q, m[None] < cum[:, -1:] + 1
+
+
+
 def path_free(
     arm: Arm, scene: Scene, path: Array, n_waypoints: Array, resolution: Array | float,
-    margin: Array | float = 0.0, *, max_samples: int = 64,
+    margin: Array | float = 0.0, *, max_samples: int = 1024,
 ) -> Array:
-    """[] bool: the start of ``path [W, n]`` rad and every valid segment are :func:`segment_free`."""
+    """[] bool: the whole path ``[W, n]`` rad, sampled at most ``resolution`` apart, is free.
+
+    Samples are spread along the path by segment length (:func:`densify_samples`), so a path of many
+    short steps costs no more than one long segment of the same length. A path that needs more than
+    ``max_samples`` (static) samples at this resolution is reported not free (conservative).
+    """
     path, c = _canonical(path, n_waypoints)
-    seg = jax.vmap(lambda a, b: segment_free(arm, scene, a, b, resolution, margin, max_samples=max_samples))(
-        path[:-1], path[1:]
-    )
-    seg = seg | (jnp.arange(path.shape[0] - 1) >= c - 1)
-    return is_free(arm, scene, path[0], margin) & jnp.all(seg)
+    res = jnp.asarray(resolution, path.dtype)
+    k = segment_counts(path[None], c[None], res)
+    q, mask = densify_samples(path[None], c[None], k, max_samples)
+    fits = jnp.sum(k) + 1 <= max_samples
+    return fits & jnp.all(is_free(arm, scene, q[0], margin) | ~mask[0])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -380,7 +414,7 @@ def smooth(
     ctrl = fit_bspline_lsq(resample(pr, cr, n_fit), n_control, degree)
     curve = bspline(ctrl, degree, n_out)
     curve = curve.at[0].set(ps[0]).at[-1].set(ps[cs - 1])
-    ok = path_free(arm, scene, curve, jnp.int32(n_out), resolution, margin, max_samples=curve_samples)
+    ok = path_free(arm, scene, curve, jnp.int32(n_out), resolution, margin, max_samples=max(curve_samples * n_out, 1024))
     fallback = ps[jnp.minimum(jnp.arange(n_out), cs - 1)]
     out = jnp.where(ok, curve, fallback)
     return SmoothResult(out, jnp.where(ok, jnp.int32(n_out), cs).astype(jnp.int32), ok)

@@ -134,11 +134,14 @@ def test_targets_reachable_clear_approach_and_keep_out(fruit, ratio):
     # One JAX distance call: corridor points (radius 0), a gripper-sized 3 cm sphere at each approach
     # point 0.15 m out, and the 0.35 m keep-out sphere about the base.
     corridor = _corridor_points(P, U, 200, np.random.default_rng(0))
-    pts = np.concatenate([corridor, P + 0.15 * U, np.zeros((1, 3))])
-    radii = np.concatenate([np.zeros(len(corridor)), np.full(len(P), 0.03), [orc.KEEP_OUT_RADIUS]])
+    r_fruit = orc.FRUIT_FAMILIES[fruit].fruit_radius
+    pts = np.concatenate([corridor, P + 0.15 * U, P, np.zeros((1, 3))])
+    radii = np.concatenate([np.zeros(len(corridor)), np.full(len(P), 0.03), np.full(len(P), r_fruit), [orc.KEEP_OUT_RADIUS]])
     dist = _obstacle_dist(scene, pts, radii)
-    assert dist[: len(corridor)].min() > 0, "an obstacle cuts an approach corridor"
-    assert dist[len(corridor) : -1].min() > 0, "approach point not clear"
+    n = len(corridor)
+    assert dist[:n].min() > 0, "an obstacle cuts an approach corridor"
+    assert dist[n : n + len(P)].min() > 0, "approach point not clear"
+    assert dist[n + len(P) : -1].min() > 0, "an obstacle overlaps a target fruit"
     assert dist[-1] > 0, "an obstacle enters the keep-out sphere"
     assert info["keep_out_radius"] == orc.KEEP_OUT_RADIUS == pytest.approx(0.35)
     assert float(scene.ground_z) == pytest.approx(orc.GROUND_Z) and bool(scene.has_ground)

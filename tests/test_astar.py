@@ -1,0 +1,195 @@
+"""Tests of the batched joint-space A* escape (paper eq. 13, Fig. 6)."""
+
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxplan as jp
+from jaxplan import astar, geometry
+from jaxplan.astar import AStarConfig, astar_batch
+from jaxplan.errors import ConfigError, InputError
+from jaxplan.types import Status
+
+HOME = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])  # UR5 arm stretched out along -x, free
+# One bucket of 1024 rows covers every round of these small tests: one compile per scene layout.
+CFG = AStarConfig(min_bucket=1024, max_nodes=400)
+
+
+def _wall(theta=0.3, top=0.3, width=0.08):
+    """A thin vertical box swept by the tool when joint 1 (pan) turns from 0 to 0.6 rad at HOME."""
+    c, s = math.cos(theta), math.sin(theta)
+    x, y = c * -0.487 - s * -0.109, s * -0.487 + c * -0.109  # HOME tool xy, turned by theta
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return jp.scene.from_primitives(boxes=([[x, y, top / 2]], [R], [[width, 0.02, top / 2]]))
+
+
+def _pan(d0, d1=0.0):
+    q = HOME.copy()
+    q[0] += d0
+    q[1] += d1
+    return q
+
+
+def _valid_path(res, b):
+    k = int(res.n_waypoints[b])
+    return np.asarray(res.path[b, :k], np.float64)
+
+
+_free_and_clearance = jax.jit(lambda arm, scene, q: (geometry.is_free(arm, scene, q), geometry.clearance(arm, scene, q)))
+
+
+def _check(arm, scene, q):
+    """(is_free [N] bool, clearance [N] m) of configurations q [N, 6], padded to >= 1024 rows (one compile)."""
+    q = np.asarray(q, np.float64).reshape(-1, 6)
+    cap = max(1024, 1 << (len(q) - 1).bit_length())
+    pad = np.concatenate([q, np.repeat(q[-1:], cap - len(q), 0)])
+    free, clear = _free_and_clearance(arm, scene, jnp.asarray(pad, jnp.float32))
+    return np.asarray(free)[: len(q)], np.asarray(clear)[: len(q)]
+
+
+def _dense(path, spacing):
+    """Every segment of path [K, 6] sampled at <= spacing rad (Euclidean), end points included."""
+    pts = []
+    for a, b in zip(path[:-1], path[1:]):
+        m = max(1, math.ceil(np.linalg.norm(b - a) / spacing))
+        pts.append(a + np.linspace(0.0, 1.0, m + 1)[:, None] * (b - a))
+    return np.concatenate(pts)
+
+
+@pytest.mark.parametrize("expansions", [1, 4])
+def test_empty_scene_path_bounds(ur5, expansions):
+    qa, qb = HOME, _pan(0.55, 0.2)
+    res = astar_batch(ur5, jp.scene.from_primitives(), qa[None], qb[None], config=AStarConfig(
+        min_bucket=1024, expansions_per_round=expansions))
+    assert bool(res.success[0]) and int(res.status[0]) == Status.SUCCESS
+    p = _valid_path(res, 0)
+    np.testing.assert_array_equal(p[0], qa.astype(np.float32))
+    np.testing.assert_array_equal(p[-1], qb.astype(np.float32))
+    np.testing.assert_array_equal(np.asarray(res.path[0, len(p):]), np.broadcast_to(p[-1], (256 - len(p), 6)))
+    length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
+    d = qb - qa
+    # Lower bound: a path is never shorter than the straight segment. Upper bound (strict A*, consistent
+    # h): the first goal popped has f <= f(p*) with p* = the lattice node nearest the target
+    # (∞-norm <= step/2): L <= step·‖round(Δ/step)‖₁ + ‖p* − target‖₂ <= ‖Δ‖₁ + (n + √n)·step/2, and
+    # ‖Δ‖₁ <= √n ‖Δ‖₂. (A fixed "1.5×" does not hold for axis moves: a diagonal Δ costs √n × straight.)
+    n, step = 6, 0.1
+    assert length >= np.linalg.norm(d) - 1e-6
+    assert length <= np.abs(d).sum() + (n + math.sqrt(n)) * step / 2 + 1e-5
+    assert length <= math.sqrt(n) * np.linalg.norm(d) + (n + math.sqrt(n)) * step / 2
+
+
+def test_wall_is_escaped_and_path_is_free(ur5):
+    scene, qa, qb = _wall(), HOME, _pan(0.6)
+    free, _ = _check(ur5, scene, _dense(np.stack([qa, qb]), 0.002))
+    assert free[0] and free[-1] and not free.all()  # the straight segment hits the wall
+    # Edge checks as dense as the independent re-check (0.1 rad / 10), small margin for float32 rounding.
+    cfg = AStarConfig(min_bucket=1024, edge_samples=9, resolution=0.01, max_nodes=400)
+    res = astar_batch(ur5, scene, qa[None], qb[None], config=cfg, margin=0.001)
+    assert int(res.status[0]) == Status.SUCCESS, Status(int(res.status[0]))
+    p = _valid_path(res, 0)
+    np.testing.assert_array_equal(p[0], qa.astype(np.float32))
+    np.testing.assert_array_equal(p[-1], qb.astype(np.float32))
+    steps = np.abs(np.diff(p[:-1], axis=0))  # lattice moves: one joint by one step (axis neighbours)
+    np.testing.assert_allclose(np.sort(steps, axis=1)[:, -1], 0.1, atol=1e-5)
+    assert np.all(np.sort(steps, axis=1)[:, :-1] < 1e-5)
+    _, clear = _check(ur5, scene, _dense(p, 0.01))
+    assert clear.min() > 0.0
+
+
+def test_batch_equals_loop_and_one_call_per_round(ur5):
+    scene = _wall()
+    qa = np.stack([HOME, HOME, _pan(0.1)])
+    qb = np.stack([_pan(0.6), _pan(0.3, -0.2), _pan(-0.3)])
+    res = astar_batch(ur5, scene, qa, qb, config=CFG)
+    singles = [astar_batch(ur5, scene, qa[i : i + 1], qb[i : i + 1], config=CFG) for i in range(3)]
+    for i, r in enumerate(singles):
+        assert int(res.status[i]) == int(r.status[0]) == Status.SUCCESS
+        assert int(res.n_waypoints[i]) == int(r.n_waypoints[0])
+        assert int(res.nodes_expanded[i]) == int(r.nodes_expanded[0])
+        np.testing.assert_array_equal(np.asarray(res.path[i]), np.asarray(r.path[0]))
+    # One batched call per round: the batch needs as many calls as its slowest problem, not the sum; a
+    # round pops between 1 and E nodes of each unfinished problem.
+    assert res.n_device_calls == max(r.n_device_calls for r in singles)
+    expanded = np.asarray(res.nodes_expanded)
+    assert math.ceil(expanded.max() / CFG.expansions_per_round) <= res.n_device_calls <= expanded.max()
+    assert res.n_device_calls < sum(r.n_device_calls for r in singles)
+    assert np.all(np.asarray(res.wall_time) >= 0)
+
+
+def test_failure_statuses(ur5):
+    scene = jp.scene.from_primitives(spheres=([[-0.45, 0.2, 0.3]], [0.1]))
+    q_hit = _pan(-0.45)  # tool swings into the sphere
+    assert _check(ur5, scene, np.stack([HOME, q_hit]))[0].tolist() == [True, False]
+    qa = np.stack([HOME, q_hit, HOME, HOME])
+    qb = np.stack([q_hit, HOME, _pan(2.5), _pan(0.2) + [0, 0, 0, 0, 0, 4.0]])
+    res = astar_batch(ur5, scene, qa, qb, config=AStarConfig(min_bucket=1024, max_nodes=6))
+    want = [Status.GOAL_IN_COLLISION, Status.START_IN_COLLISION, Status.MAX_STEPS, Status.OUT_OF_LIMITS]
+    assert [Status(int(s)) for s in res.status] == want
+    assert not np.asarray(res.success).any()
+    assert int(res.nodes_expanded[2]) == 6
+    np.testing.assert_array_equal(np.asarray(res.n_waypoints), 1)
+
+
+def test_no_escape_when_the_lattice_is_exhausted(ur5):
+    # Limits leave only joint 1 free over 5 lattice nodes; no node comes within 0.01 rad of the target.
+    lo, hi = HOME - 0.05, HOME + 0.05
+    lo[0], hi[0] = -0.25, 0.25
+    arm = ur5.replace(lower=jnp.asarray(lo, jnp.float32), upper=jnp.asarray(hi, jnp.float32))
+    cfg = AStarConfig(min_bucket=1024, goal_radius=0.01)
+    res = astar_batch(arm, jp.scene.from_primitives(), HOME[None], _pan(0.05)[None], config=cfg)
+    assert int(res.status[0]) == Status.NO_ESCAPE
+    assert int(res.nodes_expanded[0]) == 5
+
+
+def test_batched_scenes_match_single_scenes(ur5):
+    wall, empty = _wall(), jp.scene.from_primitives()
+    scenes = jp.scene.stack([wall, empty])
+    qa, qb = np.stack([HOME, HOME]), np.stack([_pan(0.6), _pan(0.6)])
+    res = astar_batch(ur5, scenes, qa, qb, config=CFG)
+    for i, sc in enumerate((wall, empty)):
+        r = astar_batch(ur5, sc, qa[i : i + 1], qb[i : i + 1], config=CFG)
+        assert int(res.status[i]) == int(r.status[0]) == Status.SUCCESS
+        assert int(res.nodes_expanded[i]) == int(r.nodes_expanded[0])
+        np.testing.assert_array_equal(np.asarray(res.path[i]), np.asarray(r.path[0]))
+    assert int(res.n_waypoints[0]) > int(res.n_waypoints[1])  # the wall forces a detour
+
+
+def test_new_scene_or_margin_does_not_recompile(ur5):
+    qa, qb = HOME[None], _pan(0.3)[None]
+    astar_batch(ur5, _wall(), qa, qb, config=CFG)
+    before = astar._TRACES[0]
+    t = time.perf_counter()
+    res = astar_batch(ur5, _wall(theta=0.15, top=0.25), qa, qb, config=CFG, margin=0.0005)
+    assert astar._TRACES[0] == before
+    assert bool(res.success[0]) and time.perf_counter() - t < 30
+
+
+def test_input_errors(ur5):
+    scene, q = jp.scene.from_primitives(), HOME[None]
+    with pytest.raises(InputError, match="q_from"):
+        astar_batch(ur5, scene, HOME, HOME)  # [n], not [B, n]
+    with pytest.raises(InputError, match="q_target"):
+        astar_batch(ur5, scene, q, np.zeros((1, 5)))
+    with pytest.raises(InputError, match="same shape"):
+        astar_batch(ur5, scene, q, np.stack([HOME, HOME]))
+    with pytest.raises(InputError, match="finite"):
+        astar_batch(ur5, scene, q, np.full((1, 6), np.nan))
+    with pytest.raises(InputError, match="B >= 1"):
+        astar_batch(ur5, scene, np.zeros((0, 6)), np.zeros((0, 6)))
+    with pytest.raises(InputError, match="leading axis B = 1"):
+        astar_batch(ur5, jp.scene.stack([scene, scene]), q, q)
+    with pytest.raises(InputError, match="margin"):
+        astar_batch(ur5, scene, q, q, margin=np.zeros(3))
+    with pytest.raises(InputError, match="scenes"):
+        astar_batch(ur5, None, q, q)
+    with pytest.raises(ConfigError, match="neighbours"):
+        AStarConfig(neighbours="diag")
+    with pytest.raises(ConfigError, match="step"):
+        AStarConfig(step=-0.1)
+    with pytest.raises(ConfigError, match="min_bucket"):
+        AStarConfig(min_bucket=100)
+    assert hash(AStarConfig()) == hash(AStarConfig())
