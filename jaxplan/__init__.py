@@ -11,7 +11,6 @@ if "xla_cpu_experimental_ynn_fusion_type" not in _os.environ.get("XLA_FLAGS", ""
 from . import apf as apf
 from . import arms as arms
 from . import astar as astar
-from . import cli as cli
 from . import batch as batch
 from . import geometry as geometry
 from . import kinematics as kinematics

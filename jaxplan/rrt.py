@@ -1,38 +1,42 @@
 """Improved RRT-APF (IRRT) re-planner, paper §III.C, Fig. 7–8: an RRT whose sampling is biased by the field.
 
-One problem, pure JAX, fixed-capacity buffers, explicit PRNG key; :func:`rrt_batch` vmaps it once.
-The tree is ``nodes [C, n]`` rad, ``parent [C]`` int32 (root = 0, its own parent) and a ``count``;
-a ``lax.while_loop`` grows it until a new node connects straight to the goal, or ``max_iters`` /
-the capacity runs out.
+One problem, pure JAX, fixed buffers, explicit PRNG key; :func:`rrt_batch` vmaps it once. The tree is
+``nodes [C, n]`` rad, ``parent [C]`` int32 (root 0 is its own parent) and a ``count``; a
+``lax.while_loop`` grows it until a new node connects straight to the goal, or ``max_iters`` or the
+capacity runs out.
 
-The paper says only that, for each sample, "the nearest obstacle, random point effect area and
-random effect intensity are calculated", and that the new node should be better "in path length
-and direction" than plain RRT's (Fig. 7). jaxplan reads that as three biases, each a traced gain
-of :class:`RRTParams` (all zero = plain RRT, :func:`plain_rrt_params`):
+The paper only says that for each sample "the nearest obstacle, random point effect area and random
+effect intensity are calculated", so that new nodes are better "in path length and direction"
+(Fig. 7). jaxplan reads that as three biases, all traced gains of :class:`RRTParams` (all zero =
+plain RRT, :func:`plain_rrt_params`):
 
-1. **Goal bias** — with probability ``goal_bias`` the sample is ``q_goal``.
-2. **Random-point effect area** — a uniform sample ``q_rand`` whose nearest obstacle is closer than
-   ``effect_radius`` m (``min_i d(link_i, C_obs)`` at ``q_rand`` over the links that q can move away,
-   :func:`jaxplan.geometry.link_clearance`)
-   lies in that obstacle's effect area; it is pushed away from it along ``unit(∇_q d)`` by
-   ``effect_strength · (1 − d/effect_radius)`` rad (full strength at contact, 0 at the area's edge).
-   Samples then pile up less on obstacle surfaces, where plain RRT wastes them (the paper: "the
-   sampling points stay near obstacles").
-3. **APF-guided extension** — ``q_new = q_near + min(step, ‖q_rand − q_near‖) · unit(u)`` with
-   ``u = unit(q_rand − q_near) + w_att · unit(a) + w_rep · unit(−∇_q U_rep(q_near))``.
-   ``a`` is the attraction of eq. 6: by default (``attraction="joint"``) the joint-space direction
-   ``q_goal − q_near`` — exact, free, and it sees the wrist roll that eq. 6's joint positions miss;
-   ``attraction="workspace"`` uses ``−∇_q Σ_i U_att(C_i)`` (eq. 6 via ``jax.grad``) instead.
-   ``U_rep`` is eq. 11 (or eq. 7, ``repulsive="classic"``) with radius ``d0``; gains ``k_a, k_r``
-   do not matter since every term is normalised, only the weights ``w_*`` do.
+1. **Goal bias**: with probability ``goal_bias`` the sample is ``q_goal``.
+2. **Random-point effect area**: a uniform sample whose nearest obstacle is closer than
+   ``effect_radius`` m (``min_i d(link_i, C_obs)``, :func:`jaxplan.geometry.link_clearance`, over the
+   links q can move) lies in that obstacle's effect area. It is pushed away along ``unit(∇_q d_i)`` by
+   ``effect_strength · (1 − d_i/effect_radius)`` rad (full strength at contact, 0 at the edge), so
+   fewer samples pile up on obstacle surfaces (the paper: plain RRT's "sampling points stay near
+   obstacles").
+3. **APF-guided extension**: ``q_new = q_near + min(step, ‖q_rand − q_near‖) · unit(u)``, with
+   ``u = unit(q_rand − q_near) + w_att · unit(a) + w_rep · unit(−∇_q Σ_i U_rep(q_near))``. The
+   attraction ``a`` is by default (``attraction="joint"``) the joint-space ``q_goal − q_near``: exact,
+   free, and it sees the wrist roll that eq. 6's joint positions miss. ``attraction="workspace"``
+   uses ``−∇_q Σ_i U_att(C_i)`` (eq. 6 via ``jax.grad``) instead. ``U_rep`` is eq. 11 (or eq. 7,
+   ``repulsive="classic"``) with radius ``d0``. Every term is normalised, so ``k_a, k_r`` drop out
+   and only the weights ``w_*`` matter.
 
-Every edge ``q_near → q_new`` is checked densely: ``⌈‖Δ‖∞/resolution⌉`` evenly spaced samples, each
-:func:`jaxplan.geometry.is_free` with ``margin``. The sample buffer is static
-(``config.edge_samples``), so a traced ``step`` larger than ``edge_samples · resolution`` is
-shortened to that (the check stays dense). After each new node (and once for the start) the
-straight segment to the goal is tried when it is within ``connect_range`` (∞-norm, rad; also capped
-at ``connect_samples · resolution``). See :func:`jaxplan.smoothing.motion_bound` for the margin that
-makes a dense check a certificate.
+Every edge is checked densely: ``⌈‖Δ‖∞/resolution⌉`` evenly spaced samples, each
+:func:`jaxplan.geometry.is_free` with ``margin``. The sample buffers are static
+(:attr:`RRTConfig.edge_samples`), so a traced ``step`` above ``edge_samples · resolution`` is cut
+to that. After each new node (and once, at pass 0, from the start) the straight segment to the goal
+is tried if it is within ``connect_range`` (∞-norm, rad; also capped at ``connect_samples ·
+resolution``). :func:`jaxplan.smoothing.motion_bound` gives the margin that makes a dense check a
+certificate.
+
+Example:
+  >>> from jaxplan.rrt import rrt, plain_rrt_params
+  >>> res = rrt(arm, scene, q_start, q_goal, jax.random.key(0))        # IRRT
+  >>> base = rrt(arm, scene, q_start, q_goal, jax.random.key(0), plain_rrt_params())
 """
 
 from __future__ import annotations
@@ -50,12 +54,7 @@ from ._checks import as_float_array
 from .errors import ConfigError, InputError
 from .geometry import is_free, link_clearance, safe_norm, within_limits
 from .kinematics import Arm, fk, joint_positions
-from .potentials import (
-    REPULSIVE_FORMS,
-    attractive_potential,
-    classic_repulsive_potential,
-    improved_repulsive_potential,
-)
+from .potentials import REPULSIVE_FORMS, attractive_potential, classic_repulsive_potential, improved_repulsive_potential
 from .scene import Scene
 from .types import Status
 
@@ -169,8 +168,10 @@ class RRTResult(NamedTuple):
       success: [] bool.
       status: [] int32 :class:`jaxplan.types.Status` (SUCCESS, RRT_FAILED, START_IN_COLLISION,
         GOAL_IN_COLLISION, OUT_OF_LIMITS).
-      iterations: [] int32, samples drawn.
+      iterations: [] int32, loop passes (pass 0 only tries the straight start → goal segment).
       tree_size: [] int32, nodes in the tree (root included).
+
+    A tree that reaches the goal along a chain longer than ``max_path − 1`` nodes reads RRT_FAILED.
     """
 
     path: Array
@@ -182,13 +183,15 @@ class RRTResult(NamedTuple):
 
 
 class _Carry(NamedTuple):
+    """Loop state: key, nodes [C, n], parent [C], count, pass, done (goal reached), last (node joined to it)."""
+
     key: Array
-    nodes: Array  # [C, n]
-    parent: Array  # [C] int32
-    count: Array  # [] int32
-    it: Array  # [] int32
-    done: Array  # [] bool, connected to the goal
-    last: Array  # [] int32, node that connects to the goal
+    nodes: Array
+    parent: Array
+    count: Array
+    it: Array
+    done: Array
+    last: Array
 
 
 def _unit(x: Array) -> Array:
@@ -346,7 +349,8 @@ def _check(arm: Any, scene: Any, config: Any, key: Any, scene_ndim: int) -> Arra
         if not isinstance(v, cls):
             raise InputError(f"{name} must be a jaxplan {cls.__name__}, got {type(v).__name__}")
     if scene.ground_z.ndim > scene_ndim:
-        raise InputError(f"scene must be unbatched{' or batched over one axis' * scene_ndim}, got ground_z shape {scene.ground_z.shape}")
+        allowed = "unbatched" + " or batched over one axis" * scene_ndim
+        raise InputError(f"scene must be {allowed}, got ground_z shape {scene.ground_z.shape}")
     try:
         key = jnp.asarray(key)
     except TypeError as e:
@@ -383,13 +387,7 @@ def _check_q(q: Any, name: str, shape: tuple[int, ...]) -> Array:
 
 
 def rrt(
-    arm: Arm,
-    scene: Scene,
-    q_start: Any,
-    q_goal: Any,
-    key: Any,
-    params: RRTParams = RRTParams(),
-    *,
+    arm: Arm, scene: Scene, q_start: Any, q_goal: Any, key: Any, params: RRTParams = RRTParams(), *,
     config: RRTConfig = RRTConfig(),
 ) -> RRTResult:
     """Plans one problem with the improved RRT-APF of §III.C (Fig. 7–8); see the module docstring.
@@ -408,7 +406,7 @@ def rrt(
       InputError: wrong shapes, NaN/inf, a batched scene, a bad key or a parameter out of range.
 
     Example:
-      >>> res = jp.rrt.rrt(arm, scene, q_start, q_goal, jax.random.key(0))
+      >>> res = rrt(arm, scene, q_start, q_goal, jax.random.key(0))
       >>> res.path[: res.n_waypoints]          # q_start ... q_goal
     """
     key = _check(arm, scene, config, key, 0)
@@ -418,13 +416,7 @@ def rrt(
 
 
 def rrt_batch(
-    arm: Arm,
-    scene: Scene,
-    q_starts: Any,
-    q_goals: Any,
-    key: Any,
-    params: RRTParams = RRTParams(),
-    *,
+    arm: Arm, scene: Scene, q_starts: Any, q_goals: Any, key: Any, params: RRTParams = RRTParams(), *,
     config: RRTConfig = RRTConfig(),
 ) -> RRTResult:
     """Plans B problems at once: :func:`rrt_core` vmapped once and jitted with static ``config``.

@@ -42,3 +42,16 @@ def test_cli_bad_input_is_one_line_error(tmp_path):
     )
     assert r.returncode == 1
     assert "Traceback" not in r.stderr and "does not exist" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_demo_runs_small_and_writes_outputs(tmp_path):
+    out = tmp_path / "demo"
+    r = subprocess.run([sys.executable, "-m", "jaxplan.cli", "demo", "--n", "8", "--out", str(out)], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "success" in r.stdout and "MuJoCo check" in r.stdout
+    for name in ("results.json", "paths_3d.png"):
+        assert (out / name).is_file(), name
+    import json
+
+    d = json.loads((out / "results.json").read_text())
+    assert len(d["problems"]) == 8 and all("status" in p for p in d["problems"])

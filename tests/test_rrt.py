@@ -1,7 +1,8 @@
 """The improved RRT-APF re-planner (paper §III.C, Fig. 7–8): paths, determinism, vmap ≡ loop, no retrace.
 
 Every planner call shares one scene shape, one config and one batch size (B = 4), so the module
-compiles ``rrt`` once and ``rrt_batch`` once; the capacities are small to keep CPU time low.
+compiles ``rrt`` once and ``rrt_batch`` twice (shared and batched scene); capacities are small to
+keep CPU time low.
 """
 
 import time
@@ -92,8 +93,8 @@ def _check_path(arm, scene, res, q_start, q_goal, params=PARAMS):
     assert np.all(d_way > float(params.margin))  # every checked configuration keeps the margin
     dense = np.concatenate([_dense(path[i], path[i + 1]) for i in range(n - 1)])
     d = _clearance_padded(arm, scene, dense)
-    # Between the planner's samples (<= 0.05 rad apart) the margin may be eaten into, never crossed:
-    # the independent re-check at 0.01 rad must find no contact.
+    # The planner checks samples <= 0.05 rad apart at clearance > margin (1 cm); the margin buffers the
+    # motion between them, so the independent re-check at 0.01 rad must find no contact at all.
     assert np.all(d > 0.0), f"min clearance {d.min():.4f} m on the dense re-check"
     assert np.all(np.abs(dense) <= np.pi + 1e-6)  # the UR5's limits
     return d.min()
@@ -177,10 +178,9 @@ def test_irrt_vs_plain_rrt(arm, clutter, problems, capsys):
 def test_start_or_goal_in_collision_is_a_status(arm, clutter):
     inside = np.array([0.0, -1.5, 1.2, -1.2, -1.5, 0.0])
     free_q = np.array([2.2, -1.0, -1.0, 0.8, 1.5, 2.0])
-    blocker = jp.scenes.from_primitives(
-        spheres=(np.asarray(jp.joint_positions(arm, jnp.asarray(inside, jnp.float32)))[3:4], [0.05]), capacity=CAPACITY
-    )
-    assert float(jp.clearance(arm, blocker, jnp.asarray(inside, jnp.float32))) < 0
+    elbow = np.asarray(jax.jit(jp.joint_positions)(arm, jnp.asarray(inside, jnp.float32)))[3:4]
+    blocker = jp.scenes.from_primitives(spheres=(elbow, [0.05]), capacity=CAPACITY)  # a ball at a joint
+    assert _clearance_padded(arm, blocker, inside[None])[0] < 0
     for qa, qb, want in ((inside, free_q, Status.START_IN_COLLISION), (free_q, inside, Status.GOAL_IN_COLLISION)):
         res = R.rrt(arm, blocker, qa, qb, jax.random.key(0), PARAMS, config=CONFIG)
         assert int(res.status) == want and not bool(res.success)

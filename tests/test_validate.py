@@ -13,7 +13,9 @@ import pytest
 from mujoco import mjx
 
 import jaxplan as jp
-from jaxplan import validate as V
+import importlib
+
+V = importlib.import_module("jaxplan.validate")  # jp.validate is the function; this is its module
 from jaxplan.errors import InputError, JaxplanError
 from jaxplan.geometry import self_distances
 from jaxplan.kinematics import sphere_centers

@@ -1,0 +1,108 @@
+"""The planning pipeline: trap escape, vmap ≡ loop, determinism, no retrace on new gains, MuJoCo-checked success."""
+
+import os
+
+import jax
+import numpy as np
+import pytest
+
+import jaxplan as jp
+from jaxplan import batch
+from jaxplan.types import Status
+
+SCENES = os.path.join(os.path.dirname(__file__), "..", "scenes")
+
+
+@pytest.fixture(scope="module")
+def trap():
+    path = os.path.join(SCENES, "u_trap.json")
+    meta = jp.scenes.load_meta(path)
+    return jp.scenes.load(path), np.array(meta["q_start"]), np.array(meta["q_goal"])
+
+
+def test_classic_apf_is_trapped_and_research_method_escapes(trap, ur5):
+    scene, qs, qg = trap
+    key = jax.random.PRNGKey(0)
+    classic = jp.plan(ur5, scene, qs, qg, key=key, config=batch.for_method("apf"))
+    assert int(classic.status) in (Status.LOCAL_MINIMUM, Status.MAX_STEPS)
+    assert not bool(classic.success)
+    res = jp.plan(ur5, scene, qs, qg, key=key)
+    assert bool(res.success), Status(int(res.status)).name
+    assert int(res.stats["stage"]) in (1, 2)  # solved by an escape (A*) or the IRRT re-planner, not plain APF
+    ok = jp.validate(ur5, scene, jax.tree.map(lambda x: np.asarray(x)[None], res.path), np.array([res.n_waypoints]),
+                     q_start=qs[None], q_goal=qg[None], backend="native")
+    assert ok.all()
+
+
+def _small_problems():
+    scene = jp.scenes.from_primitives(spheres=([[0.45, -0.3, 0.3], [0.2, 0.5, 0.4]], [0.1, 0.08]), ground_z=-0.5)
+    qs = np.array([[0.0, -1.2, 1.4, -1.8, -1.57, 0.0], [0.3, -1.5, 1.2, -1.0, -1.57, 0.2], [-0.5, -1.0, 1.0, -1.5, -1.2, 0.0]])
+    qg = np.array([[-1.2, -1.0, 1.2, -1.6, -1.57, 0.3], [1.4, -1.1, 1.5, -1.2, -1.0, 0.0], [1.0, -1.4, 1.6, -1.4, -1.5, 0.5]])
+    return scene, qs, qg
+
+
+def test_plan_batch_equals_loop_of_plan_and_is_deterministic(ur5):
+    scene, qs, qg = _small_problems()
+    key = jax.random.PRNGKey(3)
+    res = jp.plan_batch(ur5, scene, qs, qg, key=key)
+    again = jp.plan_batch(ur5, scene, qs, qg, key=key)
+    np.testing.assert_array_equal(res.path, again.path)
+    np.testing.assert_array_equal(res.status, again.status)
+    for i in range(len(qs)):
+        one = jp.plan(ur5, scene, qs[i], qg[i], key=jax.random.fold_in(key, i))
+        assert int(one.status) == int(res.status[i])
+        assert int(one.n_waypoints) == int(res.n_waypoints[i])
+        np.testing.assert_allclose(one.path, res.path[i], atol=1e-5)
+    assert res.success.all()
+    assert np.all(np.isfinite(res.stats["ee_path_length"])) and np.all(res.stats["execution_time"] > 0)
+
+
+def test_new_gain_does_not_recompile(ur5):
+    scene, qs, qg = _small_problems()
+    key = jax.random.PRNGKey(0)
+    cfg = batch.PlannerConfig(method="apf", smooth=False)
+    jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg, params=jp.APFParams(k_r=0.002))
+    n = batch._apf_batch._cache_size()
+    for kr, d0 in ((0.01, 0.15), (0.05, 0.2)):
+        jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg, params=jp.APFParams(k_r=kr, d0=d0))
+    assert batch._apf_batch._cache_size() == n
+
+
+def test_bad_problems_raise_or_are_marked(ur5):
+    scene, qs, qg = _small_problems()
+    bad = qs.copy()
+    bad[0, 1] = 4.0
+    with pytest.raises(jp.InputError, match="outside its limits"):
+        jp.plan_batch(ur5, scene, bad, qg, key=jax.random.PRNGKey(0))
+    inside = np.array([[0.0, -1.2, 1.4, -1.8, -1.57, 0.0]])
+    blocked = jp.scenes.from_primitives(spheres=(np.asarray(jp.tool_pose(ur5, inside[0])[:3, 3])[None], [0.05]))
+    with pytest.raises(jp.CollisionError, match="start configuration"):
+        jp.plan_batch(ur5, blocked, inside, qg[:1], key=jax.random.PRNGKey(0))
+    res = jp.plan_batch(ur5, blocked, inside, qg[:1], key=jax.random.PRNGKey(0), on_invalid="status")
+    assert int(res.status[0]) == Status.START_IN_COLLISION and not res.success[0]
+    with pytest.raises(jp.InputError, match="key is required"):
+        jp.plan_batch(ur5, scene, qs, qg, key=None)
+
+
+def _orchard_check(n: int, seed: int):
+    scene, info = jp.scenes.orchard(seed=seed, obstacle_ratio=0.25, fruit="apple", n_targets=8, return_info=True)
+    arm = jp.problems.orchard_arm()
+    probs = jp.problems.orchard_problems(arm, scene, n, key=jax.random.PRNGKey(seed), approach=-info["approach"])
+    res = jp.plan_batch(arm, scene, probs.q_start, probs.q_goal, key=jax.random.PRNGKey(seed + 1))
+    ok = res.success
+    # Independent oracle: native MuJoCo on the exported MJCF, dense samples 0.01 rad apart.
+    checked = jp.validate(arm, scene, res.path[ok], res.n_waypoints[ok], q_start=probs.q_start[ok], q_goal=probs.q_goal[ok], backend="native")
+    assert checked.all(), f"{(~checked).sum()} reported successes touch an obstacle in MuJoCo"
+    assert np.all(np.isfinite(res.path))
+    return ok.mean()
+
+
+def test_orchard_successes_are_collision_free_in_mujoco():
+    rate = _orchard_check(16, seed=0)
+    assert rate >= 0.75, rate
+
+
+@pytest.mark.slow
+def test_orchard_success_rate_200_problems():
+    rates = [_orchard_check(50, seed=s) for s in range(4)]
+    assert np.mean(rates) >= 0.95, rates
