@@ -14,8 +14,8 @@ Neighbourhoods (static choice, ``APFConfig.neighbourhood``):
 * ``"axes"`` — the 2n moves ±δ of one joint.
 * ``"full"`` — all 3ⁿ − 1 combinations of {−δ, 0, +δ} (728 for six joints).
 
-With ``goal_step=True`` the candidate set also holds the step of length δ (∞-norm) straight
-towards the goal, which lets the field run straight where nothing is in the way.
+With ``goal_step=True`` the candidate set also holds the step straight towards the goal whose joint
+changes sum to δ (ℓ1 norm), which lets the field run straight where nothing is in the way.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from .geometry import FAR, is_free, near_distances, near_obstacles, obstacle_dis
 from .kinematics import Arm, fk, sphere_centers
 from .potentials import REPULSIVE_FORMS, APFParams, potential, potential_terms
 from .scene import Scene
-from .smoothing import motion_bound
+from .smoothing import lever_arms
 from .types import Status
 
 Array = jax.Array
@@ -156,7 +156,11 @@ def apf(
     def U_of(q):
         return potential(arm, scene, q, jnp.broadcast_to(q_goal, q.shape), params, config.repulsive)
 
-    slack = motion_bound(arm, params.step)  # [S] m: how far each sphere can move in one step
+    # [S] m: how far each sphere can move in one step. A candidate that turns one joint by ≤ δ moves
+    # sphere s by ≤ δ max_j R_j; so does the goal step, whose joint changes sum to ≤ δ (ℓ1); "full"
+    # moves every joint at once (δ Σ_j R_j).
+    R = lever_arms(arm)
+    slack = params.step * (jnp.sum(R, -1) if config.neighbourhood == "full" else jnp.max(R, -1))
     reach = params.d0 + margin  # beyond d0 an obstacle neither repels nor (with the margin) collides
     path0 = jnp.broadcast_to(q_start, (L, n))
     start_ok = is_free(arm, scene, q_start, margin)
@@ -176,12 +180,12 @@ def apf(
         cands = c.q[None] + params.step * offsets
         if config.goal_step:
             dq = q_goal - c.q
-            size = jnp.max(jnp.abs(dq))
+            size = jnp.sum(jnp.abs(dq))  # ℓ1, see the slack above
             toward = c.q + dq * jnp.minimum(1.0, params.step / jnp.maximum(size, 1e-12))
             cands = jnp.concatenate([cands, toward[None]])
         cands = jnp.clip(cands, arm.lower[None], arm.upper[None])
         # Broad phase once per step: each sphere keeps the few obstacles it can reach within one step.
-        near = near_obstacles(scene, sphere_centers(arm, c.q), slack + arm.sphere_radius, reach, config.near_k)
+        near = near_obstacles(scene, sphere_centers(arm, c.q), slack + arm.sphere_radius, reach, config.near_k, margin)
         frames = fk(arm, cands)
         sc = sphere_centers(arm, cands, frames)
         d_link = per_link_min(arm, near_distances(near, sc, arm.sphere_radius))  # [K, n+1], shared by field and test

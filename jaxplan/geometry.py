@@ -295,20 +295,24 @@ class NearObstacles(NamedTuple):
     overflow: Array
 
 
-def near_obstacles(scene: Scene, centers: Array, slack: Array, reach: Array | float, k: int) -> NearObstacles:
+def near_obstacles(
+    scene: Scene, centers: Array, slack: Array, reach: Array | float, k: int, contact_reach: Array | float = 0.0
+) -> NearObstacles:
     """Broad phase for small steps: each sphere's ``k`` nearest obstacles that it can come within ``reach`` of.
 
     With ``centers`` [S, 3] the sphere centres now and ``slack`` [S] (m) how far each may move plus its
     radius, an obstacle farther than ``reach + slack`` from a centre can neither touch that sphere nor
     repel it (for ``reach = d0 + margin``) before the next call, so only the ``k`` nearest per sphere
-    are kept. ``overflow`` is True when some sphere had more than ``k`` obstacles within reach —
-    callers must then not trust a "free" answer (the APF step refuses to move).
+    are kept. Dropping the farther ones never changes a collision answer unless they, too, could come
+    within ``contact_reach`` (the clearance margin) of the sphere: ``overflow`` is True exactly then,
+    and callers must not trust a "free" answer. (The field itself uses the per-link *nearest* obstacle,
+    which the kept ones hold whenever the sphere moves less than the gap to the (k+1)-th.)
     """
     n_slots = n_obstacle_slots(scene) - 1
     d = obstacle_distances(scene, centers, jnp.zeros(centers.shape[-2], centers.dtype))[:, :n_slots] - slack[:, None]
     kk = min(k, n_slots)
     neg, idx = jax.lax.top_k(-d, min(kk + 1, n_slots))
-    overflow = jnp.any(-neg[:, kk] <= reach) if kk < n_slots else jnp.bool_(False)
+    overflow = jnp.any(-neg[:, kk] <= contact_reach) if kk < n_slots else jnp.bool_(False)
     table = jax.tree.map(lambda x: x[idx[:, :kk]], obstacle_table(scene))
     table = table._replace(mask=table.mask & (-neg[:, :kk] <= reach))
     return NearObstacles(table, scene.ground_z, scene.has_ground, overflow)

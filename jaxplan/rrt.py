@@ -54,7 +54,7 @@ from ._checks import as_float_array
 from .errors import ConfigError, InputError
 from .geometry import is_free, link_clearance, safe_norm, within_limits
 from .kinematics import Arm, fk, joint_positions
-from .potentials import REPULSIVE_FORMS, attractive_potential, classic_repulsive_potential, improved_repulsive_potential
+from .potentials import REPULSIVE_FORMS, attractive_potential, repulsive_potential
 from .scene import Scene
 from .types import Status
 
@@ -121,7 +121,7 @@ class RRTConfig:
       connect_range: largest ∞-norm distance to the goal at which a straight connection is tried, rad.
       min_resolution: smallest ``resolution`` the buffers are sized for, rad.
       attraction: ``"joint"`` (``q_goal − q``) or ``"workspace"`` (−∇ eq. 6).
-      repulsive: ``"improved"`` (eq. 11) or ``"classic"`` (eq. 7).
+      repulsive: one of :data:`jaxplan.potentials.REPULSIVE_FORMS` (eq. 11 continuous / as printed, eq. 7).
     """
 
     capacity: int = 2048
@@ -237,10 +237,7 @@ def _field_directions(
         frames = fk(arm, x)
         d_obs = link_clearance(arm, scene, x, frames)[1:]  # [n], link i's body
         d_goal = safe_norm(frames[1:-1, :3, 3] - C_goal)  # [n]
-        if config.repulsive == "improved":
-            rep = improved_repulsive_potential(d_obs, d_goal, 1.0, p.d0)
-        else:
-            rep = classic_repulsive_potential(d_obs, 1.0, p.d0)
+        rep = repulsive_potential(d_obs, d_goal, 1.0, p.d0, form=config.repulsive)
         return jnp.stack([jnp.sum(rep), jnp.sum(attractive_potential(d_goal, 1.0))])
 
     if config.attraction == "joint":

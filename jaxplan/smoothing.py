@@ -55,6 +55,35 @@ def _norm(x: Array) -> Array:
 # Dense collision checks.
 
 
+def lever_arms(arm: Arm) -> Array:
+    """[S, n] ``R_j``: an upper bound on sphere s's distance from joint j's axis, in any configuration (m).
+
+    Exact for the sphere's own joint; for an earlier joint, the distance of the next joint origin from
+    the axis plus the chain of fixed link offsets to the sphere (triangle inequality). 0 for joints
+    that do not move the sphere. Turning joint j by δ moves the centre at most ``δ R_j``.
+    """
+    n = arm.n_joints
+    t = arm.T_parent_joint[:, :3, 3]  # [n, 3] origin of joint i in link i-1's frame
+    a = arm.axis  # [n, 3], the same in joint and link frame (rotation about it keeps it)
+    tn = _norm(t)
+    C = jnp.concatenate([jnp.zeros(1, tn.dtype), jnp.cumsum(tn)])  # C[m] = Σ_{i<m} ‖t_i‖
+    c = arm.sphere_center  # [S, 3] in the sphere's link frame
+    k = arm.sphere_link  # [S]; link k is moved by joints 0..k-1
+    cn = _norm(c)
+
+    def perp(p, ax):
+        return _norm(p - jnp.sum(p * ax, -1, keepdims=True) * ax)
+
+    cols = []
+    for j in range(n):
+        own = perp(c, jnp.broadcast_to(a[j], c.shape))  # sphere on link j+1
+        nxt = perp(t[min(j + 1, n - 1)], a[j])  # origin of link j+2 from joint j's axis
+        chain = jnp.where(j + 2 < k, C[k] - C[min(j + 2, n)], 0.0)  # ‖o_{j+2} → o_k‖ bound
+        r = jnp.where(k == j + 1, own, nxt + chain + cn)
+        cols.append(jnp.where(j + 1 <= k, r, 0.0))
+    return jnp.stack(cols, axis=-1)
+
+
 def motion_bound(arm: Arm, resolution: Array | float) -> Array:
     """Upper bound on how far each collision sphere's centre moves between two dense samples.
 
@@ -72,26 +101,7 @@ def motion_bound(arm: Arm, resolution: Array | float) -> Array:
     Returns:
       [S] bound per sphere, m (0 for base spheres). ``jnp.max`` of it is the arm's bound.
     """
-    n = arm.n_joints
-    t = arm.T_parent_joint[:, :3, 3]  # [n, 3] origin of joint i in link i-1's frame
-    a = arm.axis  # [n, 3], the same in joint and link frame (rotation about it keeps it)
-    tn = _norm(t)
-    C = jnp.concatenate([jnp.zeros(1, tn.dtype), jnp.cumsum(tn)])  # C[m] = Σ_{i<m} ‖t_i‖
-    c = arm.sphere_center  # [S, 3] in the sphere's link frame
-    k = arm.sphere_link  # [S]; link k is moved by joints 0..k-1
-    cn = _norm(c)
-
-    def perp(p, ax):
-        return _norm(p - jnp.sum(p * ax, -1, keepdims=True) * ax)
-
-    total = jnp.zeros(c.shape[0], c.dtype)
-    for j in range(n):
-        own = perp(c, jnp.broadcast_to(a[j], c.shape))  # sphere on link j+1
-        nxt = perp(t[min(j + 1, n - 1)], a[j])  # origin of link j+2 from joint j's axis
-        chain = jnp.where(j + 2 < k, C[k] - C[min(j + 2, n)], 0.0)  # ‖o_{j+2} → o_k‖ bound
-        r = jnp.where(k == j + 1, own, nxt + chain + cn)
-        total = total + jnp.where(j + 1 <= k, r, 0.0)
-    return jnp.asarray(resolution, total.dtype) * total
+    return jnp.asarray(resolution, arm.sphere_radius.dtype) * jnp.sum(lever_arms(arm), axis=-1)
 
 
 def segment_free(
