@@ -28,9 +28,14 @@ def _mujoco_frames(arm, q):
     return out
 
 
-@pytest.mark.parametrize("arm_name", ["ur5", "paper_arm"])
+@pytest.mark.parametrize("arm_name", ["ur5", "paper_arm", "ur5_spherized_urdf"])
 def test_fk_matches_mujoco(arm_name, rng):
-    arm = getattr(jp.arms, arm_name)()
+    if arm_name == "ur5_spherized_urdf":
+        from conftest import mbm_path
+
+        arm = jp.arms.from_urdf(mbm_path("ur5_spherized.urdf"), mbm_path("ur5.srdf"))
+    else:
+        arm = getattr(jp.arms, arm_name)()
     q = rng.uniform(np.asarray(arm.lower), np.asarray(arm.upper), size=(40, arm.n_joints))
     T = np.asarray(jp.fk(arm, jnp.asarray(q, jnp.float32)))
     C = np.asarray(sphere_centers(arm, jnp.asarray(q, jnp.float32)))
