@@ -451,7 +451,20 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     return PlanResult(path=out_path, n_waypoints=out_n, success=solved, status=status, stats=stats)
 
 
-def plan(arm: Arm, scene: Scene, q_start: Any, q_goal: Any, *, key: Any, **kw) -> PlanResult:
+def plan(
+    arm: Arm,
+    scene: Scene,
+    q_start: Any,
+    q_goal: Any,
+    *,
+    key: Any,
+    params: APFParams | None = None,
+    rrt_params: RRTParams | None = None,
+    config: PlannerConfig = PlannerConfig(),
+    margin: float = 0.01,
+    on_invalid: str = "raise",
+    progress: Progress | None = None,
+) -> PlanResult:
     """Plans one problem (q_start, q_goal [n] rad); the result has no batch axis.
 
     Same pipeline and arguments as :func:`plan_batch`; ``plan(..., key=k)`` equals row i of
@@ -467,13 +480,8 @@ def plan(arm: Arm, scene: Scene, q_start: Any, q_goal: Any, *, key: Any, **kw) -
         raise InputError("plan takes one scene; use plan_batch for a batch of scenes")
     if key is None:
         raise InputError("key is required (a jax.random.PRNGKey): planning uses randomness (IRRT, shortcutting)")
-    kw.setdefault("params", None)
-    kw.setdefault("rrt_params", None)
-    kw.setdefault("config", PlannerConfig())
-    kw.setdefault("margin", 0.01)
-    kw.setdefault("on_invalid", "raise")
-    kw.setdefault("progress", None)
-    res = _plan_batch(arm, scene, qs, qg, jnp.asarray(key)[None], **kw)
+    res = _plan_batch(arm, scene, qs, qg, jnp.asarray(key)[None], params=params, rrt_params=rrt_params, config=config,
+                      margin=margin, on_invalid=on_invalid, progress=progress)
     return PlanResult(
         path=res.path[0], n_waypoints=res.n_waypoints[0], success=res.success[0], status=res.status[0],
         stats={k: v[0] for k, v in res.stats.items()},

@@ -25,8 +25,12 @@ class ProgressBar:
         self.stream = stream or sys.stderr
         self.width = width
         self.t0 = time.perf_counter()
+        self.open = None  # stage whose line is still open
 
     def __call__(self, stage: str, done: int, total: int) -> None:
+        if self.open is not None and self.open != stage:
+            self.stream.write("\n")  # a stage ended before reaching its total: keep its line
+        self.open = stage if done < total else None
         frac = 1.0 if total == 0 else done / total
         bar = "#" * int(round(frac * self.width))
         self.stream.write(f"\r  {stage:<9} [{bar:<{self.width}}] {done:>5}/{total:<5} {time.perf_counter() - self.t0:6.1f} s")
