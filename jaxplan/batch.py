@@ -220,10 +220,15 @@ def _to_capacity(segments: list[np.ndarray], W: int) -> tuple[np.ndarray, int]:
     return _pad_rows(p, W), len(p)
 
 
-def _problem_keys(key: Any, B: int) -> jax.Array:
+def _check_key(key: Any) -> jax.Array:
     if key is None:
         raise InputError("key is required (a jax.random.PRNGKey): planning uses randomness (IRRT, shortcutting)")
-    key = jnp.asarray(key)
+    return jnp.asarray(key)
+
+
+def _problem_keys(key: Any, B: int) -> jax.Array:
+    """[B] keys, ``fold_in(key, i)`` for problem i."""
+    key = _check_key(key)
     return jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(B))
 
 
@@ -478,9 +483,7 @@ def plan(
     qg = as_float_array(q_goal, "q_goal", (n,)).reshape(1, n)
     if _scene_batched(scene):
         raise InputError("plan takes one scene; use plan_batch for a batch of scenes")
-    if key is None:
-        raise InputError("key is required (a jax.random.PRNGKey): planning uses randomness (IRRT, shortcutting)")
-    res = _plan_batch(arm, scene, qs, qg, jnp.asarray(key)[None], params=params, rrt_params=rrt_params, config=config,
+    res = _plan_batch(arm, scene, qs, qg, _check_key(key)[None], params=params, rrt_params=rrt_params, config=config,
                       margin=margin, on_invalid=on_invalid, progress=progress)
     return PlanResult(
         path=res.path[0], n_waypoints=res.n_waypoints[0], success=res.success[0], status=res.status[0],
