@@ -85,6 +85,8 @@ def for_method(method: str, **kw) -> PlannerConfig:
     cfg = PlannerConfig(method=method, **kw)
     if method == "apf":
         cfg = dataclasses.replace(cfg, apf=dataclasses.replace(cfg.apf, repulsive="classic"), max_escapes=0)
+    if method == "astar" and "astar" not in kw:  # a whole problem, not a short escape: coarser lattice, bigger budget
+        cfg = dataclasses.replace(cfg, astar=AStarConfig(step=0.2, max_nodes=4000, max_path=cfg.capacity))
     return cfg
 
 

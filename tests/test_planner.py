@@ -105,4 +105,18 @@ def test_orchard_successes_are_collision_free_in_mujoco():
 @pytest.mark.slow
 def test_orchard_success_rate_200_problems():
     rates = [_orchard_check(50, seed=s) for s in range(4)]
+    print(f"orchard success rates over 4 x 50 problems: {rates}")
     assert np.mean(rates) >= 0.95, rates
+
+
+@pytest.mark.parametrize("method", ["iapf", "astar", "rrt", "irrt"])
+def test_baselines_run_through_the_same_api(ur5, method):
+    scene, qs, qg = _small_problems()
+    res = jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(0), config=batch.for_method(method))
+    assert res.path.shape == (3, batch.PlannerConfig().capacity, 6)
+    assert res.success.any(), [Status(int(s)).name for s in res.status]
+    ok = res.success
+    checked = jp.validate(ur5, scene, res.path[ok], res.n_waypoints[ok], q_start=qs[ok], q_goal=qg[ok], backend="native")
+    assert checked.all()
+    if method in ("rrt", "irrt"):
+        assert np.all(res.stats["stage"][ok] == 2)
