@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import ConfigError
-from .geometry import FAR, is_free, near_distances, near_obstacles, obstacle_distances, per_link_min, self_distances, within_limits
+from .geometry import FAR, KIND_ID, is_free, obstacle_table, near_distances, near_obstacles, obstacle_distances, per_link_min, self_distances, within_limits
 from .kinematics import Arm, fk, sphere_centers
 from .potentials import REPULSIVE_FORMS, APFParams, potential, potential_terms
 from .scene import Scene
@@ -252,22 +252,13 @@ def obstacle_envelopes(scene: Scene) -> tuple[Array, Array]:
     Returns:
       ``(centers [K, 3], radii [K])`` m; the ground column has radius :data:`FAR` (never chosen).
     """
-    cap_c = 0.5 * (scene.capsule_a + scene.capsule_b)
-    cap_r = 0.5 * jnp.linalg.norm(scene.capsule_b - scene.capsule_a, axis=-1) + scene.capsule_radius
-    centers = jnp.concatenate(
-        [scene.sphere_center, cap_c, scene.box_center, scene.cylinder_center, scene.ellipsoid_center, jnp.zeros((1, 3))]
+    t = obstacle_table(scene)
+    r = jnp.select(
+        [t.kind == KIND_ID["sphere"], t.kind == KIND_ID["capsule"], t.kind == KIND_ID["cylinder"], t.kind == KIND_ID["ellipsoid"]],
+        [t.size[:, 0], t.size[:, 0] + t.size[:, 1], jnp.linalg.norm(t.size[:, :2], axis=-1), jnp.max(t.size, axis=-1)],
+        jnp.linalg.norm(t.size, axis=-1),  # box: half-diagonal
     )
-    radii = jnp.concatenate(
-        [
-            scene.sphere_radius,
-            cap_r,
-            jnp.linalg.norm(scene.box_half, axis=-1),
-            jnp.sqrt(scene.cylinder_radius**2 + scene.cylinder_half_length**2),
-            jnp.max(scene.ellipsoid_radii, axis=-1),
-            jnp.full((1,), FAR),
-        ]
-    )
-    return centers, radii
+    return jnp.concatenate([t.center, jnp.zeros((1, 3))]), jnp.concatenate([r, jnp.full((1,), FAR)])
 
 
 def _unit(v: Array) -> Array:

@@ -79,20 +79,25 @@ def _random_scene(rng):
     )
 
 
+def _mujoco_contact_counts(arm, scene, q):
+    """Native MuJoCo contact count (mj_forward on the exported MJCF) for each configuration of q [N, 6]."""
+    m = mujoco.MjModel.from_xml_string(jp.scenes.to_mjcf(scene, arm))
+    d = mujoco.MjData(m)
+    out = []
+    for qi in q:
+        d.qpos[:6] = qi
+        mujoco.mj_forward(m, d)
+        out.append(d.ncon)
+    return np.array(out)
+
+
 @pytest.mark.parametrize("arm_name", ["ur5", "paper_arm"])
 def test_free_in_jax_implies_free_in_mujoco(arm_name, rng):
     arm = getattr(jp.arms, arm_name)()
     scene = _random_scene(rng)
-    m = mujoco.MjModel.from_xml_string(jp.scenes.to_mjcf(scene, arm))
-    d = mujoco.MjData(m)
     q = rng.uniform(np.asarray(arm.lower), np.asarray(arm.upper), size=(400, 6))
     dj = np.asarray(jp.clearance(arm, scene, jnp.asarray(q, jnp.float32)))
-    ncon = []
-    for qi in q:
-        d.qpos[:6] = qi
-        mujoco.mj_forward(m, d)
-        ncon.append(d.ncon)
-    ncon = np.array(ncon)
+    ncon = _mujoco_contact_counts(arm, scene, q)
     assert np.all(ncon[dj > 0] == 0), "a configuration free in JAX is in contact in MuJoCo"
     # The check is not vacuous: both free and colliding configurations occur, and deep JAX
     # penetrations of exact primitives are contacts in MuJoCo too.
@@ -102,16 +107,9 @@ def test_free_in_jax_implies_free_in_mujoco(arm_name, rng):
 
 def test_self_collision_matches_mujoco(ur5, rng):
     scene = jp.scenes.from_primitives()
-    m = mujoco.MjModel.from_xml_string(jp.scenes.to_mjcf(scene, ur5))
-    d = mujoco.MjData(m)
     q = rng.uniform(-np.pi, np.pi, size=(400, 6))
     ds = np.asarray(jnp.min(G.self_distances(ur5, jp.kinematics.sphere_centers(ur5, jnp.asarray(q, jnp.float32))), -1))
-    ncon = []
-    for qi in q:
-        d.qpos[:6] = qi
-        mujoco.mj_forward(m, d)
-        ncon.append(d.ncon)
-    ncon = np.array(ncon)
+    ncon = _mujoco_contact_counts(ur5, scene, q)
     assert np.all(ncon[ds > 1e-5] == 0) and np.all(ncon[ds < -1e-5] > 0)
     assert (ds < 0).sum() > 10, "random UR5 poses must include some self-collisions"
 
