@@ -1,12 +1,20 @@
-"""Every experiment script runs in its --small mode and writes its JSON."""
+"""Every experiment script (``experiments/NN_name.py``) runs in its --small mode and writes its JSON.
 
+Scripts are discovered, so a new experiment is smoke-tested by being there. Each one has
+``main(argv) -> dict`` with a non-empty ``"rows"`` list and writes ``<out>/NN_name.json`` with
+``"experiment": "NN_name"``.
+"""
+
+import glob
 import importlib.util
 import json
 import os
+import re
 
 import pytest
 
 EXP = os.path.join(os.path.dirname(__file__), "..", "experiments")
+NAMES = sorted(os.path.basename(p)[:-3] for p in glob.glob(os.path.join(EXP, "[0-9][0-9]_*.py")))
 
 
 def _load(name):
@@ -16,7 +24,12 @@ def _load(name):
     return mod
 
 
-@pytest.mark.parametrize("name", ["01_collision_throughput", "02_planning"])
+def test_experiments_found():
+    assert {"01_collision_throughput", "02_planning"} <= set(NAMES)
+    assert all(re.fullmatch(r"\d\d_[a-z0-9_]+", n) for n in NAMES)
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_experiment_small(name, tmp_path):
     out = _load(name).main(["--small", "--out", str(tmp_path)])
     assert out["rows"]
