@@ -339,6 +339,20 @@ def from_dict(d: Any) -> Scene:
     return _from_kind_dict(prims)
 
 
+def _fsync_dir(folder: str) -> None:
+    """fsyncs a folder so a rename inside it survives power loss (no-op where folders cannot be opened)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Writes ``text`` to ``path`` atomically (temporary file in the same folder + rename)."""
     path = os.fspath(path)
@@ -351,6 +365,7 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        _fsync_dir(folder)  # make the rename itself durable (power loss), not just the bytes
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -1,0 +1,155 @@
+"""RowLog: append-only JSON-lines result rows that resume and survive SIGKILL without loss or corruption."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from jaxplan.errors import ConfigError, InputError
+from jaxplan.records import RowLog
+
+META = {"experiment": "t", "seed": 3, "sizes": [1, 2], "cfg": {"k_r": 0.5}}
+
+
+def test_new_file_has_header_and_roundtrips(tmp_path):
+    p = tmp_path / "sub" / "rows.jsonl"
+    log = RowLog(p, META)
+    assert p.exists() and log.done == set() and log.rows() == []
+    header = json.loads(p.read_text().splitlines()[0])
+    assert header == {"jaxplan_rowlog": 1, "meta": META}
+    log.append([{"id": 0, "x": 1.5}, {"id": 1, "x": np.float32(2.0), "v": np.arange(3), "ok": np.bool_(True)}])
+    log.append([{"id": 2, "x": float("nan")}])
+    again = RowLog(p, META)
+    assert again.done == {0, 1, 2}
+    assert again.rows() == [{"id": 0, "x": 1.5}, {"id": 1, "x": 2.0, "v": [0, 1, 2], "ok": True}, {"id": 2, "x": None}]
+    assert again.rows() == log.rows()
+    # every line is strict JSON (no NaN tokens a strict parser would reject)
+    for line in p.read_text().splitlines():
+        json.loads(line, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+
+
+def test_rows_are_copies(tmp_path):
+    log = RowLog(tmp_path / "r.jsonl", META)
+    log.append([{"id": "a", "v": [1, 2]}])
+    log.rows()[0]["v"].append(3)
+    assert log.rows() == [{"id": "a", "v": [1, 2]}]
+
+
+def test_duplicate_key_raises_and_writes_nothing(tmp_path):
+    p = tmp_path / "r.jsonl"
+    log = RowLog(p, META)
+    log.append([{"id": 1}])
+    before = p.read_bytes()
+    with pytest.raises(InputError, match="id=1"):
+        log.append([{"id": 2}, {"id": 1}])
+    with pytest.raises(InputError, match="id=5"):
+        log.append([{"id": 5}, {"id": 5}])
+    assert p.read_bytes() == before and log.done == {1}
+    with pytest.raises(InputError, match="key field 'id'"):
+        log.append([{"x": 1}])
+    with pytest.raises(InputError, match="must be a dict"):
+        log.append([[1, 2]])
+    with pytest.raises(InputError, match="JSON-serialisable"):
+        log.append([{"id": 9, "f": object()}])
+    assert p.read_bytes() == before
+
+
+def test_list_keys_and_custom_key(tmp_path):
+    log = RowLog(tmp_path / "r.jsonl", META, key="cell")
+    log.append([{"cell": [0.1, 2], "v": 1}])
+    assert RowLog(tmp_path / "r.jsonl", META, key="cell").done == {(0.1, 2)}
+    with pytest.raises(InputError):
+        log.append([{"cell": [0.1, 2]}])
+
+
+def test_meta_mismatch_names_the_difference(tmp_path):
+    p = tmp_path / "r.jsonl"
+    RowLog(p, META).append([{"id": 0}])
+    with pytest.raises(ConfigError, match=r"seed: 3 on disk != 4 given"):
+        RowLog(p, {**META, "seed": 4})
+    with pytest.raises(ConfigError, match=r"cfg\.k_r"):
+        RowLog(p, {**META, "cfg": {"k_r": 1.0}})
+    with pytest.raises(ConfigError, match="extra"):
+        RowLog(p, {**META, "extra": 1})
+    # numpy values in meta compare by value
+    RowLog(p, {**META, "seed": np.int64(3)})
+
+
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("", ":1:"),
+        ('{"jaxplan_rowlog": 1, "meta": {}}\n{"id": 1\n', ":2:"),
+        ('{"jaxplan_rowlog": 2, "meta": {}}\n', ":1:"),
+        ('{"meta": {}}\n', ":1:"),
+        ('[1, 2]\n', ":1:"),
+        ('{"jaxplan_rowlog": 1, "meta": {}}\n{"id": 1}\n{"id": 1}\n', ":3: duplicated"),
+        ('{"jaxplan_rowlog": 1, "meta": {}}\n{"id": 1}\n{"x": 1}\n', ":3:"),
+        ('{"jaxplan_rowlog": 1, "meta": {}}\n"row"\n', ":2:"),
+    ],
+)
+def test_malformed_file_names_path_and_line(tmp_path, text, where):
+    p = tmp_path / "bad.jsonl"
+    p.write_text(text)
+    with pytest.raises(InputError) as e:
+        RowLog(p, {})
+    assert str(p) + where in str(e.value)
+    assert not isinstance(e.value, ConfigError)
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(InputError, match="meta must be a dict"):
+        RowLog(tmp_path / "r.jsonl", ["a"])  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="key must be"):
+        RowLog(tmp_path / "r.jsonl", {}, key="")
+    log = RowLog(tmp_path / "r.jsonl", {})
+    with pytest.raises(InputError, match="list of dicts"):
+        log.append({"id": 1})  # type: ignore[arg-type]
+
+
+def test_no_temporary_files_left(tmp_path):
+    log = RowLog(tmp_path / "r.jsonl", META)
+    for i in range(5):
+        log.append([{"id": i}])
+    assert sorted(os.listdir(tmp_path)) == ["r.jsonl"]
+
+
+_WRITER = textwrap.dedent(
+    """
+    import sys
+    from jaxplan.records import RowLog
+    log = RowLog(sys.argv[1], {"run": "kill"})
+    i = max(log.done, default=-1) + 1
+    while i < 100000:
+        log.append([{"id": i + j, "payload": "x" * 500} for j in range(7)])
+        i += 7
+        print(i, flush=True)
+    """
+)
+
+
+def test_sigkill_mid_append_never_corrupts(tmp_path):
+    """A writer killed at random instants leaves a parseable file; the resumed writer continues without gaps."""
+    p = tmp_path / "kill.jsonl"
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(p)], stdout=subprocess.PIPE, text=True)
+        assert proc.stdout is not None
+        proc.stdout.readline()  # at least one append happened
+        time.sleep(float(rng.uniform(0.05, 0.3)))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        log = RowLog(p, {"run": "kill"})  # parses: no torn line
+        ids = sorted(r["id"] for r in log.rows())
+        assert ids == list(range(len(ids))) and len(ids) % 7 == 0  # whole chunks only, no gaps, no duplicates
+    assert len(ids) > 7
+    leftovers = [f for f in os.listdir(tmp_path) if f != "kill.jsonl"]
+    assert all(f.startswith(".tmp_") for f in leftovers)  # a kill between mkstemp and replace may leave a temp file
