@@ -26,6 +26,7 @@ from .validate import validate as validate
 from . import scene as scene
 from . import scenes as scenes
 from .errors import (
+    BatchTooLargeError as BatchTooLargeError,
     CollisionError as CollisionError,
     ConfigError as ConfigError,
     InputError as InputError,

@@ -21,6 +21,8 @@ def as_float_array(x: Any, name: str, shape_tail: tuple[int, ...] = (), *, allow
     Raises:
       InputError: not numeric, wrong trailing shape, or NaN/inf present.
     """
+    if np.iscomplexobj(x):  # np.asarray(..., float64) would silently drop the imaginary part
+        raise InputError(f"{name} must be real, got a complex array")
     try:
         a = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as e:
@@ -46,3 +48,62 @@ def check_positive(a: np.ndarray, name: str, *, strict: bool = True, max_value: 
     if max_value is not None and np.any(a > max_value):
         v = a[a > max_value].ravel()[0]
         raise InputError(f"{name} must be <= {max_value} (absurd size), got {v}")
+
+
+def check_plan_call(arm: Any, scene: Any, q_starts: Any, *, key: Any, config: Any, margin: Any) -> None:
+    """Host checks of a :func:`jaxplan.plan_batch` / :func:`jaxplan.plan` call before anything is traced.
+
+    Checks the argument types (``Arm``, ``Scene``, ``PlannerConfig``), the PRNG key, ``margin``
+    (finite, in [0, 1] m), ``config.resolution`` (finite, in (0, 1] rad) and ``config.max_escapes``
+    (int ≥ 0), and, for a ``[B, n]`` batch, that the largest stage fits in device memory
+    (:func:`jaxplan.memory.check_batch`).
+
+    Raises:
+      InputError: a wrong type, key or value (naming it and what is allowed).
+      ConfigError: a bad ``config`` value.
+      BatchTooLargeError: the batch does not fit in memory (the message says how many problems fit).
+    """
+    from .batch import PlannerConfig
+    from .errors import ConfigError
+    from .kinematics import Arm
+    from .memory import check_batch
+    from .scene import Scene
+
+    if not isinstance(arm, Arm):
+        raise InputError(f"arm must be a jaxplan Arm (e.g. jp.arms.ur5()), got {type(arm).__name__}")
+    if not isinstance(scene, Scene):
+        raise InputError(f"scene must be a jaxplan Scene (e.g. jp.scenes.load(path)), got {type(scene).__name__}")
+    if not isinstance(config, PlannerConfig):
+        raise ConfigError(f"config must be a PlannerConfig, got {type(config).__name__}")
+    _check_key(key)
+    m = as_float_array(margin, "margin")
+    if m.shape != () or not 0.0 <= float(m) <= 1.0:
+        raise InputError(f"margin must be a scalar clearance in [0, 1] m, got {margin!r}")
+    r = config.resolution
+    if not isinstance(r, (int, float)) or not np.isfinite(r) or not 0.0 < r <= 1.0:
+        raise ConfigError(f"config.resolution must be a joint step in (0, 1] rad, got {r!r}")
+    if not isinstance(config.max_escapes, (int, np.integer)) or config.max_escapes < 0:
+        raise ConfigError(f"config.max_escapes must be an int >= 0, got {config.max_escapes!r}")
+    shape = np.shape(q_starts) if not isinstance(q_starts, (str, bytes)) else ()
+    if len(shape) == 2 and shape[0] >= 1:
+        check_batch(arm, scene, int(shape[0]), config)
+
+
+def _check_key(key: Any) -> None:
+    """A PRNG key: ``jax.random.key(seed)`` (typed, shape ()) or ``jax.random.PRNGKey(seed)`` (uint32 [2])."""
+    import jax
+
+    allowed = "a jax.random.PRNGKey(seed) (uint32 [2]) or jax.random.key(seed)"
+    if key is None:
+        raise InputError(f"key is required ({allowed}): planning uses randomness (IRRT, shortcutting)")
+    dtype = getattr(key, "dtype", None)
+    if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
+        if np.shape(key) != ():
+            raise InputError(f"key must be a single key, got a typed key array of shape {np.shape(key)}")
+        return
+    try:
+        a = np.asarray(key)
+    except Exception:  # any object numpy cannot hold
+        raise InputError(f"key must be {allowed}, got {type(key).__name__}") from None
+    if a.dtype != np.uint32 or a.shape != (2,):
+        raise InputError(f"key must be {allowed}, got {type(key).__name__} of dtype {a.dtype} and shape {a.shape}")

@@ -33,3 +33,7 @@ class CollisionError(InputError):
 
 class UnreachableError(InputError):
     """Inverse kinematics found no valid configuration for a target."""
+
+
+class BatchTooLargeError(InputError):
+    """A batch would not fit in the device's memory (the message says how many problems fit)."""
