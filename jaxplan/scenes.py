@@ -12,3 +12,5 @@ from .mbm import iter_mbm as iter_mbm
 from .mbm import load_mbm as load_mbm
 from .orchard import measure_obstacle_ratio as measure_obstacle_ratio
 from .orchard import orchard as orchard
+from .tabletop import tabletop as tabletop
+from .tabletop import tabletop_set as tabletop_set
