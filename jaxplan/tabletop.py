@@ -46,7 +46,7 @@ from .geometry import clearance, is_free
 from .kinematics import Arm, fk
 from .scene import Scene, from_primitives, stack
 
-__all__ = ["TabletopLayout", "TabletopProblems", "tabletop", "tabletop_set", "front_direction", "hand_in_region", "straight_line_clearance"]
+__all__ = ["TabletopLayout", "TabletopProblems", "front_direction", "hand_in_region", "straight_line_clearance", "tabletop", "tabletop_set"]
 
 KINDS = ("sphere", "box", "capsule")
 _CHUNK = 4096  # configurations per clearance call (one compiled shape per arm and scene capacity)

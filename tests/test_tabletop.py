@@ -5,13 +5,12 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from conftest import mbm_path
 
 import jaxplan as jp
 from jaxplan import tabletop as tt
 from jaxplan.geometry import obstacle_distances
 from jaxplan.kinematics import sphere_centers
-
-from conftest import mbm_path
 
 MARGIN = 0.01
 FINE = 0.005  # rad: the test's own straight-line sampling, 4x finer than the generator's 0.02
