@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import as_float_array
-from .errors import ConfigError, RobotModelError
+from .errors import ConfigError, InputError, RobotModelError
 
 Array = jax.Array
 
@@ -171,7 +171,8 @@ def fk(arm: Arm, q: Array) -> Array:
     """
     q = jnp.asarray(q)
     n = arm.n_joints
-    assert q.shape[-1] == n, f"q must be [..., {n}], got {q.shape}"
+    if q.ndim == 0 or q.shape[-1] != n:  # a static shape: raising here is fine under jit too
+        raise InputError(f"q must be [..., {n}] rad (one angle per joint), got shape {q.shape}")
     dtype = jnp.result_type(q.dtype, arm.T_parent_joint.dtype)
     q = q.astype(dtype)
     R = _axis_angle(arm.axis.astype(dtype), q)  # [..., n, 4, 4]

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import SceneError
+from .errors import InputError, SceneError
 from .kinematics import Arm
 from .scene import Scene, as_primitives, from_primitives
 
@@ -162,8 +162,13 @@ def from_mjcf(xml: str) -> Scene:
       SceneError: the XML does not compile, or a geom type has no jaxplan primitive (mesh, hfield,
         sdf) or a plane is not horizontal — naming the geom.
     """
+    import re
+
     import mujoco
 
+    root = re.search(r"<\s*([A-Za-z_][\w.-]*)", re.sub(r"<\?.*?\?>|<!--.*?-->", "", str(xml), flags=re.S))
+    if root is not None and root.group(1) != "mujoco":  # MuJoCo also compiles URDF: not a scene
+        raise SceneError(f"an MJCF scene must have a <mujoco> root element, got <{root.group(1)}>")
     try:
         m = mujoco.MjModel.from_xml_string(xml)
     except Exception as e:  # mujoco raises ValueError with the parser message
@@ -213,12 +218,17 @@ def from_mjcf(xml: str) -> Scene:
         rows = prims[kind]
         return tuple(np.array([r[i] for r in rows]) for i in range(len(rows[0]))) if rows else None
 
-    return from_primitives(
-        spheres=cols("sphere"),
-        capsules=cols("capsule"),
-        boxes=cols("box"),
-        cylinders=cols("cylinder"),
-        ellipsoids=cols("ellipsoid"),
-        ground_z=ground,
-        targets=(np.array([t[0] for t in targets]), np.array([t[1] for t in targets])) if targets else None,
-    )
+    try:
+        return from_primitives(
+            spheres=cols("sphere"),
+            capsules=cols("capsule"),
+            boxes=cols("box"),
+            cylinders=cols("cylinder"),
+            ellipsoids=cols("ellipsoid"),
+            ground_z=ground,
+            targets=(np.array([t[0] for t in targets]), np.array([t[1] for t in targets])) if targets else None,
+        )
+    except SceneError:
+        raise
+    except InputError as e:  # sizes MuJoCo accepts but jaxplan does not (absurd, ...)
+        raise SceneError(f"MJCF scene: {e}") from None

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import as_float_array, check_positive
-from .errors import SceneError
+from .errors import InputError, SceneError
 
 Array = jax.Array
 
@@ -270,7 +270,7 @@ def _from_kind_dict(prims: dict[str, dict[str, Any]], capacity: dict[str, int] |
         boxes=get("box", "center", "rot", "half"),
         cylinders=get("cylinder", "center", "rot", "radius", "half_length"),
         ellipsoids=get("ellipsoid", "center", "rot", "radii"),
-        ground_z=float(np.asarray(g).reshape(-1)[0]) if len(np.asarray(g).reshape(-1)) else None,
+        ground_z=float(as_float_array(g, "ground z").reshape(-1)[0]) if np.size(g) else None,
         targets=(t["center"], t["radius"]) if t is not None and len(np.asarray(t["center"])) else None,
         capacity=capacity,
     )
@@ -336,7 +336,18 @@ def from_dict(d: Any) -> Scene:
         bad = set(fields) - _ALLOWED_KEYS[kind]
         if bad:
             raise SceneError(f"unknown field(s) {sorted(bad)} for {kind}; allowed: {sorted(_ALLOWED_KEYS[kind])}")
-    return _from_kind_dict(prims)
+        missing = _ALLOWED_KEYS[kind] - set(fields) - {"rot"}  # rotations default to the identity
+        if missing:
+            raise SceneError(f"{kind} lacks field(s) {sorted(missing)}; it needs {sorted(_ALLOWED_KEYS[kind] - {'rot'})}")
+        for f, v in fields.items():
+            if not isinstance(v, list):
+                raise SceneError(f"primitives.{kind}.{f} must be a JSON array (one entry per primitive), got {type(v).__name__} {v!r}")
+    try:
+        return _from_kind_dict(prims)
+    except SceneError:
+        raise
+    except InputError as e:  # the shared array checks: say it is the scene file that is bad
+        raise SceneError(f"bad scene: {e}") from None
 
 
 def _fsync_dir(folder: str) -> None:
