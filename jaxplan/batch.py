@@ -13,7 +13,11 @@ and regrouping on the host between stages (DESIGN §2, "Batching rules"):
 5. statistics (lengths, execution time) and, if asked, validation in MuJoCo (MJX or native).
 
 Batches are padded to power-of-two buckets so a new batch size rarely compiles anew, and every
-gain lives in traced pytrees, so a sweep over gains never recompiles.
+gain lives in traced pytrees, so a sweep over gains never recompiles: every leaf of ``params`` /
+``rrt_params`` may be a scalar (shared) or a [B] array (one value per problem), and the stages always
+vmap over a [B] copy, so shared and per-problem gains run the same compiled programs
+(:func:`jaxplan.sweep.sweep` relies on it). With several devices the batch axis of every stage is
+split over them (:mod:`jaxplan.sharding`).
 """
 
 from __future__ import annotations
@@ -28,15 +32,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import sharding as _sh
 from . import smoothing
-from ._checks import as_float_array
+from ._checks import as_float_array, check_plan_call
 from .apf import APFConfig, apf, temporary_target
 from .astar import AStarConfig, astar_batch
 from .errors import CollisionError, ConfigError, InputError
 from .geometry import clearance, within_limits
 from .kinematics import Arm
 from .potentials import APFParams
-from .rrt import RRTConfig, RRTParams, plain_rrt_params, rrt_core
+from .rrt import RRTConfig, RRTParams, _check_params as _check_rrt_params, plain_rrt_params, rrt_core
 from .scene import Scene
 from .types import PlanResult, Status
 
@@ -107,31 +112,37 @@ def _take(scene: Scene, idx: np.ndarray) -> Scene:
 # Jitted, vmapped single-problem stages (cached by jax.jit on the static arguments).
 
 
-@functools.partial(jax.jit, static_argnames=("config", "scene_axis"))
-def _apf_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_axis):
-    return jax.vmap(lambda s, a, b: apf(arm, s, a, b, params, margin, config=config), in_axes=(scene_axis, 0, 0))(scene, qs, qg)
+@functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
+def _apf_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_axis, mesh=None):
+    def one(arm, s, a, b, p, m):
+        return apf(arm, s, a, b, p, m, config=config)
+
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, None), mesh)(arm, scene, qs, qg, params, margin)
 
 
-@functools.partial(jax.jit, static_argnames=("scene_axis",))
-def _temp_batch(arm, scene, q, qg, params, margin, *, scene_axis):
-    return jax.vmap(lambda s, a, b: temporary_target(arm, s, a, b, params, margin), in_axes=(scene_axis, 0, 0))(scene, q, qg)
+@functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
+def _temp_batch(arm, scene, q, qg, params, margin, *, scene_axis, mesh=None):
+    return _sh.batch_map(temporary_target, (None, scene_axis, 0, 0, 0, None), mesh)(arm, scene, q, qg, params, margin)
 
 
-@functools.partial(jax.jit, static_argnames=("scene_axis",))
-def _segment_batch(arm, scene, qa, qb, resolution, margin, *, scene_axis):
-    return jax.vmap(lambda s, a, b: smoothing.segment_free(arm, s, a, b, resolution, margin), in_axes=(scene_axis, 0, 0))(scene, qa, qb)
+@functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
+def _segment_batch(arm, scene, qa, qb, resolution, margin, *, scene_axis, mesh=None):
+    return _sh.batch_map(smoothing.segment_free, (None, scene_axis, 0, 0, None, None), mesh)(arm, scene, qa, qb, resolution, margin)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "scene_axis"))
-def _rrt_batch(arm, scene, qs, qg, keys, params, *, config: RRTConfig, scene_axis):
-    return jax.vmap(lambda s, a, b, k: rrt_core(arm, s, a, b, k, params, config), in_axes=(scene_axis, 0, 0, 0))(scene, qs, qg, keys)
+@functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
+def _rrt_batch(arm, scene, qs, qg, keys, params, *, config: RRTConfig, scene_axis, mesh=None):
+    def one(arm, s, a, b, k, p):
+        return rrt_core(arm, s, a, b, k, p, config)
+
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, keys, params)
 
 
-@functools.partial(jax.jit, static_argnames=("scene_axis", "n_out", "do_smooth"))
-def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, n_out, do_smooth):
+@functools.partial(jax.jit, static_argnames=("scene_axis", "n_out", "do_smooth", "mesh"))
+def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, n_out, do_smooth, mesh=None):
     """Dense re-check, smoothing, lengths and timing of B padded paths."""
 
-    def one(s, p, c, k):
+    def one(arm, s, p, c, k, resolution, margin):
         free = smoothing.path_free(arm, s, p, c, resolution, margin)
         if do_smooth:
             sm = smoothing.smooth(arm, s, p, c, k, n_out=n_out, resolution=resolution, margin=margin)
@@ -149,7 +160,7 @@ def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, 
             execution_time=duration,
         )
 
-    return jax.vmap(one, in_axes=(scene_axis, 0, 0, 0))(scene, path, n, keys)
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, None, None), mesh)(arm, scene, path, n, keys, resolution, margin)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -167,13 +178,18 @@ def _check_problems(arm: Arm, scene: Scene, q_starts: Any, q_goals: Any) -> tupl
     return qs, qg
 
 
+@functools.partial(jax.jit, static_argnames=("scene_axis",))
+def _clearance_batch(arm, scene, q, *, scene_axis):
+    """[B] clearance of B configurations (scene shared or one per row)."""
+    return jax.vmap(lambda s, x: clearance(arm, s, x), in_axes=(scene_axis, 0))(scene, q)
+
+
 def _input_status(arm, scene, qs, qg, margin, scene_axis, on_invalid: str) -> np.ndarray:
     """Status per problem from start/goal limits and collisions; raises when ``on_invalid='raise'``."""
     lim = np.asarray(within_limits(arm, jnp.asarray(np.concatenate([qs, qg]), jnp.float32)))
-    d = jax.vmap(lambda s, q: clearance(arm, s, q), in_axes=(scene_axis, 0))
     B = len(qs)
-    free_s = np.asarray(d(scene, jnp.asarray(qs, jnp.float32))) > 0
-    free_g = np.asarray(d(scene, jnp.asarray(qg, jnp.float32))) > 0
+    free_s = np.asarray(_clearance_batch(arm, scene, jnp.asarray(qs, jnp.float32), scene_axis=scene_axis)) > 0
+    free_g = np.asarray(_clearance_batch(arm, scene, jnp.asarray(qg, jnp.float32), scene_axis=scene_axis)) > 0
     status = np.full(B, Status.NOT_RUN, np.int32)
     status[~free_g] = Status.GOAL_IN_COLLISION
     status[~free_s] = Status.START_IN_COLLISION
@@ -222,6 +238,30 @@ def _to_capacity(segments: list[np.ndarray], W: int) -> tuple[np.ndarray, int]:
     return _pad_rows(p, W), len(p)
 
 
+_POSITIVE_GAINS = ("d0", "d_min", "step", "goal_tol", "m")  # the rest of APFParams must be >= 0
+
+
+def _check_apf_params(params: Any, B: int) -> APFParams:
+    """Validates :class:`APFParams`; returns it with every leaf a [B] array (scalars broadcast).
+
+    Raises:
+      InputError: not an ``APFParams``; a leaf that is not a scalar or [B], not finite, or out of
+        range (``d0, d_min, step, goal_tol, m`` > 0, the others >= 0).
+    """
+    if not isinstance(params, APFParams):
+        raise InputError(f"params must be an APFParams, got {type(params).__name__}")
+    out = {}
+    for f in dataclasses.fields(APFParams):
+        a = as_float_array(getattr(params, f.name), f"params.{f.name}")
+        if a.shape not in ((), (B,)):
+            raise InputError(f"params.{f.name} must be a scalar or have shape ({B},) (one per problem), got {a.shape}")
+        bad = (a <= 0) if f.name in _POSITIVE_GAINS else (a < 0)
+        if np.any(bad):
+            raise InputError(f"params.{f.name} must be {'> 0' if f.name in _POSITIVE_GAINS else '>= 0'}, got {np.ravel(a)[np.ravel(bad)][0]}")
+        out[f.name] = np.broadcast_to(a.astype(jnp.result_type(float)), (B,))
+    return APFParams(**out)
+
+
 def _check_key(key: Any) -> jax.Array:
     if key is None:
         raise InputError("key is required (a jax.random.PRNGKey): planning uses randomness (IRRT, shortcutting)")
@@ -247,6 +287,7 @@ def plan_batch(
     margin: float = 0.01,
     on_invalid: str = "raise",
     progress: Progress | None = None,
+    devices: _sh.Devices = None,
 ) -> PlanResult:
     """Plans B problems at once with the paper's method (or a baseline, ``config.method``).
 
@@ -256,13 +297,17 @@ def plan_batch(
       q_starts, q_goals: [B, n] rad.
       key: PRNG key; problem i uses ``jax.random.fold_in(key, i)``, so
         ``plan_batch(...)[i] == plan(..., key=fold_in(key, i))``.
-      params: APF gains (traced; default :class:`APFParams`). rrt_params: IRRT gains.
+      params: APF gains (traced; default :class:`APFParams`); each leaf a scalar (shared) or a [B]
+        array (one value per problem). rrt_params: IRRT gains, likewise.
       config: static pipeline configuration.
       margin: obstacle clearance every configuration of a path keeps, m.
       on_invalid: ``"raise"`` (default: a start/goal out of limits or in collision raises
         :class:`~jaxplan.errors.InputError` / :class:`~jaxplan.errors.CollisionError`) or
         ``"status"`` (mark those problems with a :class:`Status` and plan the rest).
       progress: optional callback ``progress(stage, done, total)``.
+      devices: where the device stages run: ``None`` (all of :func:`jax.devices`; the batch axis is
+        split over them when there are several), an int k (the first k) or a list of devices
+        (:func:`jaxplan.sharding.batch_mesh`). Results do not depend on it.
 
     Returns:
       :class:`PlanResult` with ``[B, W, n]`` paths; ``stats`` also holds ``q_start`` and ``q_goal``.
@@ -271,22 +316,28 @@ def plan_batch(
       >>> res = jp.plan_batch(arm, scene, q_starts, q_goals, key=jax.random.PRNGKey(0))
       >>> res.success.mean()
     """
+    check_plan_call(arm, scene, q_starts, key=key, config=config, margin=margin)  # types, key, margin, memory
     qs, qg = _check_problems(arm, scene, q_starts, q_goals)
     return _plan_batch(arm, scene, qs, qg, _problem_keys(key, len(qs)), params=params, rrt_params=rrt_params,
-                       config=config, margin=margin, on_invalid=on_invalid, progress=progress)
+                       config=config, margin=margin, on_invalid=on_invalid, progress=progress, mesh=_sh.batch_mesh(devices))
 
 
-def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin, on_invalid, progress) -> PlanResult:
-    """:func:`plan_batch` on checked [B, n] numpy inputs with one PRNG key per problem ([B] keys)."""
+def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin, on_invalid, progress, mesh=None) -> PlanResult:
+    """:func:`plan_batch` on checked [B, n] numpy inputs with one PRNG key per problem ([B] keys).
+
+    ``mesh``: :func:`jaxplan.sharding.batch_mesh` (``None``: one device).
+    """
     t_begin = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise ConfigError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
-    params = APFParams() if params is None else params
     B, n, W = len(qs), arm.n_joints, config.capacity
     method = config.method
+    params = _check_apf_params(APFParams() if params is None else params, B)
     if rrt_params is None:
         rrt_params = plain_rrt_params() if method == "rrt" else RRTParams()
+    rrt_params = _check_rrt_params(rrt_params, B)
     batched = _scene_batched(scene)
+    shared_scene = None if batched else _sh.put(scene, mesh, batched=False)
     ax = 0 if batched else None
     tick = progress or (lambda *_: None)
 
@@ -299,16 +350,24 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     margin_j = jnp.float32(margin)
 
     def sub(idx: np.ndarray):
-        """Scene, starts and goals of the problems ``idx``, padded to a bucket."""
-        P = bucket(len(idx))
+        """Scene of the problems ``idx`` and their row indices, padded to a bucket (a multiple of the devices)."""
+        P = _sh.padded_size(bucket(len(idx)), mesh)
         pidx = _pad_rows(idx, P)
-        return (_take(scene, pidx) if batched else scene), pidx
+        return (_sh.put(_take(scene, pidx), mesh) if batched else shared_scene), pidx
+
+    def rows(x: Any, P: int, dtype: Any = jnp.float32):
+        """[len, ...] rows padded to P and placed for the stage (split over the mesh)."""
+        x = _pad_rows(np.asarray(x, dtype), P)
+        return jnp.asarray(x) if mesh is None else _sh.put(x, mesh)
+
+    def take(tree: Any, pidx: np.ndarray):
+        """Per-problem leaves (gains, keys) of rows ``pidx``, placed for the stage."""
+        return _sh.put(jax.tree.map(lambda x: x[pidx], tree), mesh)
 
     def run_apf(idx: np.ndarray, q_from: np.ndarray, q_to: np.ndarray):
         s, pidx = sub(idx)
         P = len(pidx)
-        r = _apf_batch(arm, s, jnp.asarray(_pad_rows(q_from, P), jnp.float32), jnp.asarray(_pad_rows(q_to, P), jnp.float32),
-                       params, margin_j, config=config.apf, scene_axis=ax)
+        r = _apf_batch(arm, s, rows(q_from, P), rows(q_to, P), take(params, pidx), margin_j, config=config.apf, scene_axis=ax, mesh=mesh)
         return jax.tree.map(lambda x: np.asarray(x)[: len(idx)], r)
 
     # Stage 1: APF, then rounds of: connect the problems in the goal's range (d1), escape the stuck ones.
@@ -329,8 +388,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             if len(short):
                 s, pidx = sub(short)
                 P = len(pidx)
-                free = np.asarray(_segment_batch(arm, s, jnp.asarray(_pad_rows(last[short], P)), jnp.asarray(_pad_rows(qg[short], P), jnp.float32),
-                                                 jnp.float32(config.resolution), margin_j, scene_axis=ax))[: len(short)]
+                free = np.asarray(_segment_batch(arm, s, rows(last[short], P), rows(qg[short], P),
+                                                 jnp.float32(config.resolution), margin_j, scene_axis=ax, mesh=mesh))[: len(short)]
                 for i in short[free]:
                     segments[i].append(qg[i : i + 1])
                 status[short[~free]] = Status.LOCAL_MINIMUM
@@ -341,8 +400,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             q_here = last[stuck]
             s, pidx = sub(stuck)
             P = len(pidx)
-            q_temp, _, _ = _temp_batch(arm, s, jnp.asarray(_pad_rows(q_here, P), jnp.float32),
-                                       jnp.asarray(_pad_rows(qg[stuck], P), jnp.float32), params, margin_j, scene_axis=ax)
+            q_temp, _, _ = _temp_batch(arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx), margin_j, scene_axis=ax, mesh=mesh)
             q_temp = np.where(to_goal[stuck, None], qg[stuck], np.asarray(q_temp)[: len(stuck)])
             to_goal[stuck] = False
             stats["escapes"][stuck] += 1
@@ -402,8 +460,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         if len(todo):
             s, pidx = sub(todo)
             P = len(pidx)
-            rr = _rrt_batch(arm, s, jnp.asarray(_pad_rows(qs[todo], P), jnp.float32), jnp.asarray(_pad_rows(qg[todo], P), jnp.float32),
-                            keys[jnp.asarray(pidx)], rrt_params, config=config.rrt, scene_axis=ax)
+            rr = _rrt_batch(arm, s, rows(qs[todo], P), rows(qg[todo], P), take(keys, pidx), take(rrt_params, pidx),
+                            config=config.rrt, scene_axis=ax, mesh=mesh)
             rr = jax.tree.map(lambda x: np.asarray(x)[: len(todo)], rr)
             stats["rrt_iterations"][todo] = rr.iterations
             for j, i in enumerate(todo):
@@ -418,8 +476,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     tick("smooth", 0, B)
     s_all, pidx = sub(np.arange(B))
     P = len(pidx)
-    fin = _finish_batch(arm, s_all, jnp.asarray(_pad_rows(path, P)), jnp.asarray(_pad_rows(count, P)), keys[jnp.asarray(pidx)],
-                        jnp.float32(config.resolution), margin_j, scene_axis=ax, n_out=W, do_smooth=config.smooth)
+    fin = _finish_batch(arm, s_all, rows(path, P), rows(count, P, np.int32), take(keys, pidx),
+                        jnp.float32(config.resolution), margin_j, scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
     fin = jax.tree.map(lambda x: np.asarray(x)[:B], fin)
     tick("smooth", B, B)
     solved = status == Status.REACHED
@@ -480,6 +538,7 @@ def plan(
     Example:
       >>> res = jp.plan(arm, scene, q0, q1, key=jax.random.PRNGKey(0)); res.success
     """
+    check_plan_call(arm, scene, None, key=key, config=config, margin=margin)  # types, key, margin
     n = arm.n_joints
     qs = as_float_array(q_start, "q_start", (n,)).reshape(1, n)
     qg = as_float_array(q_goal, "q_goal", (n,)).reshape(1, n)
