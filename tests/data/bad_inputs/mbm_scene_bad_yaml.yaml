@@ -1,0 +1,1 @@
+world: {collision_objects: [

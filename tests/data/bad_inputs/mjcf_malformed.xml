@@ -1,0 +1,1 @@
+<mujoco><worldbody><geom type='sphere' size='0.1'></worldbody>

@@ -1,0 +1,1 @@
+<mujoco><asset><mesh name="m" vertex="0 0 0 1 0 0 0 1 0 0 0 1"/></asset><worldbody><geom name="rock" type="mesh" mesh="m"/></worldbody></mujoco>

@@ -1,0 +1,1 @@
+<mujoco><worldbody><geom name="s" type="sphere" size="-0.1"/></worldbody></mujoco>

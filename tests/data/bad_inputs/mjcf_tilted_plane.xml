@@ -1,0 +1,1 @@
+<mujoco><worldbody><geom name="floor" type="plane" size="1 1 1" zaxis="1 0 0"/></worldbody></mujoco>
