@@ -1,0 +1,161 @@
+"""Helpers shared by the paper-reproduction experiments (11–16): problem sets, planner runs, JSON output.
+
+Not an experiment itself (no ``NN_`` prefix, so the smoke test does not run it). Every helper keeps the
+experiments on the public API: ``jp.scenes.orchard``, ``jp.problems.orchard_problems``,
+``jp.plan_batch`` with ``jp.batch.for_method``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from typing import Any
+
+import jax
+import numpy as np
+
+import jaxplan as jp
+from jaxplan.cli import _jsonable
+from jaxplan.scene import atomic_write_text
+
+#: The paper's planners (Table 3's columns) and the jaxplan method that plays each one.
+#: "Reference [21]" is the classic APF (eq. 7–8, no escape), as issue 4 maps it.
+PLANNERS = {"IRRT": "irrt", "IAPF": "iapf", "classic APF [21]": "apf", "research": "research"}
+
+
+def enable_compile_cache(path: str = ".jax_cache") -> None:
+    """Persistent XLA compilation cache, so a rerun (or the next experiment) skips recompiling.
+
+    Only the command-line entry points call it: the test process keeps JAX's defaults.
+    """
+    jax.config.update("jax_compilation_cache_dir", os.path.abspath(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def machine() -> dict[str, Any]:
+    """Where a run happened: CPU model, cores, load average at the start, JAX device and version."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    dev = jax.devices()[0]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    return {"cpu": cpu, "cpu_count": os.cpu_count(), "load_avg_1min": load,
+            "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}", "jax": jax.__version__}
+
+
+def write_json(out_dir: str, name: str, data: dict[str, Any]) -> str:
+    """Writes ``<out_dir>/<name>.json`` atomically (NaN/inf become null) and returns its path."""
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, f"{name}.json")
+    atomic_write_text(path, json.dumps(_jsonable(data), indent=1))
+    return path
+
+
+def command(name: str, argv: list[str] | None) -> str:
+    """The command line that reproduces a run (for RESULTS.md)."""
+    args = " ".join(argv) if argv else ""
+    return f"python experiments/{name}.py {args}".strip()
+
+
+def make_scenes(specs, n_targets: int = 3) -> list:
+    """``[(scene, info)]``: ``jp.scenes.orchard`` for each ``(seed, obstacle_ratio, fruit)`` of ``specs``."""
+    return [jp.scenes.orchard(seed=int(sd), obstacle_ratio=r, fruit=f, n_targets=n_targets, return_info=True) for sd, r, f in specs]
+
+
+def spare(n: int) -> int:
+    """Scenes to generate so that ``n`` usable ones remain after skipping unreachable ones."""
+    return n + max(2, n // 5)
+
+
+def orchard_set(made: list, n_per_scene: int = 1, key_base: int = 0, capacity: dict[str, int] | None = None,
+                n_scenes: int | None = None):
+    """One problem set: for each ``(scene, info)`` of ``made`` (:func:`make_scenes`), ``n_per_scene`` problems in it.
+
+    With ``n_scenes``, stops after that many usable scenes (``made`` may hold spares for the skipped ones).
+
+    All scenes are padded to one capacity (``capacity``, default :func:`common_capacity` of the set)
+    before the problems are drawn, so IK and the planner compile once for the whole set.
+
+    Returns:
+      ``(scenes, infos, q_start [B, 6], q_goal [B, 6], scene_of [B])`` — ``scene_of[i]`` indexes the
+      (padded) scene of problem i. A scene without a reachable target (UnreachableError) is skipped
+      and its seed listed in ``info["skipped"]`` of every scene (the set is smaller by that many).
+    """
+    arm = jp.problems.orchard_arm()
+    cap = capacity or common_capacity([s for s, _ in made])
+    scenes, infos, qs, qg, idx, skipped = [], [], [], [], [], []
+    for scene, info in made:
+        if n_scenes is not None and len(scenes) == n_scenes:
+            break
+        scene = jp.scenes.pad(scene, cap)
+        try:
+            pr = jp.problems.orchard_problems(arm, scene, n_per_scene, key=jax.random.PRNGKey(key_base + info["seed"]),
+                                              approach=-info["approach"])
+        except jp.UnreachableError:
+            skipped.append(info["seed"])
+            continue
+        idx += [len(scenes)] * n_per_scene
+        scenes.append(scene)
+        infos.append({k: info[k] for k in ("obstacle_ratio", "requested_ratio", "family", "seed")})
+        qs.append(pr.q_start)
+        qg.append(pr.q_goal)
+    if not scenes:
+        raise jp.UnreachableError(f"no scene of seeds {[i['seed'] for _, i in made]} has a reachable target")
+    for info in infos:
+        info["skipped"] = skipped
+    return scenes, infos, np.concatenate(qs), np.concatenate(qg), np.asarray(idx)
+
+
+def per_problem_scene(scenes, scene_of: np.ndarray):
+    """A batched scene with one entry per problem (``jp.scenes.stack`` of ``scenes[scene_of[i]]``)."""
+    return jp.scenes.stack([scenes[i] for i in scene_of])
+
+
+def common_capacity(scenes) -> dict[str, int]:
+    """Per-kind power-of-two capacities that hold every scene: one compiled shape for them all."""
+    cap = {}
+    for k in jp.scene.KINDS:
+        n = max(s.capacity(k) for s in scenes)
+        cap[k] = 1 << max(0, n - 1).bit_length()
+    n = max(int(s.target.shape[-2]) for s in scenes)
+    cap["target"] = 1 << max(0, n - 1).bit_length()
+    return cap
+
+
+def run_planner(arm, scene, qs, qg, method: str, *, seed: int, validate: str = "native", **config) -> dict[str, Any]:
+    """``jp.plan_batch`` with ``jp.batch.for_method(method)``; per-problem results as numpy arrays.
+
+    Successes are validated with MuJoCo (``validate="native"``: dense ``mj_collision`` on the MJCF of
+    the arm and scene), so a reported success is collision-free in an independent model.
+
+    Returns:
+      dict: ``success``, ``status`` and every ``res.stats`` entry ([B] each), ``batch_s`` (wall time of
+      the whole call, s), ``path`` / ``n_waypoints`` (the planned paths).
+    """
+    cfg = jp.batch.for_method(method, validate=validate, **config)
+    t0 = time.perf_counter()
+    res = jp.plan_batch(arm, scene, qs, qg, key=jax.random.PRNGKey(seed), config=cfg, on_invalid="status")
+    wall = time.perf_counter() - t0
+    out = {k: np.asarray(v) for k, v in res.stats.items()}
+    out.update(success=np.asarray(res.success), status=np.asarray(res.status), batch_s=wall,
+               path=np.asarray(res.path), n_waypoints=np.asarray(res.n_waypoints))
+    return out
+
+
+def nanmean(x) -> float | None:
+    """Mean of the finite entries (None if there are none)."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if len(x) else None
+
+
+def nanmedian(x) -> float | None:
+    """Median of the finite entries (None if there are none)."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.median(x)) if len(x) else None
