@@ -1,0 +1,266 @@
+"""False successes of ``plan_batch``: every reported success re-checked by native MuJoCo, limits and endpoints.
+
+A planner that calls a colliding path "success" breaks an arm. This run plans many problems with
+:func:`jaxplan.plan_batch` and audits every success independently of the planner's own checks
+(:func:`audit`):
+
+* the path is finite, starts at ``q_start`` and ends at ``q_goal`` (∞-norm ≤ ``ENDPOINT_TOL``);
+* every waypoint is inside the joint limits (``LIMIT_TOL`` for float32 rounding of ±π);
+* native MuJoCo (``jp.validate(..., backend="native")``, ``mj_collision`` on the exported MJCF)
+  finds no contact at a joint resolution δ chosen from the arm's geometry so that no collision
+  sphere's centre moves more than the planner's ``margin`` between two checks:
+  ``δ = margin / max_s Σ_j R_sj`` (:func:`jaxplan.smoothing.motion_bound`,
+  :func:`jaxplan.validate.validation_resolution`); for the UR5 and 1 cm that is 0.0027 rad;
+* the result's statistics of a success are finite, and nothing in the result is NaN except the
+  documented "undefined" statistics (path lengths, execution time) of unsolved problems.
+
+Problem sources, one per chunk in turn: generated orchards at the paper's obstacle ratios
+(0.15/0.25/0.35) × the five fruit families (orchard UR5, random starts, IK goals at the fruit,
+:func:`jaxplan.problems.orchard_problems`), and random scenes (3–8 spheres, 0–3 boxes and 0–2
+capsules in the arm's reach; UR5; random collision-free starts and goals in the joint limits).
+
+Rows (one per problem) go to ``<out>/21_false_success.rows.jsonl`` through
+:class:`jaxplan.records.RowLog`, one atomic append per chunk, so a killed run resumes where it
+stopped with no lost or duplicated problem; the summary is ``<out>/21_false_success.json``.
+
+  python experiments/21_false_success.py --n 10240 --chunk 64      # the long run (hours on 2 CPU cores)
+  python experiments/21_false_success.py --small                   # smoke test (8 problems)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import jax
+import numpy as np
+
+import jaxplan as jp
+from jaxplan.apf import APFConfig
+from jaxplan.astar import AStarConfig
+from jaxplan.records import RowLog
+from jaxplan.rrt import RRTConfig
+from jaxplan.scene import atomic_write_text
+from jaxplan.types import Status
+from jaxplan.validate import validation_resolution
+
+NAME = "21_false_success"
+RATIOS = (0.15, 0.25, 0.35)
+FRUIT = ("apple", "peach", "apricot", "banana", "lychee")
+SOURCES = [f"orchard{r}_{f}" for r in RATIOS for f in FRUIT] + ["random"] * 5  # 15 orchards : 5 random
+ENDPOINT_TOL = 1e-4  # rad; paths are float32 (|q| ≤ 2π: rounding ≤ 5e-7), the planner copies the endpoints
+LIMIT_TOL = 1e-6  # rad; float32 rounding of limits like ±π
+UNDEFINED_IF_FAILED = ("joint_path_length", "ee_path_length", "execution_time")  # NaN by convention when unsolved
+RANDOM_CAPACITY = {"sphere": 8, "box": 4, "capsule": 2, "cylinder": 1, "ellipsoid": 1}
+
+CONFIGS = {
+    "default": jp.PlannerConfig(),
+    # Smaller budgets: faster on a CPU, more failures, and every success is audited the same way.
+    "budget": jp.PlannerConfig(apf=APFConfig(max_steps=150), astar=AStarConfig(max_nodes=300, max_path=96),
+                               rrt=RRTConfig(capacity=512, max_iters=800, max_path=96), capacity=96, max_escapes=2),
+    "tiny": jp.PlannerConfig(apf=APFConfig(max_steps=60), astar=AStarConfig(max_nodes=100, max_path=48),
+                             rrt=RRTConfig(capacity=128, max_iters=200, max_path=48), capacity=48, max_escapes=1),
+}
+
+
+def check_resolution(arm: jp.Arm, margin: float) -> float:
+    """δ, rad: the joint resolution at which no sphere centre moves more than ``margin`` m between checks."""
+    return margin / validation_resolution(arm, 1.0)
+
+
+def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray, q_goal: np.ndarray, margin: float) -> list[str]:
+    """Independent check of a batch result; returns, per problem, ``""`` or why it is a false success.
+
+    Args:
+      arm, scene: what was planned in (one scene, or a batched scene of B).
+      res: the :class:`~jaxplan.types.PlanResult` of ``plan_batch`` ([B] leading axis).
+      q_start, q_goal: [B, n] rad, as given to the planner (not taken from the result).
+      margin: the planner's clearance margin, m (sets the MuJoCo check resolution).
+
+    Returns:
+      [B] strings; for unsolved problems only NaN in the path or status is reported.
+    """
+    path = np.asarray(res.path, np.float64)
+    nw = np.asarray(res.n_waypoints)
+    ok = np.asarray(res.success)
+    status = np.asarray(res.status)
+    B, W, _ = path.shape
+    why = [""] * B
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    for i in range(B):
+        if not np.all(np.isfinite(path[i])) or not np.isfinite(status[i]):
+            why[i] = "NaN/inf in path"
+        elif ok[i] and status[i] != Status.SUCCESS:
+            why[i] = f"success with status {Status(int(status[i])).name}"
+    for k, v in res.stats.items():
+        v = np.asarray(v)
+        if v.dtype.kind != "f":
+            continue
+        bad = ~np.isfinite(v).reshape(B, -1).all(-1)
+        if k in UNDEFINED_IF_FAILED:
+            bad &= ok
+        for i in np.where(bad)[0]:
+            why[i] = why[i] or f"non-finite stats[{k!r}]"
+    idx = np.where(ok)[0]
+    for i in idx:
+        if why[i]:
+            continue
+        p = path[i, : nw[i]]
+        if not 1 <= nw[i] <= W:
+            why[i] = f"n_waypoints {nw[i]} outside [1, {W}]"
+        elif np.max(np.abs(p[0] - q_start[i])) > ENDPOINT_TOL:
+            why[i] = f"starts {np.max(np.abs(p[0] - q_start[i])):.2e} rad from q_start"
+        elif np.max(np.abs(p[-1] - q_goal[i])) > ENDPOINT_TOL:
+            why[i] = f"ends {np.max(np.abs(p[-1] - q_goal[i])):.2e} rad from q_goal"
+        elif np.any(p < lo - LIMIT_TOL) or np.any(p > hi + LIMIT_TOL):
+            why[i] = "outside the joint limits"
+    todo = np.array([i for i in idx if not why[i]], int)
+    if len(todo):
+        sc = jax.tree.map(lambda x: x[todo], scene) if np.ndim(scene.ground_z) == 1 else scene
+        free = jp.validate(arm, sc, path[todo], nw[todo], q_start=q_start[todo], q_goal=q_goal[todo], backend="native",
+                           resolution=check_resolution(arm, margin), goal_tol=ENDPOINT_TOL)
+        for j, i in enumerate(todo):
+            if not free[j]:
+                one = scene if np.ndim(scene.ground_z) == 0 else jax.tree.map(lambda x: x[i], scene)
+                why[i] = f"MuJoCo contact ({_where(arm, one, path[i, : nw[i]])})"
+    return why
+
+
+def _where(arm, scene, p: np.ndarray) -> str:
+    """The first contact along a path (for the report): link and obstacle."""
+    from jaxplan.validate import densify, first_contact
+
+    q, mask = densify(p[None].astype(np.float32), np.array([len(p)]), 0.002)
+    for qi in np.asarray(q)[0][np.asarray(mask)[0]]:
+        c = first_contact(arm, scene, qi)
+        if c:
+            return f"{c[0]} touches {c[1]}"
+    return "contact between samples"
+
+
+def random_scene(rng: np.random.Generator) -> jp.Scene:
+    """3–8 spheres, 0–3 boxes, 0–2 capsules around the UR5 (0.25–0.85 m from its base), ground at z = −0.3 m."""
+    def around(k):
+        r = rng.uniform(0.25, 0.85, k)
+        a = rng.uniform(-np.pi, np.pi, k)
+        return np.stack([r * np.cos(a), r * np.sin(a), rng.uniform(-0.05, 0.7, k)], -1)
+
+    ns, nb, nc = rng.integers(3, 9), rng.integers(0, 4), rng.integers(0, 3)
+    kw = {"spheres": (around(ns), rng.uniform(0.03, 0.12, ns))}
+    if nb:
+        yaw = rng.uniform(-np.pi, np.pi, nb)
+        R = np.stack([np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1.0]]) for t in yaw])
+        kw["boxes"] = (around(nb), R, rng.uniform(0.02, 0.1, (nb, 3)))
+    if nc:
+        a = around(nc)
+        kw["capsules"] = (a, a + rng.normal(0, 0.15, (nc, 3)), rng.uniform(0.02, 0.05, nc))
+    return jp.scenes.from_primitives(**kw, ground_z=-0.3, capacity=RANDOM_CAPACITY)
+
+
+def random_free(arm: jp.Arm, scene: jp.Scene, n: int, rng: np.random.Generator, clearance: float = 0.03) -> np.ndarray:
+    """``n`` configurations uniform in the joint limits with ``clearance`` m to every obstacle."""
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    out = []
+    for _ in range(50):
+        q = rng.uniform(lo, hi, (max(64, 8 * n), arm.n_joints))
+        d = np.asarray(jp.clearance(arm, scene, jax.numpy.asarray(q, jax.numpy.float32)))
+        out.extend(q[d > clearance])
+        if len(out) >= n:
+            return np.asarray(out[:n])
+    raise jp.InputError(f"only {len(out)} free configurations found for {n} problems")
+
+
+def chunk_problems(c: int, chunk: int, seed: int, sources: list[str]):
+    """The problems of chunk ``c``: ``(source, arm, scene, q_start [chunk, 6], q_goal [chunk, 6])``."""
+    src = sources[c % len(sources)]
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), c)
+    if src == "random":
+        rng = np.random.default_rng([seed, c])
+        arm = jp.arms.ur5()
+        scene = random_scene(rng)
+        return src, arm, scene, random_free(arm, scene, chunk, rng), random_free(arm, scene, chunk, rng)
+    ratio, fruit = src[len("orchard"):].split("_")
+    scene, info = jp.scenes.orchard(seed=seed * 100003 + c, obstacle_ratio=float(ratio), fruit=fruit, n_targets=6, return_info=True)
+    arm = jp.problems.orchard_arm()
+    pr = jp.problems.orchard_problems(arm, scene, chunk, key=key, approach=-info["approach"])
+    return src, arm, scene, pr.q_start, pr.q_goal
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=10240, help="problems in all (rounded up to whole chunks)")
+    ap.add_argument("--chunk", type=int, default=64, help="problems per plan_batch call (one RowLog append each)")
+    ap.add_argument("--config", choices=sorted(CONFIGS), default="budget")
+    ap.add_argument("--sources", default="all", help="'all', 'random' or 'orchard' (the orchard ratios x fruit only)")
+    ap.add_argument("--margin", type=float, default=0.01, help="planner clearance margin, m")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results"))
+    ap.add_argument("--small", action="store_true", help="smoke test: 2 chunks of 4 random problems, tiny budgets")
+    ap.add_argument("--cache", default=None, help="persistent XLA compilation cache folder (speeds up a resumed run)")
+    args = ap.parse_args(argv)
+    if args.small:
+        args.n, args.chunk, args.config, args.sources = 8, 4, "tiny", "random"
+    if args.cache:
+        jax.config.update("jax_compilation_cache_dir", os.path.abspath(args.cache))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    sources = {"all": SOURCES, "random": ["random"], "orchard": [s for s in SOURCES if s != "random"]}[args.sources]
+    n_chunks = -(-args.n // args.chunk)
+    cfg = CONFIGS[args.config]
+    os.makedirs(args.out, exist_ok=True)
+    meta = {"experiment": NAME, "n": n_chunks * args.chunk, "chunk": args.chunk, "config": args.config, "sources": sources,
+            "margin": args.margin, "seed": args.seed}
+    log = RowLog(os.path.join(args.out, f"{NAME}.rows.jsonl"), meta)
+    t0 = time.perf_counter()
+    resumed = len(log)
+    for c in range(n_chunks):
+        ids = [f"{c}:{i}" for i in range(args.chunk)]
+        if all(i in log.done for i in ids):
+            continue
+        src, arm, scene, qs, qg = chunk_problems(c, args.chunk, args.seed, sources)
+        t = time.perf_counter()
+        res = jp.plan_batch(arm, scene, qs, qg, key=jax.random.fold_in(jax.random.PRNGKey(args.seed + 1), c), config=cfg,
+                            margin=args.margin, on_invalid="status")
+        t_plan = time.perf_counter() - t
+        why = audit(arm, scene, res, qs, qg, args.margin)
+        rows = [{"id": ids[i], "chunk": c, "source": src, "status": Status(int(res.status[i])).name, "success": bool(res.success[i]),
+                 "false_success": bool(res.success[i]) and bool(why[i]), "why": why[i],
+                 "n_waypoints": int(res.n_waypoints[i]), "plan_time_s": t_plan / args.chunk} for i in range(args.chunk)]
+        log.append(rows)
+        done = len(log)
+        fs = sum(r["false_success"] for r in log.rows())
+        print(f"[{NAME}] chunk {c + 1}/{n_chunks} {src}: {int(np.sum(res.success))}/{args.chunk} solved, "
+              f"{sum(r['false_success'] for r in rows)} false; total {done} problems, {fs} false successes "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    all_rows = log.rows()
+    by_src: dict[str, dict] = {}
+    for r in all_rows:
+        s = by_src.setdefault(r["source"], {"source": r["source"], "problems": 0, "successes": 0, "false_successes": 0})
+        s["problems"] += 1
+        s["successes"] += r["success"]
+        s["false_successes"] += r["false_success"]
+    arm0 = jp.arms.ur5()
+    out = {
+        "experiment": NAME,
+        "meta": meta,
+        "problems": len(all_rows),
+        "successes": sum(r["success"] for r in all_rows),
+        "false_successes": sum(r["false_success"] for r in all_rows),
+        "false_success_examples": [r for r in all_rows if r["false_success"]][:20],
+        "unsolved_with_bad_result": sum(bool(r["why"]) and not r["success"] for r in all_rows),  # NaN in a failed result
+        "check_resolution_rad": {"ur5": check_resolution(arm0, args.margin), "orchard_ur5": check_resolution(jp.problems.orchard_arm(), args.margin)},
+        "planner_resolution_rad": cfg.resolution,
+        "resumed_from_rows": resumed,
+        "wall_time_s_this_run": time.perf_counter() - t0,
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "backend": jax.default_backend()},
+        "rows": sorted(by_src.values(), key=lambda s: s["source"]),
+    }
+    atomic_write_text(os.path.join(args.out, f"{NAME}.json"), json.dumps(out, indent=1))
+    print(f"[{NAME}] {out['problems']} problems, {out['successes']} successes, {out['false_successes']} false successes")
+    return out
+
+
+if __name__ == "__main__":
+    main()
