@@ -38,6 +38,9 @@ from .errors import (
 from .batch import PlannerConfig as PlannerConfig
 from .batch import plan as plan
 from .batch import plan_batch as plan_batch
+from . import sharding as sharding
+from .montecarlo import monte_carlo as monte_carlo
+from .sweep import sweep as sweep  # the function; the module is jaxplan.sweep in sys.modules (from jaxplan.sweep import ...)
 from .geometry import clearance as clearance
 from .ik import ik as ik
 from .geometry import is_free as is_free

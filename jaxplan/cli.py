@@ -1,4 +1,4 @@
-"""The ``jaxplan`` command: ``demo`` (the main job), ``plan`` (one scene file), ``mbm`` (MotionBenchMaker).
+"""The ``jaxplan`` command: ``demo`` (the main job), ``plan`` (one scene file), ``sweep`` (gains), ``mc`` (Monte-Carlo), ``mbm`` (MotionBenchMaker).
 
 Every command has ``--help``, exits 0 on success and 1 with a one-line message (no traceback) on bad
 input (any :class:`~jaxplan.errors.JaxplanError`).
@@ -15,17 +15,22 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InputError, JaxplanError
+from .errors import InputError, JaxplanError, UnreachableError
 
 
 class ProgressBar:
-    """A one-line text progress bar on stderr: ``stage [#####.....] done/total  elapsed``."""
+    """A one-line text progress bar on stderr: ``stage [#####.....] done/total  elapsed  ETA``.
+
+    The ETA extrapolates the rate since the stage's first report (work done before it, e.g. rows a
+    resumed sweep found on disk, does not count).
+    """
 
     def __init__(self, stream=None, width: int = 30):
         self.stream = stream or sys.stderr
         self.width = width
         self.t0 = time.perf_counter()
         self.open = None  # stage whose line is still open
+        self.first: dict[str, tuple[int, float]] = {}  # stage -> (done, time) at its first report
 
     def __call__(self, stage: str, done: int, total: int) -> None:
         if self.open is not None and self.open != stage:
@@ -33,7 +38,10 @@ class ProgressBar:
         self.open = stage if done < total else None
         frac = 1.0 if total == 0 else done / total
         bar = "#" * int(round(frac * self.width))
-        self.stream.write(f"\r  {stage:<9} [{bar:<{self.width}}] {done:>5}/{total:<5} {time.perf_counter() - self.t0:6.1f} s")
+        now = time.perf_counter()
+        d0, t0 = self.first.setdefault(stage, (done, now))
+        eta = f"  ETA {(now - t0) / (done - d0) * (total - done):6.1f} s" if d0 < done < total else ""
+        self.stream.write(f"\r  {stage:<9} [{bar:<{self.width}}] {done:>5}/{total:<5} {now - self.t0:6.1f} s{eta}")
         if done >= total:
             self.stream.write("\n")
         self.stream.flush()
@@ -159,10 +167,17 @@ def _plan(args: argparse.Namespace) -> int:
     if args.fruit is not None:
         xyz = _floats(args.fruit, 3, "--fruit")
         from .ik import ik
+        from .kinematics import fk
+
+        # Cheap bound before IK: the tool is never farther from joint 1's origin than the sum of the link offsets.
+        o1 = np.asarray(fk(arm, np.zeros(arm.n_joints)))[1, :3, 3]
+        reach = float(np.linalg.norm(np.asarray(arm.T_parent_joint)[1:, :3, 3], axis=-1).sum() + np.linalg.norm(np.asarray(arm.T_link_tool)[:3, 3]))
+        if np.linalg.norm(xyz - o1) > reach:
+            raise UnreachableError(f"fruit at {xyz.tolist()} m is {np.linalg.norm(xyz - o1):.2f} m from the shoulder, out of reach (the arm reaches {reach:.2f} m)")
 
         qg, ok = ik(arm, sc, xyz[None], key=jax.random.PRNGKey(args.seed))
         if not bool(np.asarray(ok)[0]):
-            raise JaxplanError(f"no collision-free IK solution for fruit at {xyz.tolist()} (unreachable or blocked)")
+            raise UnreachableError(f"no collision-free IK solution for fruit at {xyz.tolist()} m (out of reach or blocked)")
         q_goal = np.asarray(qg)[0]
         q_start = _floats(args.start, arm.n_joints, "--start") if args.start else problems.READY
     else:
@@ -174,6 +189,135 @@ def _plan(args: argparse.Namespace) -> int:
     print(summary_table(res))
     print(f"  wrote {args.out}")
     return 0 if bool(res.success[0]) else 3
+
+
+def enable_compile_cache(cache_dir: str | None = None) -> str | None:
+    """Turns on JAX's persistent compilation cache; returns its folder (``None`` if it cannot be made).
+
+    Folder: ``cache_dir``, else ``$JAXPLAN_CACHE_DIR``, else ``~/.cache/jaxplan/xla``. Every program
+    that took at least 0.05 s to compile is stored, so a second run of a command loads the planner's
+    stages instead of compiling them.
+    """
+    import jax
+
+    path = os.path.expanduser(cache_dir or os.environ.get("JAXPLAN_CACHE_DIR") or os.path.join("~", ".cache", "jaxplan", "xla"))
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as e:
+        print(f"jaxplan: warning: compilation cache disabled, cannot create {path}: {e}", file=sys.stderr)
+        return None
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
+
+
+def _orchard_problem_set(args: argparse.Namespace):
+    """The demo's problem set from ``--seed/--ratio/--fruit/--targets/--n``: (arm, scene, info, problems, k_plan)."""
+    import jax
+
+    from . import orchard, problems
+
+    if args.n < 1:
+        raise InputError(f"--n must be >= 1, got {args.n}")
+    scene, info = orchard.orchard(seed=args.seed, obstacle_ratio=args.ratio, fruit=args.fruit, n_targets=args.targets, return_info=True)
+    arm = problems.orchard_arm()
+    k_prob, k_plan = jax.random.split(jax.random.PRNGKey(args.seed))
+    probs = problems.orchard_problems(arm, scene, args.n, key=k_prob, approach=-info["approach"])
+    return arm, scene, info, probs, k_plan
+
+
+def _config_of(args: argparse.Namespace):
+    import dataclasses
+
+    from .batch import for_method
+
+    cfg = for_method(args.method)
+    if args.max_steps is not None:
+        if args.max_steps < 1:
+            raise InputError(f"--max-steps must be >= 1, got {args.max_steps}")
+        cfg = dataclasses.replace(cfg, apf=dataclasses.replace(cfg.apf, max_steps=args.max_steps))
+    return cfg
+
+
+def _grid_of(items: list[str]) -> dict[str, list[float]]:
+    grid: dict[str, list[float]] = {}
+    for item in items or []:
+        name, sep, vals = item.partition("=")
+        if not sep or not name.strip():
+            raise InputError(f"--grid must look like NAME=V1,V2,..., got {item!r}")
+        if name.strip() in grid:
+            raise InputError(f"--grid {name.strip()} given twice")
+        grid[name.strip()] = list(_floats(vals, len(vals.split(",")), f"--grid {name.strip()}"))
+    if not grid:
+        raise InputError("give at least one --grid NAME=V1,V2,... (e.g. --grid k_r=0.001,0.002,0.004)")
+    return grid
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import jax
+
+    from .sweep import heatmaps, settings_of, sweep
+    from .scene import atomic_write_text
+
+    grid = _grid_of(args.grid)
+    cfg = _config_of(args)
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.perf_counter()
+    arm, scene, info, probs, k_plan = _orchard_problem_set(args)
+    log = os.path.join(args.out, "sweep.jsonl")
+    n_set = len(settings_of(grid)) if args.mode == "grid" else args.samples
+    print(f"jaxplan sweep: {n_set} settings of {', '.join(grid)} x {args.n} picks (orchard seed {args.seed}, ratio {args.ratio}), "
+          f"{jax.default_backend().upper()} x {len(jax.devices())}; rows -> {log}")
+    res = sweep(arm, scene, probs.q_start, probs.q_goal, grid, key=k_plan, mode=args.mode, n_samples=args.samples,
+                          config=cfg, chunk=args.chunk, out=log, progress=ProgressBar(), on_invalid="status")
+    axes = args.heatmap.split(",") if args.heatmap else [None, None]
+    if len(axes) != 2:
+        raise InputError(f"--heatmap must be X,Y (two swept fields), got {args.heatmap!r}")
+    figs = heatmaps(res, args.out, *axes)
+    summary = os.path.join(args.out, "summary.json")
+    atomic_write_text(summary, json.dumps(_jsonable({"meta": {"command": "jaxplan sweep", "grid": grid, "mode": args.mode, "n": args.n,
+                                                                "seed": args.seed, "obstacle_ratio": info["obstacle_ratio"]},
+                                                       "summary": res.summary}), indent=1))
+    names = list(res.names)
+    print("  best settings (success rate, then median path length, then median execution time):")
+    print("    " + "  ".join(f"{k:>9}" for k in names) + "   success  path (rad)  exec (s)")
+    for r in res.summary[:5]:
+        def f(x, fmt):
+            return "     -" if x is None else format(x, fmt)
+        print("    " + "  ".join(f"{r[k]:>9.4g}" for k in names) + f"   {100 * r['success_rate']:5.1f} %  {f(r['median_joint_path_length'], '10.3f')}"
+              f"  {f(r['median_execution_time'], '8.2f')}")
+    print(f"  wrote {log}, {summary}, " + ", ".join(figs) + f"  ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _mc(args: argparse.Namespace) -> int:
+    import jax
+
+    from . import problems
+    from .montecarlo import monte_carlo
+    from .scene import atomic_write_text
+
+    cfg = _config_of(args)
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.perf_counter()
+    log = os.path.join(args.out, "mc.jsonl")
+    print(f"jaxplan mc: {args.n} picks over {args.trees} random {args.fruit} trees (ratio {args.ratio}), "
+          f"{jax.default_backend().upper()} x {len(jax.devices())}; rows -> {log}")
+    rep = monte_carlo(problems.orchard_arm(), args.n, key=jax.random.PRNGKey(args.seed), obstacle_ratio=args.ratio, fruit=args.fruit,
+                      n_trees=args.trees, n_targets=args.targets, config=cfg, chunk=args.chunk, out=log, progress=ProgressBar())
+    report = os.path.join(args.out, "report.json")
+    atomic_write_text(report, json.dumps(_jsonable({"meta": {"command": "jaxplan mc", "n": args.n, "seed": args.seed, "trees": args.trees,
+                                                               "fruit": args.fruit, "obstacle_ratio": args.ratio}, **rep.to_dict()}), indent=1))
+    fig = rep.histograms(os.path.join(args.out, "mc_histograms.png"))
+    lo, hi = rep.ci95
+    print(f"  success {rep.successes} / {rep.n} = {100 * rep.success_rate:.1f} % (95 % Wilson CI {100 * lo:.1f} - {100 * hi:.1f} %)")
+    for k, d in rep.distributions.items():
+        if d["n"]:
+            print(f"  {k:<18} median {d['median']:9.3f}   p5 {d['p5']:9.3f}   p95 {d['p95']:9.3f}   (n {d['n']})")
+    print(f"  stages: " + ", ".join(f"{k} {v}" for k, v in rep.stage_counts.items()))
+    print(f"  wrote {log}, {report}, {fig}  ({time.perf_counter() - t0:.1f} s)")
+    return 0
 
 
 def _floats(text: str, n: int, name: str) -> np.ndarray:
@@ -205,15 +349,43 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", default="plan.json")
     q.set_defaults(func=_plan)
+    w = sub.add_parser("sweep", help="sweep APF gains over the demo's picks; resumable rows, summary, heat maps")
+    w.add_argument("--grid", action="append", metavar="NAME=V1,V2,...", help="an APFParams field and its values (repeat for more fields)")
+    w.add_argument("--mode", choices=("grid", "random"), default="grid", help="grid: every combination; random: --samples uniform draws in each field's [min, max]")
+    w.add_argument("--samples", type=int, help="settings to draw with --mode random")
+    w.add_argument("--chunk", type=int, help="rows (setting x problem) per planner call (default min(all, 1024))")
+    w.add_argument("--heatmap", metavar="X,Y", help="the two fields of the heat maps (default: the first two)")
+    mc = sub.add_parser("mc", help="Monte-Carlo evaluation: random starts x fruit targets x random trees; success with 95 %% CI, histograms")
+    mc.add_argument("--trees", type=int, default=8, help="random trees (default 8)")
+    mc.add_argument("--chunk", type=int, help="problems per planner call (default min(n, 1024))")
+    for sp, n_default, out in ((w, 64, "jaxplan_sweep"), (mc, 256, "jaxplan_mc")):
+        sp.add_argument("--n", type=int, default=n_default, help=f"picking problems (default {n_default})")
+        sp.add_argument("--seed", type=int, default=0)
+        sp.add_argument("--ratio", type=float, default=0.25, help="orchard obstacle ratio (default 0.25)")
+        sp.add_argument("--fruit", default="apple", help="fruit family: apple, peach, apricot, banana, lychee")
+        sp.add_argument("--targets", type=int, default=8, help="pick targets per tree (default 8)")
+        sp.add_argument("--method", default="research", help="planner: research (default: APF + A* + IRRT), apf, iapf, astar, rrt, irrt")
+        sp.add_argument("--max-steps", type=int, help="APF step budget (default 300)")
+        sp.add_argument("--out", default=out, help=f"output folder (default ./{out}); rerun with the same arguments to resume")
+    w.set_defaults(func=_sweep)
+    mc.set_defaults(func=_mc)
+    for sp in sub.choices.values():  # every command: the persistent compilation cache
+        sp.add_argument("--cache-dir", help="JAX compilation cache folder (default $JAXPLAN_CACHE_DIR or ~/.cache/jaxplan/xla)")
+        sp.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if not getattr(args, "no_cache", True):
+        enable_compile_cache(args.cache_dir)
     try:
         return int(args.func(args))
     except JaxplanError as e:
-        print(f"jaxplan {args.command}: error: {e}", file=sys.stderr)
+        print(f"jaxplan {args.command}: error: {' '.join(str(e).split())}", file=sys.stderr)  # one line
+        return 1
+    except OSError as e:  # unwritable --out, full disk, ...: one line, no traceback
+        print(f"jaxplan {args.command}: error: {e.strerror or e}: {e.filename or ''}".rstrip(": "), file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"jaxplan {args.command}: interrupted", file=sys.stderr)

@@ -120,3 +120,54 @@ def demo_figures(arm: Arm, scene: Scene, res, out: str) -> list[str]:
         longest = max(range(len(paths)), key=lambda i: len(paths[i]))
         files.append(joint_angles(arm, paths[longest], os.path.join(out, "joint_angles.png")))
     return files
+
+
+def heatmap(x_values: np.ndarray, y_values: np.ndarray, Z: np.ndarray, path: str, *, xlabel: str, ylabel: str = "",
+            title: str = "", fmt: str = ".3g") -> str:
+    """Heat map of ``Z [Y, X]`` over two parameter axes, each cell annotated (blank where NaN).
+
+    Args:
+      x_values: [X] values of the columns; y_values: [Y] values of the rows (NaN: an unlabelled single row).
+      Z: [Y, X] the metric (e.g. a sweep's success rate, :func:`jaxplan.sweep.heatmap_grid`).
+      path: PNG to write. xlabel, ylabel, title: axis labels and title. fmt: cell-label format.
+    """
+    plt = _plt()
+    Z = np.asarray(Z, float)
+    fig, ax = plt.subplots(figsize=(1.2 * len(x_values) + 3, 0.8 * len(y_values) + 2.2))
+    im = ax.imshow(np.ma.masked_invalid(Z), origin="lower", aspect="auto", cmap="viridis")
+    ax.set_xticks(range(len(x_values)), [f"{v:.3g}" for v in x_values])
+    ax.set_yticks(range(len(y_values)), ["" if np.isnan(v) else f"{v:.3g}" for v in y_values])
+    for j in range(Z.shape[0]):
+        for i in range(Z.shape[1]):
+            if np.isfinite(Z[j, i]):
+                ax.text(i, j, format(Z[j, i], fmt), ha="center", va="center", color="w", fontsize=8)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def histograms(data: dict[str, np.ndarray], path: str, title: str = "", bins: int = 30) -> str:
+    """One histogram panel per entry of ``data`` ({label: values}; NaNs dropped), median marked."""
+    plt = _plt()
+    k = max(1, len(data))
+    fig, axes = plt.subplots(1, k, figsize=(3.6 * k, 3.2), squeeze=False)
+    for ax, (label, v) in zip(axes[0], data.items()):
+        v = np.asarray(v, float)
+        v = v[np.isfinite(v)]
+        if len(v):
+            ax.hist(v, bins=bins, color="tab:blue", alpha=0.8)
+            ax.axvline(np.median(v), color="k", ls="--", lw=1, label=f"median {np.median(v):.3g}")
+            ax.legend(fontsize=8)
+        ax.set_xlabel(label)
+        ax.set_ylabel("problems")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
