@@ -54,6 +54,7 @@ SOURCES = [f"orchard{r}_{f}" for r in RATIOS for f in FRUIT] + ["random"] * 5  #
 ENDPOINT_TOL = 1e-4  # rad; paths are float32 (|q| ≤ 2π: rounding ≤ 5e-7), the planner copies the endpoints
 LIMIT_TOL = 1e-6  # rad; float32 rounding of limits like ±π
 UNDEFINED_IF_FAILED = ("joint_path_length", "ee_path_length", "execution_time")  # NaN by convention when unsolved
+clearance = jax.jit(jp.clearance)  # eager, every primitive op would compile on its own
 RANDOM_CAPACITY = {"sphere": 8, "box": 4, "capsule": 2, "cylinder": 1, "ellipsoid": 1}
 
 CONFIGS = {
@@ -130,15 +131,14 @@ def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray,
 
 
 def _where(arm, scene, p: np.ndarray) -> str:
-    """The first contact along a path (for the report): link and obstacle."""
+    """Where a path collides (for the report): link and obstacle at its least-clearance dense sample."""
     from jaxplan.validate import densify, first_contact
 
     q, mask = densify(p[None].astype(np.float32), np.array([len(p)]), 0.002)
-    for qi in np.asarray(q)[0][np.asarray(mask)[0]]:
-        c = first_contact(arm, scene, qi)
-        if c:
-            return f"{c[0]} touches {c[1]}"
-    return "contact between samples"
+    q = np.asarray(q)[0][np.asarray(mask)[0]]
+    d = np.asarray(clearance(arm, scene, jax.numpy.asarray(q)))
+    c = first_contact(arm, scene, q[int(np.argmin(d))])
+    return f"{c[0]} touches {c[1]}" if c else f"least JAX clearance {d.min():.4f} m"
 
 
 def random_scene(rng: np.random.Generator) -> jp.Scene:
@@ -166,7 +166,7 @@ def random_free(arm: jp.Arm, scene: jp.Scene, n: int, rng: np.random.Generator, 
     out = []
     for _ in range(50):
         q = rng.uniform(lo, hi, (max(64, 8 * n), arm.n_joints))
-        d = np.asarray(jp.clearance(arm, scene, jax.numpy.asarray(q, jax.numpy.float32)))
+        d = np.asarray(clearance(arm, scene, jax.numpy.asarray(q, jax.numpy.float32)))
         out.extend(q[d > clearance])
         if len(out) >= n:
             return np.asarray(out[:n])
