@@ -371,6 +371,8 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=os.path.basename(path))
     try:
+        # mkstemp makes the file 0600: keep the mode of the file replaced, else the usual 0644
+        os.chmod(tmp, (os.stat(path).st_mode & 0o777) if os.path.exists(path) else 0o644)
         with os.fdopen(fd, "w") as f:
             f.write(text)
             f.flush()
