@@ -1,56 +1,90 @@
 """Collision-checking throughput of ``jaxplan.clearance``: configurations per second vs batch size.
 
-For the UR5 sphere model (``arms.ur5()``, or the MotionBenchMaker spherized URDF with ``--urdf``)
-against random-sphere scenes of 8, 20 and 64 obstacles, batch sizes 1 … 1M. Compile time is
-measured apart from run time; run time is the median of ``--repeats`` calls after one warm-up.
-Writes ``<out>/01_collision_throughput.json`` and ``.csv`` and prints a table.
+Arm: the MotionBenchMaker UR5 sphere model (``arms.from_urdf(ur5_spherized.urdf, srdf=ur5.srdf)``,
+40 spheres, SRDF self-collision pairs) when the file is found (``$JAXPLAN_MBM_DIR``,
+``../shared/mbm``, ``wheels/mbm``), else ``arms.ur5()``; ``--urdf/--srdf`` or ``--arm ur5`` override.
+Scenes: 8, 20 and 64 random spheres (radius 0.05–0.12 m) in the arm's workspace, no ground.
+Configurations: uniform within the joint limits. Batches 1 … 1M; past ``--chunk`` configurations
+``lax.map`` runs the fused kernel chunk by chunk (bounded memory).
+
+Each row: compile time (``jit(...).lower(q).compile()``, apart), the median of ``--repeats`` warm
+calls, configurations per second, the FLOPs per configuration (an analytic count of the useful
+arithmetic — FK, sphere centres, sphere–obstacle and self-pair distances — and XLA's own count
+from the compiled HLO), and the achieved fraction of the device's FP32 peak (the H100's 67
+TFLOP/s non-tensor FP32 unless the device kind says otherwise; on CPU an estimate from cores,
+clock and SIMD width). Writes ``<out>/01_collision_throughput.json`` and ``.csv``.
 
   python experiments/01_collision_throughput.py                 # CPU, batches up to 1M
   python experiments/01_collision_throughput.py --small         # smoke test
-  python experiments/01_collision_throughput.py --urdf ../shared/mbm/ur5_spherized.urdf --srdf ../shared/mbm/ur5.srdf
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import json
 import os
-import platform
+import sys
 import time
 
 import jax
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _bench
+
 import jaxplan as jp
 
+NAME = "01_collision_throughput"
+BATCHES = (1, 16, 256, 4096, 65536, 1 << 20)
 
-def random_scene(n_obstacles: int, seed: int) -> jp.Scene:
-    """``n_obstacles`` spheres of radius 0.05–0.12 m in the UR5's workspace, a ground plane below."""
+
+def random_scene(arm: jp.Arm, n_obstacles: int, seed: int) -> jp.Scene:
+    """``n_obstacles`` spheres of radius 0.05–0.12 m within 0.8 m of the arm's base (no ground)."""
     rng = np.random.default_rng(seed)
-    c = rng.uniform([-0.8, -0.8, -0.2], [0.8, 0.8, 0.9], (n_obstacles, 3))
-    return jp.scenes.from_primitives(spheres=(c, rng.uniform(0.05, 0.12, n_obstacles)), ground_z=-0.6)
+    base = np.asarray(arm.T_world_base)[:3, 3]
+    c = base + rng.uniform([-0.8, -0.8, -0.2], [0.8, 0.8, 0.9], (n_obstacles, 3))
+    return jp.scenes.from_primitives(spheres=(c, rng.uniform(0.05, 0.12, n_obstacles)))
 
 
-CHUNK = 1 << 16  # configurations per fused call: bounds the [chunk, spheres, obstacles] distance buffer
+def analytic_flops(arm: jp.Arm, n_obstacles: int) -> int:
+    """FLOPs of one clearance evaluation against ``n_obstacles`` spheres (useful arithmetic only).
+
+    FK: per joint a Rodrigues rotation (~25, sin/cos as one each) and two 4×4 products (2 × 112),
+    plus the tool product (112); sphere centres: 18 per sphere (3×3 rotation + translation);
+    sphere–sphere signed distance: 12 per pair (3 sub, 3 mul, 2 add, sqrt, 2 radius subtractions,
+    min); self pairs: 11 each.
+    """
+    n, S, P = arm.n_joints, arm.n_spheres, int(arm.self_pair.shape[0])
+    return (25 + 224) * n + 112 + 18 * S + 12 * S * n_obstacles + 11 * P
 
 
-def measure(arm, scene, batch: int, repeats: int, seed: int = 0) -> dict:
-    one = lambda q: jp.clearance(arm, scene, q)  # noqa: E731
-    # Past CHUNK configurations, lax.map runs the fused kernel chunk by chunk (memory stays bounded).
-    f = jax.jit(one if batch <= CHUNK else lambda q: jax.lax.map(one, q, batch_size=CHUNK))
+def _xla_flops(compiled) -> float | None:
+    try:
+        ca = compiled.cost_analysis()
+        ca = ca[0] if isinstance(ca, (list, tuple)) else ca
+        return float(ca.get("flops")) if ca and ca.get("flops") is not None else None
+    except Exception:  # noqa: BLE001 - cost analysis is optional per backend
+        return None
+
+
+def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0) -> dict:
+    def one(s, q):
+        return jp.clearance(arm, s, q)
+
+    f = jax.jit(one if batch <= chunk else lambda s, q: jax.lax.map(lambda x: one(s, x), q, batch_size=chunk))
     q = jax.random.uniform(jax.random.PRNGKey(seed), (batch, arm.n_joints), minval=arm.lower, maxval=arm.upper)
     t0 = time.perf_counter()
-    f.lower(q).compile()
+    compiled = f.lower(scene, q).compile()
     compile_s = time.perf_counter() - t0
-    jax.block_until_ready(f(q))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(q))
-        times.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    jax.block_until_ready(compiled(scene, q))
+    warm = time.perf_counter() - t0
+    reps = repeats if warm < 1.0 else max(2, min(repeats, int(8.0 / warm)))  # big CPU batches: fewer repeats
+    _, times = _bench.timed(lambda: jax.block_until_ready(compiled(scene, q)), reps)
     med = float(np.median(times))
-    return {"batch": batch, "compile_s": compile_s, "median_s": med, "configs_per_s": batch / med}
+    xla = _xla_flops(compiled) if batch <= chunk else None
+    return {"batch": batch, "compile_s": compile_s, "median_s": med, "min_s": float(min(times)), "repeats": reps,
+            "configs_per_s": batch / med, "xla_flops_per_config": xla / batch if xla else None}
 
 
 def main(argv=None) -> dict:
@@ -59,39 +93,46 @@ def main(argv=None) -> dict:
     p.add_argument("--max-batch", type=int, default=1 << 20)
     p.add_argument("--obstacles", type=int, nargs="+", default=[8, 20, 64])
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--chunk", type=int, default=1 << 16, help="configurations per fused call (lax.map past it)")
+    p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
     p.add_argument("--urdf", default=None)
     p.add_argument("--srdf", default=None)
+    p.add_argument("--peak-tflops", type=float, default=None, help="FP32 peak to use for the roofline fraction")
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
         args.max_batch, args.obstacles, args.repeats = 64, [8], 2
-    arm = jp.arms.from_urdf(args.urdf, args.srdf) if args.urdf else jp.arms.ur5()
-    batches = [b for b in (1, 16, 256, 4096, 65536, 1 << 20) if b <= args.max_batch]
+    arm, arm_label = _bench.bench_arm(args.urdf, args.srdf, args.arm)
+    dev = _bench.device_info()
+    peak = args.peak_tflops * 1e12 if args.peak_tflops else dev["fp32_peak_flops"]
+    batches = [b for b in BATCHES if b <= args.max_batch]
     rows = []
-    print(f"{'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>10} {'configs/s':>12}")
+    print(f"{arm.name}: {arm.n_spheres} spheres, {int(arm.self_pair.shape[0])} self pairs; {dev['device']}")
+    print(f"{'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>10} {'configs/s':>12} {'FLOP/cfg':>9} {'% peak':>7}")
     for n_obs in args.obstacles:
-        scene = random_scene(n_obs, seed=n_obs)
+        scene = random_scene(arm, n_obs, seed=n_obs)
+        fl = analytic_flops(arm, n_obs)
         for b in batches:
-            r = measure(arm, scene, b, args.repeats)
-            r["obstacles"] = n_obs
+            r = measure(arm, scene, b, args.repeats, args.chunk)
+            r.update(obstacles=n_obs, flops_per_config=fl, achieved_flops=fl * r["configs_per_s"])
+            r["roofline_fraction"] = r["achieved_flops"] / peak if peak else None
             rows.append(r)
-            print(f"{n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g}")
-    dev = jax.devices()[0]
+            pct = f"{100 * r['roofline_fraction']:.2f}" if peak else "-"
+            print(f"{n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {fl:>9} {pct:>7}")
     out = {
-        "experiment": "01_collision_throughput",
+        "experiment": NAME,
+        "command": _bench.command_line(),
         "arm": arm.name,
+        "arm_source": arm_label,
         "n_spheres": arm.n_spheres,
         "self_pairs": int(arm.self_pair.shape[0]),
-        "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
-        "host": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "jax": jax.__version__,
+        "chunk": args.chunk,
+        "peak_flops": peak,
+        **dev,
         "rows": rows,
     }
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "01_collision_throughput.json"), "w") as f:
-        json.dump(out, f, indent=1)
-    with open(os.path.join(args.out, "01_collision_throughput.csv"), "w", newline="") as f:
+    _bench.write_json(args.out, NAME, out)
+    with open(os.path.join(args.out, NAME + ".csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)

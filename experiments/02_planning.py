@@ -1,67 +1,149 @@
-"""Planning throughput and latency of ``plan_batch`` on orchard problems (research method).
+"""Planning throughput and latency of ``plan_batch`` (research method) on orchard and table-top problems.
 
-For each batch size B: first call (compile included) and the median of ``--repeats`` further calls,
-success rate, plans per second, and median end-effector path length. B = 1 gives the single-problem
-latency. Writes ``<out>/02_planning.json`` and prints a table.
+Problem sets (``--sets``):
 
-  python experiments/02_planning.py --batches 1 32         # CPU
-  python experiments/02_planning.py --small                # smoke test
+* ``orchard0.15``, ``orchard0.25``, ``orchard0.35``: one generated apple orchard per obstacle ratio
+  (the paper's Fig. 16 ratios), the orchard UR5 (``problems.orchard_arm()``), random start poses
+  and IK goals at the fruit (``problems.orchard_problems``);
+* ``tabletop20``: the 20-obstacle table-top set (``scenes.tabletop_set``: ``--tabletop-scenes``
+  scenes × problems each, one scene per problem, batched), with the benchmark arm (the
+  MotionBenchMaker UR5 sphere model when found, as in 01 and the peers).
+
+For each set and batch size B (``--batches``; problems are tiled when B exceeds the distinct ones):
+the first call (compile included), the median of ``--repeats`` warm calls, plans per second,
+success rate and median joint-space / end-effector path length of the solved problems. Then the
+single-problem latency: ``plan`` on ``--latency-n`` distinct problems one at a time, warm, median
+and 95th percentile, with their success and path length. Writes ``<out>/02_planning.json``.
+
+  python experiments/02_planning.py --batches 1 16 64 256        # CPU
+  python experiments/02_planning.py --batches 1 256 4096 16384   # GPU
+  python experiments/02_planning.py --small                      # smoke test
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import sys
 import time
 
 import jax
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _bench
+
 import jaxplan as jp
+
+NAME = "02_planning"
+SETS = ("orchard0.15", "orchard0.25", "orchard0.35", "tabletop20")
+
+
+def problem_set(name: str, n: int, seed: int, args) -> dict:
+    """Arm, scene (one, or batched per problem), ``q_start``/``q_goal`` [n, 6] and a description."""
+    if name.startswith("orchard"):
+        ratio = float(name[len("orchard"):])
+        scene, info = jp.scenes.orchard(seed=seed, obstacle_ratio=ratio, n_targets=8, return_info=True)
+        arm = jp.problems.orchard_arm()
+        pr = jp.problems.orchard_problems(arm, scene, n, key=jax.random.PRNGKey(seed), approach=-info["approach"])
+        return {"arm": arm, "scene": scene, "q_start": pr.q_start, "q_goal": pr.q_goal, "batched": False,
+                "describe": f"apple orchard seed {seed}, measured obstacle ratio {info['obstacle_ratio']:.3f}, "
+                            f"{scene.n_obstacles} primitives, orchard UR5 ({arm.n_spheres} spheres)",
+                "obstacle_ratio": info["obstacle_ratio"], "distinct": n}
+    if name.startswith("tabletop"):
+        n_obs = int(name[len("tabletop"):])
+        arm, label = _bench.bench_arm(which=args.arm)
+        S = max(1, min(args.tabletop_scenes, n))
+        per = -(-min(n, args.tabletop_distinct) // S)
+        stacked, pr, _ = jp.scenes.tabletop_set(S, n_obs, n_per_scene=per, seed=seed, arm=arm)
+        P = len(pr.q_start)
+        idx = np.arange(n) % P
+        scene = jax.tree.map(lambda x: x[idx], stacked)
+        return {"arm": arm, "scene": scene, "q_start": pr.q_start[idx], "q_goal": pr.q_goal[idx], "batched": True,
+                "describe": f"{S} table-top scenes x {per} problems ({n_obs} spheres + table), {label} ({arm.n_spheres} spheres)",
+                "distinct": P}
+    raise SystemExit(f"unknown problem set {name!r}; choose from {SETS}")
+
+
+def _take(scene, idx, batched: bool):
+    return jax.tree.map(lambda x: x[idx], scene) if batched else scene
+
+
+def _summary(res) -> dict:
+    ok = np.asarray(res.success)
+    med = (lambda k: float(np.nanmedian(res.stats[k][ok])) if ok.any() else None)
+    return {"success": float(ok.mean()), "n_solved": int(ok.sum()),
+            "median_joint_path_length_rad": med("joint_path_length"), "median_ee_path_length_m": med("ee_path_length"),
+            "stages": {"apf": int((res.stats["stage"] == 0).sum()), "apf_astar": int((res.stats["stage"] == 1).sum()),
+                       "irrt": int((res.stats["stage"] == 2).sum()), "failed": int((~ok).sum())}}
 
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--batches", type=int, nargs="+", default=[1, 32, 256])
-    p.add_argument("--ratio", type=float, default=0.25)
+    p.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64, 256])
+    p.add_argument("--sets", nargs="+", default=list(SETS), choices=SETS)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--latency-n", type=int, default=10, help="distinct problems for the single-problem latency")
+    p.add_argument("--tabletop-scenes", type=int, default=8)
+    p.add_argument("--tabletop-distinct", type=int, default=256, help="distinct table-top problems (tiled past it)")
+    p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto", help="table-top arm")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
-        args.batches, args.repeats = [2], 1
-    scene, info = jp.scenes.orchard(seed=args.seed, obstacle_ratio=args.ratio, n_targets=8, return_info=True)
-    arm = jp.problems.orchard_arm()
-    probs = jp.problems.orchard_problems(arm, scene, max(args.batches), key=jax.random.PRNGKey(args.seed), approach=-info["approach"])
-    rows = []
-    print(f"{'B':>6} {'first s':>8} {'median s':>9} {'plans/s':>9} {'success':>8} {'ee len m':>9}")
-    for B in args.batches:
-        qs, qg = probs.q_start[:B], probs.q_goal[:B]
-        key = jax.random.PRNGKey(args.seed + 1)
+        # One set, one bucket (B = 1: plan() reuses its compiled stages), the D-H UR5: one compile.
+        args.batches, args.repeats, args.latency_n, args.sets, args.arm = [1], 1, 1, ["tabletop20"], "ur5"
+        args.tabletop_scenes, args.tabletop_distinct = 1, 1
+    dev = _bench.device_info()
+    rows, latency, sets = [], [], {}
+    print(f"{dev['device']}")
+    print(f"{'set':>12} {'B':>6} {'first s':>8} {'median s':>9} {'plans/s':>9} {'success':>8} {'q len':>7} {'ee len':>7}")
+    for name in args.sets:
+        n = max(max(args.batches), args.latency_n)
         t0 = time.perf_counter()
-        res = jp.plan_batch(arm, scene, qs, qg, key=key)
-        first = time.perf_counter() - t0
-        times = []
-        for _ in range(args.repeats):
+        ps = problem_set(name, n, args.seed, args)
+        sets[name] = {"describe": ps["describe"], "distinct_problems": ps["distinct"], "setup_s": time.perf_counter() - t0}
+        arm = ps["arm"]
+        for B in sorted(args.batches):
+            qs, qg = ps["q_start"][:B], ps["q_goal"][:B]
+            sc = _take(ps["scene"], np.arange(B), ps["batched"])
+            key = jax.random.PRNGKey(args.seed + 1)
+
+            def call():
+                return jp.plan_batch(arm, sc, qs, qg, key=key, on_invalid="status")
+
             t0 = time.perf_counter()
-            res = jp.plan_batch(arm, scene, qs, qg, key=key)
+            call()
+            first = time.perf_counter() - t0
+            res, times = _bench.timed(call, args.repeats)
+            med = float(np.median(times))
+            row = {"set": name, "B": B, "first_s": first, "median_s": med, "min_s": float(min(times)),
+                   "plans_per_s": B / med, **_summary(res)}
+            rows.append(row)
+            ql, el = row["median_joint_path_length_rad"], row["median_ee_path_length_m"]
+            print(f"{name:>12} {B:>6} {first:>8.2f} {med:>9.3f} {B / med:>9.2f} {row['success']:>8.2f} "
+                  f"{ql if ql is not None else float('nan'):>7.3f} {el if el is not None else float('nan'):>7.3f}")
+        # Single-problem latency: plan() per problem, warm (one call first compiles the B = 1 bucket).
+        times, ok, qlen = [], [], []
+        one = lambda i: jp.plan(arm, _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
+                                key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status")
+        one(0)
+        for i in range(args.latency_n):
+            t0 = time.perf_counter()
+            r = one(i)
             times.append(time.perf_counter() - t0)
-        med = float(np.median(times))
-        ok = np.asarray(res.success)
-        row = {"B": B, "first_s": first, "median_s": med, "plans_per_s": B / med, "success": float(ok.mean()),
-               "median_ee_path_length_m": float(np.nanmedian(res.stats["ee_path_length"])) if ok.any() else None,
-               "stages": {"apf": int((res.stats["stage"] == 0).sum()), "apf_astar": int((res.stats["stage"] == 1).sum()),
-                          "irrt": int((res.stats["stage"] == 2).sum())}}
-        rows.append(row)
-        print(f"{B:>6} {first:>8.2f} {med:>9.3f} {B / med:>9.2f} {ok.mean():>8.2f} {row['median_ee_path_length_m'] or float('nan'):>9.3f}")
-    dev = jax.devices()[0]
-    out = {"experiment": "02_planning", "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}", "cpu_count": os.cpu_count(),
-           "obstacle_ratio": info["obstacle_ratio"], "jax": jax.__version__, "rows": rows}
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "02_planning.json"), "w") as f:
-        json.dump(out, f, indent=1)
+            ok.append(bool(r.success))
+            qlen.append(float(r.stats["joint_path_length"]) if bool(r.success) else np.nan)
+        st = _bench.stats(times)
+        lat = {"set": name, "n": args.latency_n, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
+               "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"],
+               "times_s": times}
+        latency.append(lat)
+        print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
+    out = {"experiment": NAME, "command": _bench.command_line(), "method": "research", "sets": sets,
+           "batches": sorted(args.batches), "repeats": args.repeats, **dev, "rows": rows, "latency": latency}
+    _bench.write_json(args.out, NAME, out)
     return out
 
 

@@ -1,0 +1,160 @@
+"""Shared helpers of the benchmark scripts (not an experiment itself: no ``NN_`` prefix).
+
+Machine description, the MotionBenchMaker data location, the benchmark arm, timing statistics and
+atomic JSON output, so every ``NN_*.py`` script reports the same way and ``write_benchmarks.py``
+can read them all.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# FP32 (non-tensor-core) peaks of the GPUs these scripts meet, FLOP/s, from the vendors' datasheets.
+# The H100 SXM (80 GB HBM3) and the H200 share the GH100 SXM die and clocks: 67 TFLOP/s FP32.
+GPU_FP32_PEAK = {
+    "H100 PCIe": 51.2e12,
+    "H100 NVL": 60.0e12,
+    "H100": 67.0e12,  # SXM, "NVIDIA H100 80GB HBM3"
+    "H200": 67.0e12,
+    "A100": 19.5e12,
+    "L4": 30.3e12,
+}
+
+
+def mbm_dir() -> str | None:
+    """The folder holding ``ur5_spherized.urdf`` / ``ur5.srdf`` (and maybe the problem tarball), or None.
+
+    Looked up in ``$JAXPLAN_MBM_DIR``, ``../shared/mbm`` beside the repository, ``wheels/mbm`` (the
+    device machine's copy, without the tarball).
+    """
+    for d in (os.environ.get("JAXPLAN_MBM_DIR"), os.path.join(ROOT, "..", "shared", "mbm"), os.path.join(ROOT, "wheels", "mbm")):
+        if d and os.path.exists(os.path.join(d, "ur5_spherized.urdf")):
+            return os.path.normpath(d)
+    return None
+
+
+def bench_arm(urdf: str | None = None, srdf: str | None = None, which: str = "auto"):
+    """The benchmark arm and a label: the MotionBenchMaker UR5 sphere model when found, else ``arms.ur5()``.
+
+    Args:
+      urdf, srdf: explicit files (override the lookup).
+      which: ``"auto"`` (MBM model if found), ``"mbm"`` (required), ``"ur5"`` (the D-H preset).
+    """
+    import jaxplan as jp
+
+    if urdf:
+        return jp.arms.from_urdf(urdf, srdf), f"from_urdf({os.path.basename(urdf)})"
+    d = mbm_dir() if which in ("auto", "mbm") else None
+    if d is not None:
+        s = os.path.join(d, "ur5.srdf")
+        return jp.arms.from_urdf(os.path.join(d, "ur5_spherized.urdf"), s if os.path.exists(s) else None), "mbm ur5_spherized.urdf + ur5.srdf"
+    if which == "mbm":
+        raise SystemExit("the MotionBenchMaker UR5 model was asked for but ur5_spherized.urdf was not found (set JAXPLAN_MBM_DIR)")
+    return jp.arms.ur5(), "arms.ur5() (D-H preset)"
+
+
+def cpu_fp32_peak() -> float:
+    """FP32 peak of this host's CPUs, FLOP/s: cores × clock × FMA lanes (an upper bound; base clock read
+    from /proc/cpuinfo, 2 FMA units of 8 (AVX2) or 16 (AVX-512) lanes, 2 FLOP each)."""
+    mhz, wide = 2000.0, 8
+    try:
+        with open("/proc/cpuinfo") as f:
+            text = f.read()
+        for line in text.splitlines():
+            if line.startswith("cpu MHz"):
+                mhz = float(line.split(":")[1])
+                break
+        if " avx512f" in text:
+            wide = 16
+    except OSError:
+        pass
+    return (os.cpu_count() or 1) * mhz * 1e6 * 2 * wide * 2
+
+
+def device_info() -> dict[str, Any]:
+    """Platform, device kind, count, host CPU, JAX version and the FP32 peak used for roofline fractions."""
+    import jax
+
+    dev = jax.devices()[0]
+    kind = getattr(dev, "device_kind", "") or ""
+    peak, source = None, ""
+    if dev.platform == "gpu":
+        for name, v in GPU_FP32_PEAK.items():  # most specific names first
+            if name.lower() in kind.lower():
+                peak, source = v, f"datasheet FP32 non-tensor peak of {name}"
+                break
+    elif dev.platform == "cpu":
+        peak, source = cpu_fp32_peak(), "cores x clock x 2 FMA x SIMD lanes x 2 (estimate)"
+    return {
+        "platform": dev.platform,
+        "device_kind": kind,
+        "device": f"{dev.platform}:{kind}",
+        "n_devices": jax.device_count(),
+        "host": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "jax": jax.__version__,
+        "fp32_peak_flops": peak,
+        "fp32_peak_source": source,
+        "contended": os.environ.get("JAXPLAN_BENCH_CONTENDED", "1" if (os.cpu_count() or 1) <= 2 else "0") == "1",
+    }
+
+
+def timed(fn: Callable[[], Any], repeats: int) -> tuple[Any, list[float]]:
+    """Runs ``fn`` ``repeats`` times; returns the last result and the wall times, s."""
+    times, out = [], None
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return out, times
+
+
+def stats(x: Any) -> dict[str, float | None]:
+    """Median, 95th percentile, min and count of a list of numbers (None when empty)."""
+    a = np.asarray([v for v in np.ravel(np.asarray(x, float)) if np.isfinite(v)])
+    if a.size == 0:
+        return {"median": None, "p95": None, "min": None, "n": 0}
+    return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "min": float(a.min()), "n": int(a.size)}
+
+
+def command_line() -> str:
+    """The command that ran this script, as a user would type it."""
+    argv = [os.path.relpath(sys.argv[0], ROOT) if os.path.isabs(sys.argv[0]) else sys.argv[0]] + sys.argv[1:]
+    return "python " + " ".join(argv)
+
+
+def write_json(out_dir: str, name: str, data: dict[str, Any]) -> str:
+    """Writes ``<out_dir>/<name>.json`` atomically; returns the path."""
+    from jaxplan.scene import atomic_write_text
+
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, name + ".json")
+    atomic_write_text(path, json.dumps(_plain(data), indent=1))
+    return path
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
