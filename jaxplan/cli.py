@@ -320,6 +320,52 @@ def _mc(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mbm(args: argparse.Namespace) -> int:
+    from . import benchmark
+
+    if not os.path.exists(args.path):
+        raise InputError(f"MotionBenchMaker data {args.path!r} does not exist (ur5_problems.tar.bz2 or its extracted folder)")
+    data_dir = args.path if os.path.isdir(args.path) else os.path.dirname(os.path.abspath(args.path))
+    arm = benchmark.mbm_arm(data_dir, args.urdf, args.srdf)
+    print(f"jaxplan mbm: {args.path}, {arm.name} ({arm.n_spheres} spheres), batches of {args.batch}")
+    r = benchmark.mbm_benchmark(args.path, arm, limit=args.limit, families=args.families, batch=args.batch, seed=args.seed,
+                                validate=args.validate, progress=ProgressBar())
+    print(benchmark.format_mbm_table(r))
+    print(f"  time per problem = batch wall time / batch size; first batch (compilation included) {r['compile_s']:.1f} s")
+    from .scene import atomic_write_text
+
+    atomic_write_text(args.out, json.dumps(_jsonable(r), indent=1))
+    print(f"  wrote {args.out}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import glob
+    import subprocess
+
+    exp = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments")
+    scripts = sorted(glob.glob(os.path.join(exp, "[0-9][0-9]_*.py")))
+    if not scripts:
+        raise InputError(f"no benchmark scripts under {exp!r}: run jaxplan bench from a source checkout")
+    if args.only:
+        scripts = [s for s in scripts if os.path.basename(s)[:2] in args.only or os.path.basename(s)[:-3] in args.only]
+        if not scripts:
+            raise InputError(f"--only {args.only} matches none of the scripts (use their numbers, e.g. 01 02)")
+    os.makedirs(args.out, exist_ok=True)
+    failed = []
+    for s in scripts:
+        cmd = [sys.executable, s, "--out", args.out] + (["--small"] if args.small else [])
+        print(f"jaxplan bench: {' '.join(cmd[1:])}", flush=True)
+        if subprocess.call(cmd) != 0:
+            failed.append(os.path.basename(s))
+    if args.report:
+        subprocess.call([sys.executable, os.path.join(exp, "write_benchmarks.py"), "--results", args.out, "--out", args.report])
+    if failed:
+        print(f"jaxplan bench: failed: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _floats(text: str, n: int, name: str) -> np.ndarray:
     try:
         v = np.array([float(t) for t in text.split(",")])
@@ -349,6 +395,23 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", default="plan.json")
     q.set_defaults(func=_plan)
+    m = sub.add_parser("mbm", help="plan the MotionBenchMaker UR5 problems; per-family valid problems, success, time, path length")
+    m.add_argument("path", help="ur5_problems.tar.bz2 (or its extracted folder); ur5_spherized.urdf and ur5.srdf beside it")
+    m.add_argument("--limit", type=int, help="at most this many problems, round-robin over the families (quick runs)")
+    m.add_argument("--families", nargs="+", help="only these scene families")
+    m.add_argument("--batch", type=int, default=64, help="problems per planner call (default 64)")
+    m.add_argument("--urdf", help="sphere model (default: ur5_spherized.urdf beside PATH)")
+    m.add_argument("--srdf", help="allowed self-collisions (default: ur5.srdf beside the URDF)")
+    m.add_argument("--validate", choices=("native", "mjx", "none"), default="native", help="re-check successes in MuJoCo (default native)")
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--out", default="mbm_results.json")
+    m.set_defaults(func=_mbm)
+    b = sub.add_parser("bench", help="run the benchmark scripts (experiments/NN_*.py) and write BENCHMARKS.md")
+    b.add_argument("--only", nargs="+", help="script numbers or names to run (default: all)")
+    b.add_argument("--small", action="store_true", help="the scripts' smoke-test sizes")
+    b.add_argument("--out", default="experiments/results", help="folder of the JSON outputs")
+    b.add_argument("--report", metavar="FILE", help="then write the report (e.g. BENCHMARKS.md) from the outputs")
+    b.set_defaults(func=_bench)
     w = sub.add_parser("sweep", help="sweep APF gains over the demo's picks; resumable rows, summary, heat maps")
     w.add_argument("--grid", action="append", metavar="NAME=V1,V2,...", help="an APFParams field and its values (repeat for more fields)")
     w.add_argument("--mode", choices=("grid", "random"), default="grid", help="grid: every combination; random: --samples uniform draws in each field's [min, max]")
