@@ -1,0 +1,331 @@
+"""Writes BENCHMARKS.md from the JSON outputs of the benchmark scripts (no number is typed by hand).
+
+Reads every ``NN_name.json`` under each ``--results`` folder (e.g. ``experiments/results`` from
+the CPU and ``experiments/results/h100`` fetched from the device's ``$OUT``), and writes one
+section per script and result set — the command, the machine/device, the sizes, compile time apart,
+ratios measured in one run — and a table of the issue's targets beside the measurements with
+met / not met. An optional ``--log`` markdown file (the optimisation log) is included verbatim.
+
+  python experiments/write_benchmarks.py --results experiments/results --out BENCHMARKS.md
+  python experiments/write_benchmarks.py --results experiments/results experiments/results/h100
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import glob
+import json
+import os
+import sys
+from typing import Any
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+SCRIPTS = {
+    "01_collision_throughput": "Collision throughput",
+    "02_planning": "Planning throughput and latency",
+    "03_peers": "Peers on identical problems",
+    "04_mbm": "MotionBenchMaker UR5",
+    "05_cold_warm": "Cold and warm start",
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading and formatting.
+
+
+def load_results(dirs: list[str]) -> list[dict[str, Any]]:
+    """Every ``NN_name.json`` of the folders, each with ``_path`` added, in folder then name order."""
+    out = []
+    for d in dirs:
+        for path in sorted(glob.glob(os.path.join(d, "[0-9][0-9]_*.json"))):
+            with open(path) as f:
+                try:
+                    r = json.load(f)
+                except json.JSONDecodeError as e:
+                    raise SystemExit(f"write_benchmarks: {path} is not valid JSON: {e}") from None
+            if r.get("experiment") in SCRIPTS:
+                r["_path"] = path
+                out.append(r)
+    return out
+
+
+def num(x: Any, digits: int = 3) -> str:
+    """A number for a table: ``-`` for None, ``1.23e+09`` for very large or small values."""
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return f"{x:,}"
+    x = float(x)
+    a = abs(x)
+    if a == 0:
+        return "0"
+    if a >= 1e5 or a < 1e-3:
+        return f"{x:.{digits - 1}e}"
+    if a >= 100:
+        return f"{x:,.0f}"
+    return f"{x:.{digits}g}"
+
+
+def pct(x: Any) -> str:
+    return "-" if x is None else f"{100 * float(x):.1f} %"
+
+
+def ms(x: Any) -> str:
+    return "-" if x is None else f"{1e3 * float(x):.1f} ms"
+
+
+def table(header: list[str], rows: list[list[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def machine(r: dict[str, Any]) -> str:
+    """One line naming the machine and device a result came from."""
+    dev = r.get("device", "?")
+    peak = r.get("fp32_peak_flops")
+    bits = [f"device `{dev}`", f"{r.get('n_devices', 1)} device(s)", f"host {r.get('host', '?')} with {r.get('cpu_count', '?')} CPU cores",
+            f"JAX {r.get('jax', '?')}"]
+    if peak:
+        bits.append(f"FP32 peak used {num(peak / 1e12)} TFLOP/s ({r.get('fp32_peak_source', '')})")
+    if r.get("contended"):
+        bits.append("**shared machine: other jobs ran at the same time, so times are pessimistic and noisy**")
+    return "; ".join(bits)
+
+
+def head(r: dict[str, Any]) -> str:
+    return "\n".join([f"Command: `{r.get('command', '?')}`  ", f"Machine: {machine(r)}  ", f"Output: `{os.path.relpath(r['_path'])}`", ""])
+
+
+def is_gpu(r: dict[str, Any]) -> bool:
+    return r.get("platform") == "gpu" or str(r.get("device", "")).startswith(("gpu", "cuda"))
+
+
+# ---------------------------------------------------------------------------------------------
+# Sections.
+
+
+def section_01(r: dict[str, Any]) -> str:
+    rows = [[x["obstacles"], num(x["batch"]), num(x["compile_s"]), ms(x["median_s"]), num(x["configs_per_s"]), num(x["flops_per_config"]),
+             num(x.get("xla_flops_per_config")), num(x["achieved_flops"] / 1e9), pct(x.get("roofline_fraction"))] for x in r["rows"]]
+    return head(r) + "\n".join([
+        f"Arm: `{r['arm']}` ({r.get('arm_source', '')}), {r['n_spheres']} spheres, {r['self_pairs']} self-collision pairs; "
+        f"obstacles: random spheres; configurations uniform within the joint limits; fused chunk {num(r.get('chunk'))} configurations. "
+        "Compile time is measured apart (`lower().compile()`); run time is the median of warm calls. FLOP/config: the analytic count "
+        "of useful arithmetic (FK, sphere centres, sphere–obstacle and self distances) and XLA's count of the compiled HLO.",
+        "",
+        table(["obstacles", "batch", "compile s", "run (median)", "configs/s", "FLOP/config", "XLA FLOP/config", "GFLOP/s", "of FP32 peak"], rows),
+    ])
+
+
+def section_02(r: dict[str, Any]) -> str:
+    sets = "\n".join(f"- `{k}`: {v['describe']} ({v['distinct_problems']} distinct problems, tiled past that)" for k, v in r["sets"].items())
+    rows = [[x["set"], num(x["B"]), num(x["first_s"]), num(x["median_s"]), num(x["plans_per_s"]), pct(x["success"]),
+             num(x["median_joint_path_length_rad"]), num(x["median_ee_path_length_m"]),
+             f"{x['stages']['apf']}/{x['stages']['apf_astar']}/{x['stages']['irrt']}/{x['stages']['failed']}"] for x in r["rows"]]
+    lat = [[x["set"], x["n"], ms(x["median_s"]), ms(x["p95_s"]), pct(x["success"]), num(x["median_joint_path_length_rad"])]
+           for x in r.get("latency", [])]
+    return head(r) + "\n".join([
+        f"Method: `{r.get('method', 'research')}` (APF + A* escape + IRRT + smoothing). Problem sets:", sets, "",
+        "Throughput: `first s` includes compilation; `median s` is the median of warm calls of the whole batch.", "",
+        table(["set", "B", "first s", "median s", "plans/s", "success", "joint length rad", "EE length m", "APF/A*/IRRT/failed"], rows), "",
+        "Single-problem latency (`plan`, one problem at a time, warm):", "",
+        table(["set", "problems", "median", "p95", "success", "joint length rad"], lat),
+    ])
+
+
+def section_03(r: dict[str, Any]) -> str:
+    rows = []
+    for x in r["rows"]:
+        if not x.get("available"):
+            rows.append([x["planner"], "skipped", "-", "-", "-", "-", x.get("reason", "")])
+            continue
+        rows.append([x["planner"], f"{x['solved']}/{x['problems']} ({pct(x['success'])})", num(x["median_time_s"]), num(x["p95_time_s"]),
+                     num(x["median_path_length_rad"]), f"{x['mujoco_valid']}/{x['solved']}", f"{x.get('detail', '')} {x.get('version') or ''}".strip()])
+    ratio = [[k, v["common_solved"], num(v["time"]), num(v["path_length"]), num(v.get("success"))] for k, v in r.get("ratios", {}).items()]
+    b = r.get("jaxplan_batch", {})
+    return head(r) + "\n".join([
+        f"{r['n_problems']} problems from {', '.join(r['sources'])}; arm `{r['arm']}` ({r.get('arm_source', '')}); every planner uses "
+        f"jaxplan's collision model with {num(r['margin_m'])} m obstacle margin and motion checks every {num(r['resolution_rad'])} rad "
+        f"(∞-norm); OMPL time limit {num(r['timeout_s'])} s per problem. jaxplan's first call (compilation) took "
+        f"{num(r['jaxplan_compile_s'])} s and is not in its times. Path length: Σ‖Δq‖₂ of the final path (after smoothing / simplification). "
+        "Every solved path is re-checked densely in native MuJoCo.", "",
+        table(["planner", "solved", "median s", "p95 s", "median length rad", "MuJoCo-valid", "planner"], rows), "",
+        f"jaxplan, all {num(b.get('B'))} problems in one `plan_batch` call: {num(b.get('wall_s'))} s wall "
+        f"({num(b.get('per_problem_s'))} s per problem; first call {num(b.get('first_s'))} s), success {pct(b.get('success'))}.", "",
+        "Ratios jaxplan / peer, measured in this run on the problems both solved (median of each):", "",
+        table(["peer", "both solved", "time ratio", "path length ratio", "success ratio"], ratio) if ratio else "(no problem solved by both)",
+    ])
+
+
+def section_04(r: dict[str, Any]) -> str:
+    if r.get("skipped"):
+        return head(r) + f"Skipped: {r['skipped']}"
+    fam = r["rows"] + ([r["overall"]] if r.get("overall") else [])
+    rows = [[x["family"], x["problems"], x["valid"], x["solved"], pct(x["success"]), num(x["median_time_s"]), num(x["median_joint_path_length_rad"]),
+             ", ".join(f"{k} {v}" for k, v in (x.get("failures") or {}).items()) or "-"] for x in fam]
+    return head(r) + "\n".join([
+        f"{r['n_problems']} problems (limit {r.get('limit')}), arm `{r['arm']}`, batches of {r['batch']} (one scene per problem); "
+        f"time per problem = batch wall / batch size; first batch (compilation included) {num(r.get('compile_s'))} s; "
+        f"successes validated: {r.get('validate')}. Valid = start and goal within limits and collision-free in jaxplan's model; "
+        "success is among the valid ones.", "",
+        table(["family", "problems", "valid", "solved", "success", "median s", "median length rad", "failures"], rows),
+    ])
+
+
+def section_05(r: dict[str, Any]) -> str:
+    rows = [[x["run"], num(x["first_call_s"]), num(x["second_call_s"]), num(x["import_s"]), num(x["setup_s"]), num(x["process_wall_s"]),
+             x["cache_files"]] for x in r["rows"]]
+    return head(r) + "\n".join([
+        f"`plan_batch` (method `{r['method']}`) on B = {r['B']} problems ({r['problems']}), three fresh processes. "
+        f"Cold compile (first − second call, no cache): {num(r['cold_compile_s'])} s; warm start (first call of a process that finds "
+        f"the persistent cache): {num(r['warm_start_first_call_s'])} s, whole process {num(r['warm_start_process_s'])} s.", "",
+        table(["process", "first call s", "second call s", "import s", "set-up s", "process s", "cache files"], rows),
+    ])
+
+
+SECTIONS = {"01_collision_throughput": section_01, "02_planning": section_02, "03_peers": section_03, "04_mbm": section_04,
+            "05_cold_warm": section_05}
+
+
+# ---------------------------------------------------------------------------------------------
+# Targets.
+
+
+def _get(results, name, gpu):
+    return [r for r in results if r["experiment"] == name and is_gpu(r) == gpu]
+
+
+def targets(results: list[dict[str, Any]]) -> list[list[str]]:
+    """Rows: target, measured, where, verdict (met / not met / not measured)."""
+    out = []
+
+    def add(target, value, where, ok):
+        out.append([target, value, where, "not measured" if ok is None else ("**met**" if ok else "not met")])
+
+    # GPU planning throughput, tabletop20, success no lower than the CPU run's.
+    cpu_tt = [x for r in _get(results, "02_planning", False) for x in r["rows"] if x["set"] == "tabletop20"]
+    cpu_success = max(cpu_tt, key=lambda x: x["B"])["success"] if cpu_tt else None
+    g = [(x, r) for r in _get(results, "02_planning", True) for x in r["rows"] if x["set"] == "tabletop20"]
+    if g:
+        x, r = max(g, key=lambda t: t[0]["B"])
+        ok = x["plans_per_s"] >= 40_000 and (cpu_success is None or x["success"] >= cpu_success)
+        add("GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's",
+            f"{num(x['plans_per_s'])} plans/s at B = {num(x['B'])}, success {pct(x['success'])} (CPU {pct(cpu_success)})", r["device"], ok)
+    else:
+        add("GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's", "-", "-", None)
+    lat_g = [(x, r) for r in _get(results, "02_planning", True) for x in r.get("latency", []) if x["set"] == "tabletop20"]
+    if lat_g:
+        x, r = lat_g[0]
+        add("GPU single problem: median ≤ 10 ms", f"{ms(x['median_s'])} (p95 {ms(x['p95_s'])}), tabletop20", r["device"], x["median_s"] <= 0.010)
+    else:
+        add("GPU single problem: median ≤ 10 ms", "-", "-", None)
+    c = [(x, r) for r in _get(results, "01_collision_throughput", True) for x in r["rows"] if x["obstacles"] == 20 and r["n_spheres"] == 40]
+    if c:
+        x, r = max(c, key=lambda t: t[0]["configs_per_s"])
+        add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s",
+            f"{num(x['configs_per_s'])} configs/s at batch {num(x['batch'])} ({pct(x.get('roofline_fraction'))} of FP32 peak)", r["device"],
+            x["configs_per_s"] >= 2e9)
+    else:
+        add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s", "-", "-", None)
+    lat_c = [(x, r) for r in _get(results, "02_planning", False) for x in r.get("latency", [])]
+    if lat_c:
+        best = {x["set"]: ms(x["median_s"]) for x, _ in lat_c}
+        x, r = min(lat_c, key=lambda t: t[0]["median_s"])
+        add("CPU single problem: median ≤ 5 ms warm", ", ".join(f"{k} {v}" for k, v in best.items()), r["device"] + f" ({r['cpu_count']} cores)",
+            x["median_s"] <= 0.005)
+    else:
+        add("CPU single problem: median ≤ 5 ms warm", "-", "-", None)
+    b256 = [(x, r) for r in _get(results, "02_planning", False) for x in r["rows"] if x["B"] == 256]
+    if b256:
+        add("CPU batch of 256: ≥ 1,000 plans/s", ", ".join(f"{x['set']} {num(x['plans_per_s'])}/s" for x, _ in b256), b256[0][1]["device"],
+            all(x["plans_per_s"] >= 1000 for x, _ in b256))
+    else:
+        big = [(x, r) for r in _get(results, "02_planning", False) for x in r["rows"]]
+        if big:
+            x, r = max(big, key=lambda t: t[0]["B"])
+            add("CPU batch of 256: ≥ 1,000 plans/s", f"B = 256 not run; largest B = {x['B']}: {num(x['plans_per_s'])} plans/s ({x['set']})",
+                r["device"], None)
+        else:
+            add("CPU batch of 256: ≥ 1,000 plans/s", "-", "-", None)
+    peers = [(r["ratios"]["ompl"], r) for r in results if r["experiment"] == "03_peers" and "ompl" in r.get("ratios", {})]
+    if peers:
+        v, r = peers[0]
+        add("Median joint-space path length ≤ OMPL RRTConnect + simplifier", f"jaxplan / OMPL = {num(v['path_length'])} on {v['common_solved']} "
+            "problems both solved", r["device"], v["path_length"] <= 1.0)
+    else:
+        add("Median joint-space path length ≤ OMPL RRTConnect + simplifier", "-", "-", None)
+    cw = _get(results, "05_cold_warm", False)
+    if cw:
+        r = cw[0]
+        add("CPU cold compile of `plan_batch` ≤ 30 s", f"{num(r['cold_compile_s'])} s (method {r['method']}, B = {r['B']})", r["device"],
+            r["cold_compile_s"] <= 30 if r["method"] == "research" else None)
+        add("Warm start with the persistent cache ≤ 3 s", f"first call {num(r['warm_start_first_call_s'])} s, process {num(r['warm_start_process_s'])} s",
+            r["device"], r["warm_start_first_call_s"] <= 3 if r["method"] == "research" else None)
+    else:
+        add("CPU cold compile of `plan_batch` ≤ 30 s", "-", "-", None)
+        add("Warm start with the persistent cache ≤ 3 s", "-", "-", None)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def build(results: list[dict[str, Any]], log_text: str | None = None, sources: list[str] | None = None) -> str:
+    """The whole BENCHMARKS.md text."""
+    lines = [
+        "# jaxplan benchmarks",
+        "",
+        f"Written by `python experiments/write_benchmarks.py` from the JSON outputs in {', '.join(f'`{s}`' for s in sources or [])} "
+        f"on {datetime.date.today().isoformat()}; every number below comes from those files. Re-run the scripts (`jaxplan bench`, "
+        "or `experiments/device_suite.sh` on the GPU device) and this script to refresh it.",
+        "",
+        "## Targets of issue 5",
+        "",
+        "Each verdict is computed from the measurements beside it; a target whose measurement is missing reads *not measured*.",
+        "",
+        table(["target", "measured", "where", "verdict"], targets(results)),
+        "",
+    ]
+    for name, title in SCRIPTS.items():
+        rs = [r for r in results if r["experiment"] == name]
+        lines += [f"## {name[:2]}. {title}", ""]
+        if not rs:
+            lines += [f"Not run yet: `python experiments/{name}.py`.", ""]
+        for r in rs:
+            if len(rs) > 1:
+                lines += [f"### {r.get('device', '?')}", ""]
+            lines += [SECTIONS[name](r), ""]
+    if log_text:
+        lines += ["## Optimisation log", "", log_text.strip(), ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--results", nargs="+", default=["experiments/results"], help="folders of NN_*.json outputs")
+    p.add_argument("--out", default="BENCHMARKS.md")
+    p.add_argument("--log", default=None, help="optional markdown file: the optimisation log, included as is")
+    args = p.parse_args(argv)
+    results = load_results(args.results)
+    if not results:
+        print(f"write_benchmarks: no NN_*.json outputs under {args.results}", file=sys.stderr)
+        return 1
+    log = None
+    if args.log and os.path.exists(args.log):
+        with open(args.log) as f:
+            log = f.read()
+    text = build(results, log, args.results)
+    from jaxplan.scene import atomic_write_text
+
+    atomic_write_text(args.out, text)
+    print(f"wrote {args.out} from {len(results)} outputs")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""write_benchmarks.py builds every section and the targets table from small outputs of the scripts' schema.
+
+The default test writes small JSON outputs shaped as the scripts write them (CPU and GPU sets) and
+checks the report; the slow one runs every script in --small mode first (the real schema, end to end).
+"""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+EXP = os.path.join(os.path.dirname(__file__), "..", "experiments")
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("write_benchmarks", os.path.join(EXP, "write_benchmarks.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _dev(gpu: bool) -> dict:
+    if gpu:
+        return {"platform": "gpu", "device_kind": "NVIDIA H100 80GB HBM3", "device": "gpu:NVIDIA H100 80GB HBM3", "n_devices": 1,
+                "host": "x86_64", "cpu_count": 16, "jax": "0.10.2", "fp32_peak_flops": 67e12, "fp32_peak_source": "datasheet", "contended": False}
+    return {"platform": "cpu", "device_kind": "cpu", "device": "cpu:cpu", "n_devices": 1, "host": "x86_64", "cpu_count": 2, "jax": "0.10.2",
+            "fp32_peak_flops": 3.3e11, "fp32_peak_source": "estimate", "contended": True}
+
+
+def _outputs(gpu: bool, plans_per_s: float, configs_per_s: float, latency_s: float) -> dict[str, dict]:
+    d = _dev(gpu)
+    stage = {"apf": 1, "apf_astar": 0, "irrt": 1, "failed": 0}
+    return {
+        "01_collision_throughput": {"experiment": "01_collision_throughput", "command": "python experiments/01_collision_throughput.py", "arm": "ur5_robotiq85",
+                                    "arm_source": "mbm", "n_spheres": 40, "self_pairs": 383, "chunk": 65536, "peak_flops": d["fp32_peak_flops"], **d,
+                                    "rows": [{"batch": 4096, "compile_s": 1.5, "median_s": 4096 / configs_per_s, "min_s": 0.001, "repeats": 3,
+                                              "configs_per_s": configs_per_s, "xla_flops_per_config": 28000.0, "obstacles": 20,
+                                              "flops_per_config": 16139, "achieved_flops": 16139 * configs_per_s,
+                                              "roofline_fraction": 16139 * configs_per_s / d["fp32_peak_flops"]}]},
+        "02_planning": {"experiment": "02_planning", "command": "python experiments/02_planning.py", "method": "research",
+                        "sets": {"tabletop20": {"describe": "8 table-top scenes", "distinct_problems": 256, "setup_s": 3.0}},
+                        "batches": [1, 256], "repeats": 2, **d,
+                        "rows": [{"set": "tabletop20", "B": B, "first_s": 90.0, "median_s": B / plans_per_s, "min_s": 1.0, "plans_per_s": plans_per_s,
+                                  "success": 0.9, "n_solved": 2, "median_joint_path_length_rad": 4.2, "median_ee_path_length_m": 1.3, "stages": stage}
+                                 for B in (1, 256)],
+                        "latency": [{"set": "tabletop20", "n": 2, "median_s": latency_s, "p95_s": 2 * latency_s, "min_s": latency_s, "success": 1.0,
+                                     "median_joint_path_length_rad": 4.0, "times_s": [latency_s, latency_s]}]},
+        "03_peers": {"experiment": "03_peers", "command": "python experiments/03_peers.py", "arm": "ur5_robotiq85", "arm_source": "mbm",
+                     "resolution_rad": 0.02, "margin_m": 0.01, "timeout_s": 10.0, "sources": ["tabletop20"], "n_problems": 2,
+                     "jaxplan_compile_s": 100.0, "jaxplan_batch": {"B": 2, "first_s": 50.0, "wall_s": 3.0, "per_problem_s": 1.5, "success": 1.0}, **d,
+                     "rows": [{"planner": "jaxplan", "available": True, "version": "0.1.0", "detail": "plan", "problems": 2, "solved": 2, "success": 1.0,
+                               "median_time_s": 2.0, "p95_time_s": 3.0, "median_path_length_rad": 5.0, "mujoco_valid": 2, "lengths": {}, "times": {}},
+                              {"planner": "ompl", "available": True, "version": "2.0.1", "detail": "RRTConnect", "problems": 2, "solved": 1, "success": 0.5,
+                               "median_time_s": 1.0, "p95_time_s": 1.5, "median_path_length_rad": 4.0, "mujoco_valid": 1, "lengths": {}, "times": {}},
+                              {"planner": "vamp", "available": False, "reason": "import vamp failed: No module named 'vamp'"}],
+                     "ratios": {"ompl": {"common_solved": 1, "time": 2.0, "path_length": 1.25, "success": 2.0}}, "per_problem": []},
+        "04_mbm": {"experiment": "04_mbm", "command": "python experiments/04_mbm.py --small", **d, "path": "x.tar.bz2", "arm": "ur5_robotiq85",
+                   "n_problems": 2, "batch": 2, "validate": "native", "load_s": 2.0, "compile_s": 80.0, "limit": 2,
+                   "rows": [{"family": "box_ur5", "problems": 2, "valid": 2, "solved": 1, "success": 0.5, "median_time_s": 1.0,
+                             "median_joint_path_length_rad": 3.0, "invalid": {}, "failures": {"RRT_FAILED": 1}}],
+                   "overall": {"family": "all", "problems": 2, "valid": 2, "solved": 1, "success": 0.5, "median_time_s": 1.0,
+                               "median_joint_path_length_rad": 3.0, "invalid": {}, "failures": {"RRT_FAILED": 1}}, "problems": []},
+        "05_cold_warm": {"experiment": "05_cold_warm", "command": "python experiments/05_cold_warm.py", "B": 16, "method": "research",
+                         "problems": "tabletop20 (1 scene)", **d,
+                         "rows": [{"run": run, "import_s": 1.0, "setup_s": 2.0, "first_call_s": f, "second_call_s": 1.0, "success": 1.0,
+                                   "cache_files": c, "process_wall_s": f + 5} for run, f, c in (("no cache", 40.0, 0), ("cache, cold", 41.0, 30),
+                                                                                                 ("cache, warm", 2.5, 30))],
+                         "cold_compile_s": 39.0, "warm_start_first_call_s": 2.5, "warm_start_process_s": 7.5},
+    }
+
+
+def _write(folder, outputs):
+    folder.mkdir(parents=True)
+    for name, d in outputs.items():
+        (folder / f"{name}.json").write_text(json.dumps(d))
+
+
+def test_every_section_and_target(tmp_path):
+    wb = _load()
+    _write(tmp_path / "cpu", _outputs(False, plans_per_s=2.0, configs_per_s=5e4, latency_s=2.0))
+    _write(tmp_path / "gpu", _outputs(True, plans_per_s=5e4, configs_per_s=3e9, latency_s=0.008))
+    out = tmp_path / "BENCHMARKS.md"
+    assert wb.main(["--results", str(tmp_path / "cpu"), str(tmp_path / "gpu"), "--out", str(out)]) == 0
+    text = out.read_text()
+    for name, title in wb.SCRIPTS.items():
+        assert f"## {name[:2]}. {title}" in text
+        assert "Not run yet" not in text
+    assert text.count("Command: `python experiments/02_planning.py`") == 2  # one section per machine
+    assert "### gpu:NVIDIA H100 80GB HBM3" in text and "### cpu:cpu" in text
+    assert "shared machine" in text  # the contended CPU run says so
+    assert "import vamp failed" in text  # a skipped peer keeps its reason
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ") and "verdict" not in line}
+    # Verdicts follow the numbers: GPU throughput/latency/collision met; CPU latency and path length not met.
+    assert "**met**" in rows["GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's"]
+    assert "**met**" in rows["GPU single problem: median ≤ 10 ms"]
+    assert "**met**" in rows["GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s"]
+    assert "not met" in rows["CPU single problem: median ≤ 5 ms warm"]
+    assert "not met" in rows["CPU batch of 256: ≥ 1,000 plans/s"]
+    assert "not met" in rows["Median joint-space path length ≤ OMPL RRTConnect + simplifier"]
+    assert "not met" in rows["CPU cold compile of `plan_batch` ≤ 30 s"]
+    assert "**met**" in rows["Warm start with the persistent cache ≤ 3 s"]
+    assert "50,000 plans/s" in text and "3.00e+09 configs/s" in text  # measured values appear as written by the scripts
+
+
+def test_missing_outputs_say_not_run(tmp_path):
+    wb = _load()
+    outs = _outputs(False, 2.0, 5e4, 2.0)
+    _write(tmp_path / "cpu", {"01_collision_throughput": outs["01_collision_throughput"]})
+    text = wb.build(wb.load_results([str(tmp_path / "cpu")]), None, [str(tmp_path / "cpu")])
+    assert "Not run yet: `python experiments/03_peers.py`" in text
+    assert text.count("not measured") >= 6
+    assert wb.main(["--results", str(tmp_path / "nothing"), "--out", str(tmp_path / "B.md")]) == 1
+
+
+@pytest.mark.slow
+def test_report_from_real_small_runs(tmp_path):
+    """Every script in --small mode, then the report (the real output schema, end to end)."""
+    for name in sorted(os.listdir(EXP)):
+        if name[:2].isdigit() and name.endswith(".py"):
+            subprocess.run([sys.executable, os.path.join(EXP, name), "--small", "--out", str(tmp_path)], check=True)
+    wb = _load()
+    assert wb.main(["--results", str(tmp_path), "--out", str(tmp_path / "BENCHMARKS.md")]) == 0
+    text = (tmp_path / "BENCHMARKS.md").read_text()
+    assert "Not run yet" not in text
