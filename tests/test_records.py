@@ -153,3 +153,38 @@ def test_sigkill_mid_append_never_corrupts(tmp_path):
     assert len(ids) > 7
     leftovers = [f for f in os.listdir(tmp_path) if f != "kill.jsonl"]
     assert all(f.startswith(".tmp_") for f in leftovers)  # a kill between mkstemp and replace may leave a temp file
+
+
+@pytest.mark.slow
+def test_experiment_killed_midway_resumes_without_loss(tmp_path):
+    """experiments/21_false_success.py SIGKILLed after its first chunk, rerun: every problem once, file parseable,
+    rows equal to an uninterrupted run's (same seeds; also a cross-process determinism check)."""
+    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "21_false_success.py")
+    args = ["--n", "16", "--chunk", "4", "--config", "tiny", "--sources", "random", "--cache", str(tmp_path / "xla_cache")]
+    killed, clean = tmp_path / "killed", tmp_path / "clean"
+    rows_file = killed / "21_false_success.rows.jsonl"
+    proc = subprocess.Popen([sys.executable, script, *args, "--out", str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while time.time() - t0 < 900:
+        if rows_file.exists() and len(rows_file.read_text().splitlines()) > 1:
+            break
+        assert proc.poll() is None, "the run ended before its first chunk was written"
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run finished before it could be killed mid-way"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    meta = json.loads(rows_file.read_text().splitlines()[0])["meta"]
+    partial = RowLog(rows_file, meta)  # parses: no torn line
+    assert 0 < len(partial) < 16 and len(partial) % 4 == 0  # whole chunks only
+    for out in (killed, clean):
+        p = subprocess.run([sys.executable, script, *args, "--out", str(out)], capture_output=True, text=True, timeout=900)
+        assert p.returncode == 0, p.stderr[-3000:]
+    resumed = RowLog(rows_file, meta).rows()
+    ref = RowLog(clean / "21_false_success.rows.jsonl", meta).rows()
+    ids = [r["id"] for r in resumed]
+    assert sorted(ids) == sorted(f"{c}:{i}" for c in range(4) for i in range(4))  # none lost, none duplicated
+    drop = lambda r: {k: v for k, v in r.items() if k != "plan_time_s"}  # noqa: E731 (wall clock)
+    assert sorted(map(drop, resumed), key=lambda r: r["id"]) == sorted(map(drop, ref), key=lambda r: r["id"])
+    summary = json.loads((killed / "21_false_success.json").read_text())
+    assert summary["problems"] == 16 and summary["resumed_from_rows"] == len(partial)
+    assert summary["false_successes"] == 0
