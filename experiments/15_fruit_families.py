@@ -2,11 +2,11 @@
 
 For each of the five families (peach, banana, apricot, apple, lychee) ``--scenes`` orchard scenes
 (``jp.scenes.orchard(fruit=...)``, obstacle ratio ``--ratio``) with ``--per-scene`` picking problems
-each (random start near the ready pose, IK goal at a pick target): every planner plans every problem
+each, ``--problems`` per family (random start near the ready pose, IK goal at a pick target): every planner plans every problem
 (``jp.plan_batch`` with ``jp.batch.for_method``), and a success counts only if MuJoCo (native
 ``mj_collision``, dense) finds the path collision-free. The paper's "picking accuracy" is read as
-the planning success rate. The JSON is rewritten after each family, so a run cut short keeps the
-families it finished.
+the planning success rate. Families are planned in rounds of ``--round`` scenes and the JSON is
+rewritten after each, so a run cut short keeps every family at about the same size (``n_problems``).
 
   python experiments/15_fruit_families.py                 # 5 families x 200 problems x 4 planners
   python experiments/15_fruit_families.py --small         # smoke test
@@ -40,51 +40,110 @@ PAPER = {
 }
 
 
+def _row(f: str, acc: dict, infos: list, skipped: list) -> dict:
+    """Table row of one family from the per-problem results accumulated so far."""
+    row = {"family": f, "n_problems": int(len(acc["research"]["success"])) if acc else 0, "n_scenes": len(infos),
+           "skipped_scenes": skipped, "obstacle_ratio": C.nanmean([i["obstacle_ratio"] for i in infos]), "planners": {}}
+    for name, r in acc.items():
+        ok, st = np.asarray(r["success"]), np.asarray(r["status"])
+        row["planners"][name] = {
+            "method": C.PLANNERS[name], "success_rate": float(ok.mean()), "n_success": int(ok.sum()),
+            "status_counts": {jp.Status(int(v)).name: int((st == v).sum()) for v in np.unique(st)},
+            "mean_ee_path_length_m": C.nanmean(r["ee_path_length"]), "mean_execution_time_s": C.nanmean(r["execution_time"]),
+            "batch_s": float(sum(r["batch_s"])), "per_problem_s": float(sum(r["batch_s"])) / max(1, len(ok)),
+        }
+    return row
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--families", nargs="+", default=list(FAMILIES), choices=FAMILIES)
-    p.add_argument("--scenes", type=int, default=20, help="scenes per family")
-    p.add_argument("--per-scene", type=int, default=10, help="problems per scene")
+    p.add_argument("--problems", type=int, default=200, help="problems per family")
+    p.add_argument("--per-scene", type=int, default=8, help="problems per scene")
+    p.add_argument("--round", type=int, default=2, help="scenes per family per round (the JSON is rewritten after each)")
     p.add_argument("--ratio", type=float, default=0.25, help="obstacle ratio of every scene")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
-        args.families, args.scenes, args.per_scene = ["apple", "banana"], 1, 2
+        args.families, args.problems, args.per_scene, args.round = ["apple"], 2, 2, 1
     arm = jp.problems.orchard_arm()
     t_start = time.perf_counter()
-    # All families share one padded capacity, so every planner compiles once per batch bucket.
-    specs = {f: [(args.seed + 1000 * k + s, args.ratio, f) for s in range(C.spare(args.scenes))] for k, f in enumerate(args.families)}
-    made = {f: C.make_scenes(specs[f], n_targets=5) for f in args.families}
-    cap = C.common_capacity([s for f in args.families for s, _ in made[f]])
+    n_scenes = -(-args.problems // args.per_scene)
+    # Each family pads its scenes to one capacity (its own: lychee foliage is ~1000 spheres, apple's
+    # ~130 ellipsoids), so every planner compiles once per family and batch size.
+    made = {f: C.make_scenes([(args.seed + 1000 * k + s, args.ratio, f) for s in range(C.spare(n_scenes))], n_targets=5)
+            for k, f in enumerate(args.families)}
+    cap = {f: C.common_capacity([s for s, _ in made[f]]) for f in args.families}
+    nxt = {f: 0 for f in args.families}  # next unused scene of each family
+    acc = {f: {} for f in args.families}
+    infos = {f: [] for f in args.families}
+    skipped = {f: [] for f in args.families}
     out = {"experiment": NAME, "command": C.command(NAME, argv), "machine": C.machine(), "paper": PAPER,
-           "planners": C.PLANNERS, "ratio": args.ratio, "scenes_per_family": args.scenes, "per_scene": args.per_scene,
-           "validate": "native", "rows": []}
-    for f in args.families:
-        scenes, infos, qs, qg, scene_of = C.orchard_set(made[f], n_per_scene=args.per_scene, key_base=args.seed, capacity=cap,
-                                                        n_scenes=args.scenes)
-        batched = C.per_problem_scene(scenes, scene_of)
-        row = {"family": f, "n_problems": len(qs), "n_scenes": len(scenes), "skipped_scenes": infos[0]["skipped"],
-               "obstacle_ratio": C.nanmean([i["obstacle_ratio"] for i in infos]), "planners": {}}
-        for name, method in C.PLANNERS.items():
-            r = C.run_planner(arm, batched, qs, qg, method, seed=args.seed + 7)
-            ok = r["success"]
-            row["planners"][name] = {
-                "method": method, "success_rate": float(ok.mean()), "n_success": int(ok.sum()),
-                "status_counts": {jp.Status(int(s)).name: int((r["status"] == s).sum()) for s in np.unique(r["status"])},
-                "mean_ee_path_length_m": C.nanmean(r["ee_path_length"]), "mean_execution_time_s": C.nanmean(r["execution_time"]),
-                "batch_s": r["batch_s"], "per_problem_s": r["batch_s"] / len(qs),
-            }
-            print(f"{f:>8} {name:>18}: {100 * ok.mean():5.1f} % of {len(qs)}  ({r['batch_s']:.1f} s)", flush=True)
-        out["rows"].append(row)
-        out["total_s"] = time.perf_counter() - t_start
-        C.write_json(args.out, NAME, out)  # after every family: a cut-short run keeps what it finished
-    av = {name: float(np.mean([r["planners"][name]["success_rate"] for r in out["rows"]])) for name in C.PLANNERS}
-    out["average"] = av
-    out["total_s"] = time.perf_counter() - t_start
+           "planners": C.PLANNERS, "ratio": args.ratio, "problems_requested": args.problems, "per_scene": args.per_scene,
+           "validate": "native", "capacity": cap, "rows": []}
+    rnd = 0
+    # Rounds over all families, so a run cut short still has every family at (nearly) the same size.
+    while any(len(infos[f]) < n_scenes and nxt[f] < len(made[f]) for f in args.families):
+        for f in args.families:
+            want = min(args.round, n_scenes - len(infos[f]))
+            if want <= 0 or nxt[f] >= len(made[f]):
+                continue
+            chunk_made = []
+            while len(chunk_made) < want and nxt[f] < len(made[f]):
+                chunk_made.append(made[f][nxt[f]])
+                nxt[f] += 1
+            try:
+                scenes, inf, qs, qg, scene_of = C.orchard_set(chunk_made, n_per_scene=args.per_scene, key_base=args.seed,
+                                                              capacity=cap[f])
+            except jp.UnreachableError:
+                skipped[f] += [i["seed"] for _, i in chunk_made]
+                continue
+            skipped[f] += inf[0]["skipped"]
+            infos[f] += inf
+            batched = C.per_problem_scene(scenes, scene_of)
+            for name, method in C.PLANNERS.items():
+                r = C.run_planner(arm, batched, qs, qg, method, seed=args.seed + 7 + rnd)
+                a = acc[f].setdefault(name, {k: [] for k in ("success", "status", "ee_path_length", "execution_time", "batch_s")})
+                for k in ("success", "status", "ee_path_length", "execution_time"):
+                    a[k] += np.asarray(r[k]).tolist()
+                a["batch_s"].append(r["batch_s"])
+            out["rows"] = [_row(g, acc[g], infos[g], skipped[g]) for g in args.families if acc[g]]
+            out["average"] = {name: float(np.mean([r["planners"][name]["success_rate"] for r in out["rows"]])) for name in C.PLANNERS}
+            out["total_s"] = time.perf_counter() - t_start
+            C.write_json(args.out, NAME, out)  # after every family and round: a cut-short run keeps what it finished
+            print(f"round {rnd} {f:>8}: " + "  ".join(f"{n} {100 * v['success_rate']:.0f}%" for n, v in out["rows"][-1]["planners"].items())
+                  + f"  (n={out['rows'][-1]['n_problems']}, {out['total_s']:.0f} s)", flush=True)
+        rnd += 1
+    fig = os.path.join(args.out, f"{NAME}.png")
+    _figure(out, fig)
+    out["figures"] = [fig]
     C.write_json(args.out, NAME, out)
     return out
+
+
+def _figure(out: dict, path: str) -> None:
+    """Grouped bars: success rate per family and planner, ours (bars) and the paper's (markers)."""
+    from jaxplan.plots import _plt
+
+    plt = _plt()
+    fams = [r["family"] for r in out["rows"]]
+    x = np.arange(len(fams))
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    w = 0.8 / len(C.PLANNERS)
+    for k, name in enumerate(C.PLANNERS):
+        xs = x + (k - (len(C.PLANNERS) - 1) / 2) * w
+        ax.bar(xs, [100 * r["planners"][name]["success_rate"] for r in out["rows"]], w, label=f"{name} (ours)")
+        ax.plot(xs, [out["paper"][f][name] for f in fams], "k_", ms=12, mew=2)
+    ax.plot([], [], "k_", ms=12, mew=2, label="paper (Table 3)")
+    ax.set_xticks(x, [f"{f}\n(n={r['n_problems']})" for f, r in zip(fams, out["rows"])])
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7, ncol=3, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

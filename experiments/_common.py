@@ -127,23 +127,51 @@ def common_capacity(scenes) -> dict[str, int]:
     return cap
 
 
-def run_planner(arm, scene, qs, qg, method: str, *, seed: int, validate: str = "native", **config) -> dict[str, Any]:
+def chunk_size(arm, scene, config, *, most: int = 16, budget: float = 3 * 2**30) -> int:
+    """Largest power of two ≤ ``most`` whose ``plan_batch`` call fits ``budget`` bytes (:func:`jaxplan.memory.estimate`).
+
+    The machine is shared, so a call stays far below the free RAM that ``plan_batch`` itself checks.
+    """
+    from jaxplan.memory import estimate
+
+    c = most
+    while c > 1 and estimate(arm, scene, c, config).bytes > budget:
+        c //= 2
+    return c
+
+
+def run_planner(arm, scene, qs, qg, method: str, *, seed: int, validate: str = "native", chunk: int | None = None,
+                **config) -> dict[str, Any]:
     """``jp.plan_batch`` with ``jp.batch.for_method(method)``; per-problem results as numpy arrays.
 
     Successes are validated with MuJoCo (``validate="native"``: dense ``mj_collision`` on the MJCF of
-    the arm and scene), so a reported success is collision-free in an independent model.
+    the arm and scene), so a reported success is collision-free in an independent model. The batch
+    runs in calls of at most ``chunk`` problems (default :func:`chunk_size`); call c uses the key
+    ``fold_in(PRNGKey(seed), c)``.
 
     Returns:
-      dict: ``success``, ``status`` and every ``res.stats`` entry ([B] each), ``batch_s`` (wall time of
-      the whole call, s), ``path`` / ``n_waypoints`` (the planned paths).
+      dict: ``success``, ``status`` and every ``res.stats`` entry ([B] each), ``batch_s`` (summed wall
+      time of the calls, s), ``path`` / ``n_waypoints`` (the planned paths).
     """
     cfg = jp.batch.for_method(method, validate=validate, **config)
-    t0 = time.perf_counter()
-    res = jp.plan_batch(arm, scene, qs, qg, key=jax.random.PRNGKey(seed), config=cfg, on_invalid="status")
-    wall = time.perf_counter() - t0
-    out = {k: np.asarray(v) for k, v in res.stats.items()}
-    out.update(success=np.asarray(res.success), status=np.asarray(res.status), batch_s=wall,
-               path=np.asarray(res.path), n_waypoints=np.asarray(res.n_waypoints))
+    B = len(qs)
+    batched = np.ndim(scene.ground_z) == 1
+    if chunk is None:
+        chunk = chunk_size(arm, scene, cfg)
+    parts, wall = [], 0.0
+    for c, i0 in enumerate(range(0, B, chunk)):
+        sl = slice(i0, min(B, i0 + chunk))
+        s = jax.tree.map(lambda x: x[sl], scene) if batched else scene
+        t0 = time.perf_counter()
+        res = jp.plan_batch(arm, s, qs[sl], qg[sl], key=jax.random.fold_in(jax.random.PRNGKey(seed), c), config=cfg,
+                            on_invalid="status")
+        wall += time.perf_counter() - t0
+        part = {k: np.asarray(v) for k, v in res.stats.items() if np.ndim(v) >= 1}
+        part.update(success=np.asarray(res.success), status=np.asarray(res.status), path=np.asarray(res.path),
+                    n_waypoints=np.asarray(res.n_waypoints))
+        parts.append(part)
+    out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    out["batch_s"] = wall
     return out
 
 
