@@ -141,9 +141,9 @@ def main(argv=None) -> dict:
                "times_s": times}
         latency.append(lat)
         print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
-    out = {"experiment": NAME, "command": _bench.command_line(), "method": "research", "sets": sets,
-           "batches": sorted(args.batches), "repeats": args.repeats, **dev, "rows": rows, "latency": latency}
-    _bench.write_json(args.out, NAME, out)
+        out = {"experiment": NAME, "command": _bench.command_line(), "method": "research", "sets": sets,
+               "batches": sorted(args.batches), "repeats": args.repeats, **dev, "rows": rows, "latency": latency}
+        _bench.write_json(args.out, NAME, out)  # after every set: a run cut short keeps what it measured
     return out
 
 

@@ -24,7 +24,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, SceneError
 from .kinematics import Arm
 from .types import Status
 
@@ -49,26 +49,43 @@ def mbm_arm(data_dir: str, urdf: str | None = None, srdf: str | None = None) -> 
 
 
 def select_problems(path: str, *, limit: int | None = None, families: Sequence[str] | None = None) -> list[tuple[str, int, Any, np.ndarray, np.ndarray]]:
-    """The problems of a set (``iter_mbm``), at most ``limit`` of them taken round-robin over families.
+    """The problems of a set as ``iter_mbm`` yields them, at most ``limit`` taken round-robin over families.
 
-    Round-robin order means a quick run (``limit`` = 7) already sees every family.
+    Round-robin order means a quick run (``limit`` = 7) already sees every family. The archive is
+    read once and only the chosen problems are parsed.
+
+    Raises:
+      InputError: ``limit < 1`` or no problem of ``families``. SceneError: as :func:`jaxplan.mbm.iter_mbm`.
     """
-    from .mbm import iter_mbm
+    from . import mbm
 
     if limit is not None and limit < 1:
         raise InputError(f"limit must be >= 1, got {limit}")
-    by_family: dict[str, list] = {}
-    for item in iter_mbm(path, families=families):
-        by_family.setdefault(item[0], []).append(item)
+    members = mbm._read_members(os.fspath(path))
+    by_family: dict[str, list[int]] = {}
+    for f, i in sorted({(f, i) for (f, i, _) in members}):
+        if families is None or f in families:
+            by_family.setdefault(f, []).append(i)
     if not by_family:
-        raise InputError(f"no problems of families {list(families or [])} in {path!r}")
-    out, k = [], 0
+        raise InputError(f"no problems of families {list(families or [])} in {os.fspath(path)!r}")
     n_total = sum(len(v) for v in by_family.values())
-    while len(out) < min(n_total, limit or n_total):
-        for fam in sorted(by_family):
-            if k < len(by_family[fam]) and len(out) < (limit or n_total):
-                out.append(by_family[fam][k])
-        k += 1
+    n = min(n_total, limit or n_total)
+    chosen: list[tuple[str, int]] = []
+    for k in range(max(len(v) for v in by_family.values())):
+        chosen += [(f, v[k]) for f, v in sorted(by_family.items()) if k < len(v)]
+    out = []
+    for f, i in chosen[:n]:
+        for part in ("scene", "request"):
+            if (f, i, part) not in members:
+                raise SceneError(f"MotionBenchMaker problem {f}/{i:04d} has no {part}{i:04d}.yaml")
+        try:
+            scene, q0, q1 = mbm.load_mbm(
+                mbm._as_dict(members[(f, i, "scene")], f"{f}/scene{i:04d}.yaml", mbm._UNUSED_SCENE_KEYS),
+                mbm._as_dict(members[(f, i, "request")], f"{f}/request{i:04d}.yaml"),
+            )
+        except SceneError as e:
+            raise SceneError(f"MotionBenchMaker problem {f}/{i:04d}: {e}") from None
+        out.append((f, i, scene, q0, q1))
     return out
 
 
