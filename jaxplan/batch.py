@@ -149,7 +149,7 @@ def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, 
             p2, c2, used = sm.path, sm.n_waypoints, sm.used_smoothed
         else:
             p2, c2, used = p, c, jnp.bool_(False)
-        _, duration = smoothing.time_scale(arm, p2, c2)
+        _, duration = smoothing.time_scale(arm, p2, c2, curve=used)  # a smoothed curve runs without stops
         return dict(
             free=free,
             path=p2,

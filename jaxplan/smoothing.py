@@ -447,49 +447,140 @@ def _segment_profile(arm: Arm, d: Array) -> tuple[Array, Array, Array]:
     return T, 1.0 / jnp.maximum(inv_v, 1e-30), 1.0 / jnp.maximum(inv_a, 1e-30)
 
 
-def time_scale(arm: Arm, path: Array, n_waypoints: Array) -> tuple[Array, Array]:
-    """Time-optimal stop-at-every-waypoint parametrisation under joint velocity/acceleration limits.
+def _stop_times(arm: Arm, path: Array, c: Array) -> Array:
+    """[W-1] durations of the stop-at-every-waypoint segments (0 past the count)."""
+    T, _, _ = _segment_profile(arm, path[1:] - path[:-1])
+    return jnp.where(jnp.arange(path.shape[0] - 1) < c - 1, T, 0.0)
 
-    Each segment is a straight joint-space move from rest to rest with the minimal-time
-    trapezoidal (or triangular, when the velocity limit is not reached) profile of the joint with
-    the largest displacement relative to its limits, the other joints scaled in sync. Stopping at
-    each waypoint is what exact tracking of a polyline requires (a corner is a velocity
-    discontinuity), so it is simple and safe; on a densely resampled smooth curve it is very
-    conservative (one stop per sample: a 32-point smoothed path takes ~2.5× as long as the
-    5-waypoint path it came from). A non-stop parametrisation of the curve itself is the next
-    step. Evaluate the trajectory with :func:`sample_trajectory`.
+
+def _curve_speeds(arm: Arm, path: Array, c: Array) -> Array:
+    """[W] squared path speeds ``x_i = ṡ_i²`` of the time-optimal parametrisation of a sampled curve.
+
+    The curve is parametrised by the sample index ``s`` (``q(i) = path[i]``), with ``q'(s)`` and
+    ``q''(s)`` from central differences. Joint limits read ``|q'_j| ṡ ≤ v_j`` (with ``q'`` taken as
+    the largest of the central and both chord differences, so every chord is within limits too)
+    and ``|q'_j s̈ + q''_j ṡ²| ≤ a_j``. The second bounds ``s̈`` to an interval per joint; all of them
+    intersect only below the maximum-velocity curve ``x ≤ (c_j + c_k) / (e_k − e_j)`` (``c = a/|q'|``,
+    ``e = q''/q'``). A forward pass accelerates as hard as allowed from rest at the start, a backward
+    pass decelerates to rest at the goal, each with a constant ``s̈`` over one sample
+    (``x_{i+1} = x_i + 2 s̈``) that satisfies the limits at both ends of the interval; the profile
+    is the smaller of the two (the numerical-integration method of time-optimal path
+    parametrisation, to first order in the sample spacing).
+    """
+    W, _ = path.shape
+    i = jnp.arange(W)
+    valid = i < c
+    inner = (i > 0) & (i < c - 1)
+    nxt, prv = path[jnp.minimum(i + 1, c - 1)], path[jnp.maximum(i - 1, 0)]
+    dq = (nxt - prv) / jnp.where(inner, 2.0, 1.0)[:, None]
+    ddq = jnp.where(inner[:, None], nxt - 2.0 * path + prv, 0.0)
+    vmax, amax = arm.velocity_limit[None, :], arm.acceleration_limit[None, :]
+    big = jnp.asarray(1e30, path.dtype)
+    vel = jnp.maximum(jnp.abs(dq), jnp.maximum(jnp.abs(path - prv), jnp.abs(nxt - path)))
+    xv = jnp.min(jnp.where(vel > 0, (vmax / jnp.maximum(vel, 1e-30)) ** 2, big), -1)
+    moving = jnp.abs(dq) > 1e-6
+    cj = jnp.where(moving, amax / jnp.where(moving, jnp.abs(dq), 1.0), 0.0)  # s̈ ∈ [−c − e x, c − e x]
+    ej = jnp.where(moving, ddq / jnp.where(moving, dq, 1.0), 0.0)
+    x_still = jnp.min(jnp.where(~moving & (jnp.abs(ddq) > 0), amax / jnp.maximum(jnp.abs(ddq), 1e-30), big), -1)
+    de = ej[:, None, :] - ej[:, :, None]  # [W, j, k] = e_k − e_j
+    pair = moving[:, :, None] & moving[:, None, :] & (de > 0)
+    x_pair = jnp.min(jnp.where(pair, (cj[:, :, None] + cj[:, None, :]) / jnp.where(pair, de, 1.0), big), (-2, -1))
+    xmax = jnp.minimum(jnp.minimum(xv, x_still), x_pair)
+    xmax = jnp.where(valid & (i > 0) & (i < c - 1), xmax, 0.0)
+
+    def hi(k, x):  # largest s̈ at sample k and squared speed x
+        return jnp.min(jnp.where(moving[k], cj[k] - ej[k] * x, big))
+
+    def lo(k, x):
+        return jnp.max(jnp.where(moving[k], -cj[k] - ej[k] * x, -big))
+
+    def implicit(k, x, sign):  # largest x' with x' <= x + 2 (c_j -/+ e_j x') for every moving joint j at sample k
+        g = 1.0 + sign * 2.0 * ej[k]
+        return jnp.min(jnp.where(moving[k] & (g > 0), (x + 2.0 * cj[k]) / jnp.where(g > 0, g, 1.0), big))
+
+    def fwd(x, k):  # x = x_k -> x_{k+1}: s̈ within limits at both ends of the interval
+        xn = jnp.clip(jnp.minimum(x + 2.0 * hi(k, x), implicit(k + 1, x, 1.0)), 0.0, xmax[k + 1])
+        return xn, xn
+
+    _, xf = jax.lax.scan(fwd, jnp.zeros((), path.dtype), i[:-1])
+    xf = jnp.concatenate([jnp.zeros(1, path.dtype), xf])
+
+    def bwd(x, k):  # x = x_{k+1} -> x_k
+        xp = jnp.minimum(x - 2.0 * lo(k + 1, x), implicit(k, x, -1.0))
+        xp = jnp.where(k < c - 1, jnp.clip(xp, 0.0, xf[k]), 0.0)
+        return xp, xp
+
+    _, xb = jax.lax.scan(bwd, jnp.zeros((), path.dtype), i[:-1], reverse=True)
+    return jnp.concatenate([xb, jnp.zeros(1, path.dtype)])
+
+
+def _curve_times(arm: Arm, path: Array, c: Array) -> tuple[Array, Array]:
+    """``(dt [W-1] s, x [W])`` of :func:`_curve_speeds`'s profile (``dt = 2 / (ṡ_i + ṡ_{i+1})``)."""
+    x = _curve_speeds(arm, path, c)
+    v = jnp.sqrt(x)
+    den = v[:-1] + v[1:]
+    dt = jnp.where(den > 0, 2.0 / jnp.where(den > 0, den, 1.0), jnp.inf)
+    return jnp.where(jnp.arange(path.shape[0] - 1) < c - 1, dt, 0.0), x
+
+
+def time_scale(arm: Arm, path: Array, n_waypoints: Array, curve: Array | bool = False) -> tuple[Array, Array]:
+    """Execution timing of a path under joint velocity and acceleration limits.
+
+    Two models, chosen per path by ``curve``:
+
+    * ``curve=False`` — exact tracking of the polyline: each segment is a straight joint-space move
+      from rest to rest with the minimal-time trapezoidal (or triangular) profile of the joint with
+      the largest displacement relative to its limits, the others scaled in sync. A corner is a
+      velocity discontinuity, so stopping there is what exact tracking requires; simple and safe,
+      but very conservative on a densely sampled curve (one stop per sample).
+    * ``curve=True`` — the path is a dense sampling of a smooth curve (the B-spline of eq. 14):
+      the time-optimal, non-stop parametrisation of that curve (:func:`_curve_speeds`), at rest only
+      at the start and the goal. Between samples the motion follows the chord with constant path
+      acceleration. Where the profile degenerates (a stop inside the curve) the polyline timing is
+      used.
+
+    Evaluate the trajectory with :func:`sample_trajectory`.
 
     Args:
       arm: limits ``velocity_limit`` [n] rad/s, ``acceleration_limit`` [n] rad/s².
-      path: [W, n] rad; n_waypoints: [] int.
+      path: [W, n] rad; n_waypoints: [] int. curve: [] bool (traced is fine).
 
     Returns:
       ``(t [W] s, duration [] s)``: arrival time at each waypoint (padding reads the duration).
     """
     path, c = _canonical(path, n_waypoints)
-    T, _, _ = _segment_profile(arm, path[1:] - path[:-1])
-    T = jnp.where(jnp.arange(path.shape[0] - 1) < c - 1, T, 0.0)
+    T, _, _ = _timing(arm, path, c, curve)
     t = jnp.concatenate([jnp.zeros(1, T.dtype), jnp.cumsum(T)])
     return t, t[-1]
 
 
-def sample_trajectory(arm: Arm, path: Array, n_waypoints: Array, t_query: Array) -> Array:
+def _timing(arm: Arm, path: Array, c: Array, curve: Array | bool) -> tuple[Array, Array, Array]:
+    """``(T [W-1] s, x [W], use [])``: segment durations of the chosen model, the non-stop profile's
+    squared path speeds and whether that profile is used (``curve`` and not degenerate)."""
+    dt, x = _curve_times(arm, path, c)
+    use = jnp.asarray(curve) & jnp.all(jnp.isfinite(dt)) & (c > 2)
+    return jnp.where(use, dt, _stop_times(arm, path, c)), x, use
+
+
+def sample_trajectory(arm: Arm, path: Array, n_waypoints: Array, t_query: Array, curve: Array | bool = False) -> Array:
     """Configurations of the :func:`time_scale` trajectory at times ``t_query`` [Q] s -> [Q, n] rad."""
     path, c = _canonical(path, n_waypoints)
-    t, _ = time_scale(arm, path, c)
+    T, x, use = _timing(arm, path, c, curve)
+    t = jnp.concatenate([jnp.zeros(1, T.dtype), jnp.cumsum(T)])
     d = path[1:] - path[:-1]
-    T, V, A = _segment_profile(arm, d)
+    _, V, A = _segment_profile(arm, d)
     i = jnp.clip(jnp.searchsorted(t, t_query, side="right") - 1, 0, path.shape[0] - 2)
     tau = jnp.clip(t_query - t[i], 0.0, T[i])
     Ti, Vi, Ai = T[i], V[i], A[i]
-    vpk = jnp.minimum(Vi, jnp.sqrt(Ai))  # peak σ̇
+    vpk = jnp.minimum(Vi, jnp.sqrt(Ai))  # peak σ̇ of the rest-to-rest profile
     ta = vpk / Ai  # acceleration time
-    sigma = jnp.where(
+    stop = jnp.where(
         tau < ta,
         0.5 * Ai * tau**2,
         jnp.where(tau <= Ti - ta, 0.5 * Ai * ta**2 + vpk * (tau - ta), 1.0 - 0.5 * Ai * (Ti - tau) ** 2),
     )
-    sigma = jnp.clip(sigma, 0.0, 1.0)[:, None]
+    cont = jnp.sqrt(x[i]) * tau + 0.25 * (x[i + 1] - x[i]) * tau**2  # σ = ṡ τ + ½ s̈ τ², s̈ = (x_{i+1} − x_i)/2
+    sigma = jnp.clip(jnp.where(use, cont, stop), 0.0, 1.0)[:, None]
     return path[i] + sigma * d[i]
 
 

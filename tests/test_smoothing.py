@@ -307,6 +307,49 @@ def test_time_scale_respects_limits(ur5, rng):
         assert ratio > 0.97
 
 
+def test_time_scale_curve_is_non_stop_within_limits(ur5):
+    """curve=True on a densely sampled analytic curve: limits hold at every sample (checked with the
+    curve's exact derivatives, an oracle independent of the finite differences the code uses), the
+    arm rests only at the ends, and it is far faster than stopping at every sample."""
+    arm = ur5
+    Wc = 128
+    s = np.linspace(0.0, 1.0, Wc)[:, None]
+    a0 = np.array([0.3, -1.0, 1.2, 0.5, -0.4, 0.8])
+    amp = np.array([1.5, 0.8, -1.0, 1.2, 0.9, -1.6])
+    w = 0.5 * np.pi * np.array([1.0, 2.0, 1.5, 0.5, 3.0, 1.0])
+    q = a0 + amp * np.sin(w * s)
+    k = 1.0 / (Wc - 1)  # ds per sample index
+    dq = amp * w * np.cos(w * s) * k
+    ddq = -amp * w**2 * np.sin(w * s) * k**2
+    path = jnp.asarray(q, jnp.float32)
+    n = jnp.int32(Wc)
+    t_stop, dur_stop = sm.time_scale(arm, path, n)
+    t, dur = sm.time_scale(arm, path, n, curve=True)
+    t = np.asarray(t, np.float64)
+    x = np.asarray(sm._curve_speeds(arm, path, n), np.float64)  # ṡ² per sample
+    np.testing.assert_allclose(np.diff(t), 2.0 / (np.sqrt(x[:-1]) + np.sqrt(x[1:])), rtol=1e-4)
+    vmax, amax = np.asarray(arm.velocity_limit), np.asarray(arm.acceleration_limit)
+    sdd = np.diff(x) / 2.0  # constant path acceleration on each interval
+    assert np.max(np.abs(dq) * np.sqrt(x)[:, None] / vmax) <= 1.0 + 1e-4
+    for end in (0, 1):  # both ends of every interval; first order in the spacing: 2 %
+        xi, dqi, ddqi = x[end : Wc - 1 + end], dq[end : Wc - 1 + end], ddq[end : Wc - 1 + end]
+        assert np.max(np.abs(dqi * sdd[:, None] + ddqi * xi[:, None]) / amax) <= 1.02
+    assert x[0] == 0.0 and x[-1] == 0.0 and np.all(x[1:-1] > 0)  # rests only at the ends
+    bound = np.max(np.sum(np.abs(np.diff(q, axis=0)), 0) / vmax)  # no motion beats the speed limit
+    assert bound <= float(dur) < 0.25 * float(dur_stop)
+    assert np.max(np.abs(dq) * np.sqrt(x)[:, None] / vmax) > 0.99  # time-optimal: some joint at its limit
+    traj = jax.jit(functools.partial(sm.sample_trajectory, curve=True))
+    at_t = np.asarray(traj(arm, path, n, jnp.asarray(t, jnp.float32)))
+    np.testing.assert_allclose(at_t, q, atol=1e-4)  # passes every sample on time
+
+
+def test_time_scale_curve_falls_back_on_short_paths(ur5):
+    path, n = _pad(np.array([[0.0] * 6, [0.5, 0.2, 0.0, 0.0, 0.0, 0.0]]), 4)
+    t0, d0 = sm.time_scale(ur5, path, n)
+    t1, d1 = sm.time_scale(ur5, path, n, curve=True)  # two waypoints: rest to rest either way
+    assert float(d0) == pytest.approx(float(d1)) and float(d0) > 0
+
+
 def test_public_names():
     for name in sm.__all__:
         assert hasattr(sm, name), name
