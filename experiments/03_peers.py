@@ -157,10 +157,17 @@ def run_ompl(arm, problems, args) -> dict:
 
 def run_vamp(arm, problems, args) -> dict:
     try:
-        import vamp
+        import vamp  # noqa: F401 - availability check; _vamp_problems uses it
     except Exception as e:  # noqa: BLE001
         return {"available": False, "reason": f"import vamp failed: {type(e).__name__}: {e} "
                 "(PyPI ships vamp-planner only as a source package whose build downloads its dependencies)"}
+    try:
+        return _vamp_problems(problems)
+    except Exception as e:  # noqa: BLE001 - an API this script does not know: skip with the reason
+        return {"available": False, "reason": f"vamp imported but failed: {type(e).__name__}: {e}"}
+
+
+def _vamp_problems(problems) -> dict:
     import vamp
 
     results = []
@@ -207,8 +214,8 @@ def _version(dist: str) -> str | None:
 
 
 def run_jaxplan(arm, problems, args) -> dict:
-    cap = jp.scenes.stack([p["scene"] for p in problems])  # common capacities: one compile for all
-    scenes = [jax.tree.map(lambda x, i=i: x[i], cap) for i in range(len(problems))]
+    scenes = [p["scene"] for p in problems]  # padded to common capacities by main(): one compile for all
+    cap = jax.tree.map(lambda *xs: jnp.stack(xs), *scenes)
     cfg = jp.PlannerConfig(resolution=args.resolution)
     key = jax.random.PRNGKey(args.seed)
     t0 = time.perf_counter()
@@ -303,6 +310,9 @@ def main(argv=None) -> dict:
     problems = load_problems(arm, args)
     if not problems:
         raise SystemExit("no problems (give --tabletop N or the MotionBenchMaker tarball)")
+    padded = jp.scenes.stack([q["scene"] for q in problems])  # common capacities: one compile per checker for all
+    for i, q in enumerate(problems):
+        q["scene"] = jax.tree.map(lambda x, i=i: x[i], padded)
     print(f"{len(problems)} problems; arm {arm.name} ({label}); {dev['device']}")
     runs = {"jaxplan": run_jaxplan(arm, problems, args)}
     if "ompl" in args.peers:
