@@ -92,6 +92,7 @@ def main(argv=None) -> dict:
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
+        _bench.smoke_cache()
         # One set, one bucket (B = 1: plan() reuses its compiled stages), the D-H UR5: one compile.
         args.batches, args.repeats, args.latency_n, args.sets, args.arm = [1], 1, 1, ["tabletop20"], "ur5"
         args.tabletop_scenes, args.tabletop_distinct = 1, 1

@@ -304,6 +304,7 @@ def main(argv=None) -> dict:
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
+        _bench.smoke_cache()
         args.tabletop, args.mbm_per_family, args.timeout, args.simplify_timeout, args.arm = 1, 0, 2.0, 0.2, "ur5"
     arm, label = _bench.bench_arm(which=args.arm)
     dev = _bench.device_info()

@@ -37,6 +37,7 @@ def main(argv=None) -> dict:
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
+        _bench.smoke_cache()
         args.limit, args.batch = 2, 2
     dev = _bench.device_info()
     d = _bench.mbm_dir()

@@ -4,7 +4,7 @@ Three fresh Python processes plan the same ``--B`` table-top problems (20 sphere
 benchmark arm) with ``--method``:
 
 1. **no cache**: the first ``plan_batch`` call compiles every stage (cold compile time), the
-   second call is the warm steady-state time;
+   second call is the warm steady-state time (left out by ``--small``);
 2. **cache, cold**: the same with JAX's persistent compilation cache on, in an empty temporary
    folder (:func:`jaxplan.cli.enable_compile_cache`), which it fills;
 3. **cache, warm**: a new process with that folder: its first call loads the executables
@@ -103,7 +103,8 @@ def main(argv=None) -> dict:
     passed = ["--B", str(args.B), "--method", args.method, "--arm", args.arm, "--seed", str(args.seed)]
     rows = []
     with tempfile.TemporaryDirectory(prefix="jaxplan_cache_") as cache:
-        for label, c in (("no cache", None), ("cache, cold", cache), ("cache, warm", cache)):
+        runs = (("no cache", None), ("cache, cold", cache), ("cache, warm", cache))
+        for label, c in runs[1:] if args.small else runs:  # smoke test: the two cache runs only
             r = run_child(passed, c)
             r["run"] = label
             rows.append(r)
@@ -112,7 +113,7 @@ def main(argv=None) -> dict:
     out = {"experiment": NAME, "command": _bench.command_line(), "B": args.B, "method": args.method,
            "problems": "tabletop20 (1 scene)", **_bench.device_info(), "rows": rows,
            "cold_compile_s": rows[0]["first_call_s"] - rows[0]["second_call_s"],
-           "warm_start_first_call_s": rows[2]["first_call_s"], "warm_start_process_s": rows[2]["process_wall_s"]}
+           "warm_start_first_call_s": rows[-1]["first_call_s"], "warm_start_process_s": rows[-1]["process_wall_s"]}
     _bench.write_json(args.out, NAME, out)
     return out
 

@@ -63,6 +63,19 @@ def bench_arm(urdf: str | None = None, srdf: str | None = None, which: str = "au
     return jp.arms.ur5(), "arms.ur5() (D-H preset)"
 
 
+def smoke_cache() -> str | None:
+    """For ``--small`` runs only: JAX's persistent compilation cache in ``<tmp>/jaxplan_smoke_xla``.
+
+    The smoke tests compile the same planner stages in several scripts and on every run; the cache
+    lets later ones load them. Never used for measured runs (their compile times are reported).
+    """
+    import tempfile
+
+    from jaxplan.cli import enable_compile_cache
+
+    return enable_compile_cache(os.path.join(tempfile.gettempdir(), "jaxplan_smoke_xla"))
+
+
 def cpu_fp32_peak() -> float:
     """FP32 peak of this host's CPUs, FLOP/s: cores × clock × FMA lanes (an upper bound; base clock read
     from /proc/cpuinfo, 2 FMA units of 8 (AVX2) or 16 (AVX-512) lanes, 2 FLOP each)."""

@@ -75,7 +75,10 @@ def pct(x: Any) -> str:
 
 
 def ms(x: Any) -> str:
-    return "-" if x is None else f"{1e3 * float(x):.1f} ms"
+    """A duration (s) in ms below 1 s, else in s."""
+    if x is None:
+        return "-"
+    return f"{1e3 * float(x):.3g} ms" if float(x) < 1 else f"{float(x):.2f} s"
 
 
 def table(header: list[str], rows: list[list[Any]]) -> str:
@@ -98,7 +101,7 @@ def machine(r: dict[str, Any]) -> str:
 
 
 def head(r: dict[str, Any]) -> str:
-    return "\n".join([f"Command: `{r.get('command', '?')}`  ", f"Machine: {machine(r)}  ", f"Output: `{os.path.relpath(r['_path'])}`", ""])
+    return "\n".join([f"Command: `{r.get('command', '?')}`  ", f"Machine: {machine(r)}  ", f"Output: `{os.path.relpath(r['_path'])}`", "", ""])
 
 
 def is_gpu(r: dict[str, Any]) -> bool:
@@ -110,10 +113,11 @@ def is_gpu(r: dict[str, Any]) -> bool:
 
 
 def section_01(r: dict[str, Any]) -> str:
-    rows = [[x["obstacles"], num(x["batch"]), num(x["compile_s"]), ms(x["median_s"]), num(x["configs_per_s"]), num(x["flops_per_config"]),
-             num(x.get("xla_flops_per_config")), num(x["achieved_flops"] / 1e9), pct(x.get("roofline_fraction"))] for x in r["rows"]]
+    rows = [[x["obstacles"], num(x["batch"]), num(x["compile_s"]), ms(x["median_s"]), num(x["configs_per_s"]), num(x.get("flops_per_config")),
+             num(x.get("xla_flops_per_config")), num(x["achieved_flops"] / 1e9 if x.get("achieved_flops") else None),
+             pct(x.get("roofline_fraction"))] for x in r["rows"]]
     return head(r) + "\n".join([
-        f"Arm: `{r['arm']}` ({r.get('arm_source', '')}), {r['n_spheres']} spheres, {r['self_pairs']} self-collision pairs; "
+        f"Arm: `{r['arm']}` ({r.get('arm_source', '')}), {r.get('n_spheres')} spheres, {r.get('self_pairs')} self-collision pairs; "
         f"obstacles: random spheres; configurations uniform within the joint limits; fused chunk {num(r.get('chunk'))} configurations. "
         "Compile time is measured apart (`lower().compile()`); run time is the median of warm calls. FLOP/config: the analytic count "
         "of useful arithmetic (FK, sphere centres, sphere–obstacle and self distances) and XLA's count of the compiled HLO.",
@@ -224,7 +228,7 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
         add("GPU single problem: median ≤ 10 ms", f"{ms(x['median_s'])} (p95 {ms(x['p95_s'])}), tabletop20", r["device"], x["median_s"] <= 0.010)
     else:
         add("GPU single problem: median ≤ 10 ms", "-", "-", None)
-    c = [(x, r) for r in _get(results, "01_collision_throughput", True) for x in r["rows"] if x["obstacles"] == 20 and r["n_spheres"] == 40]
+    c = [(x, r) for r in _get(results, "01_collision_throughput", True) for x in r["rows"] if x["obstacles"] == 20 and r.get("n_spheres") == 40]
     if c:
         x, r = max(c, key=lambda t: t[0]["configs_per_s"])
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s",
