@@ -21,6 +21,7 @@ from . import potentials as potentials
 from . import problems as problems
 from . import rrt as rrt
 from . import smoothing as smoothing
+from . import tuning as tuning
 from .validate import first_contact as first_contact
 from .validate import validate as validate
 from . import scene as scene
@@ -52,6 +53,9 @@ from .kinematics import joint_positions as joint_positions
 from .kinematics import tool_pose as tool_pose
 from .potentials import APFParams as APFParams
 from .potentials import potential as potential
+from .refine import RefineConfig as RefineConfig
+from .refine import RefineParams as RefineParams
+from .refine import refine as refine
 from .scene import Scene as Scene
 from .types import Path as Path
 from .types import PlanResult as PlanResult
