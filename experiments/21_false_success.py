@@ -125,7 +125,7 @@ def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray,
                            resolution=check_resolution(arm, margin), goal_tol=ENDPOINT_TOL)
         for j, i in enumerate(todo):
             if not free[j]:
-                one = scene if np.ndim(scene.ground_z) == 0 else jax.tree.map(lambda x: x[i], scene)
+                one = scene if np.ndim(scene.ground_z) == 0 else jax.tree.map(lambda x, i=i: x[i], scene)
                 why[i] = f"MuJoCo contact ({_where(arm, one, path[i, : nw[i]])})"
     return why
 

@@ -113,7 +113,7 @@ def available_bytes() -> tuple[int, str]:
     dev = jax.devices()[0]
     try:
         st = dev.memory_stats()
-    except Exception:  # some backends do not implement it
+    except (NotImplementedError, RuntimeError, AttributeError):  # some backends do not implement it
         st = None
     if st and "bytes_limit" in st:
         return int(st["bytes_limit"]) - int(st.get("bytes_in_use", 0)), f"{dev.platform} device memory"

@@ -59,7 +59,7 @@ exec(_COMMON)  # noqa: S102 — defines digest, result_digest, cheap, problem, p
 def _in_child(expr: str) -> str:
     """``expr`` evaluated in a fresh Python process running the same code; its last stdout line."""
     code = f"HERE = {HERE!r}\n" + _COMMON + f"\nprint({expr})\n"
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900, check=False)
     assert p.returncode == 0, p.stderr[-3000:]
     return p.stdout.strip().splitlines()[-1]
 

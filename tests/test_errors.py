@@ -195,7 +195,7 @@ def test_bad_cli_call(case, tmp_path, capsys):
 def test_bad_cli_call_subprocess(cid, tmp_path):
     """The real entry point ``python -m jaxplan.cli``: the same exit code and single line."""
     case = next(c for c in CASES if c["id"] == cid)
-    p = subprocess.run([sys.executable, "-m", "jaxplan.cli", *_argv(case, tmp_path)], capture_output=True, text=True, timeout=300)
+    p = subprocess.run([sys.executable, "-m", "jaxplan.cli", *_argv(case, tmp_path)], capture_output=True, text=True, timeout=300, check=False)
     _check_cli(case, p.returncode, p.stderr)
 
 

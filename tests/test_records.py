@@ -177,13 +177,13 @@ def test_experiment_killed_midway_resumes_without_loss(tmp_path):
     partial = RowLog(rows_file, meta)  # parses: no torn line
     assert 0 < len(partial) < 16 and len(partial) % 4 == 0  # whole chunks only
     for out in (killed, clean):
-        p = subprocess.run([sys.executable, script, *args, "--out", str(out)], capture_output=True, text=True, timeout=900)
+        p = subprocess.run([sys.executable, script, *args, "--out", str(out)], capture_output=True, text=True, timeout=900, check=False)
         assert p.returncode == 0, p.stderr[-3000:]
     resumed = RowLog(rows_file, meta).rows()
     ref = RowLog(clean / "21_false_success.rows.jsonl", meta).rows()
     ids = [r["id"] for r in resumed]
     assert sorted(ids) == sorted(f"{c}:{i}" for c in range(4) for i in range(4))  # none lost, none duplicated
-    drop = lambda r: {k: v for k, v in r.items() if k != "plan_time_s"}  # noqa: E731 (wall clock)
+    drop = lambda r: {k: v for k, v in r.items() if k != "plan_time_s"}
     assert sorted(map(drop, resumed), key=lambda r: r["id"]) == sorted(map(drop, ref), key=lambda r: r["id"])
     summary = json.loads((killed / "21_false_success.json").read_text())
     assert summary["problems"] == 16 and summary["resumed_from_rows"] == len(partial)

@@ -1,5 +1,7 @@
 """Writes the bad-input corpus (files + manifest.json) of tests/test_errors.py: python tests/data/bad_inputs/make_corpus.py"""
-import json, os, math
+import json
+import os
+
 D = os.path.dirname(os.path.abspath(__file__))
 cases = []
 def w(name, text):
@@ -61,6 +63,8 @@ def bad_scene(name, d, error, match, raw=None):
     w(name, raw if raw is not None else json.dumps(d, indent=1))
     case(name.rsplit(".", 1)[0], "scene", error, match, file=name)
 import copy
+
+
 def mod(f):
     d = copy.deepcopy(ok_scene); f(d); return d
 bad_scene("scene_not_json.json", None, "SceneError", "not valid JSON", raw='{"format": "jaxplan.scene", "version": 1, "primitives": {')
@@ -140,7 +144,7 @@ api("plan_batch_empty_batch", "plan_batch", {"scene": FREE_SCENE, "q_starts": []
 api("plan_batch_string_angles", "plan_batch", {"scene": FREE_SCENE, "q_starts": [["a"] * 6], "q_goals": [READY], "key": 0}, "InputError", "must be numeric")
 api("plan_batch_complex_angles", "plan_batch", {"scene": FREE_SCENE, "q_starts": {"complex": [READY]}, "q_goals": [READY], "key": 0}, "InputError", "must be real")
 api("plan_batch_start_outside_limits", "plan_batch", {"scene": FREE_SCENE, "q_starts": [[0.0, -2.3, 4.0, -1.6, -1.57, 0.0]], "q_goals": [READY], "key": 0}, "InputError", r"start joint elbow = 4\.0000 rad is outside its limits \[-3\.1416, 3\.1416\]")
-api("plan_batch_goal_outside_limits", "plan_batch", {"scene": FREE_SCENE, "q_starts": [READY], "q_goals": [[0.0, -2.3, 2.3, -1.6, -1.57, -7.0]], "key": 0}, "InputError", "goal joint wrist_3 = -7\.0000 rad is outside its limits \[-3\.1416, 3\.1416\]")
+api("plan_batch_goal_outside_limits", "plan_batch", {"scene": FREE_SCENE, "q_starts": [READY], "q_goals": [[0.0, -2.3, 2.3, -1.6, -1.57, -7.0]], "key": 0}, "InputError", r"goal joint wrist_3 = -7\.0000 rad is outside its limits \[-3\.1416, 3\.1416\]")
 api("plan_batch_start_in_collision", "plan_batch", {"scene": {"spheres": [{"tool_of": READY}, [0.05]]}, "q_starts": [READY], "q_goals": [[0.5, -1.2, 1.0, -1.5, -1.57, 0.0]], "key": 0}, "CollisionError", r"start configuration .* is in collision \(\w+ touches sphere_0\)")
 api("plan_batch_goal_in_collision", "plan_batch", {"scene": {"spheres": [{"tool_of": [0.5, -1.2, 1.0, -1.5, -1.57, 0.0]}, [0.05]]}, "q_starts": [READY], "q_goals": [[0.5, -1.2, 1.0, -1.5, -1.57, 0.0]], "key": 0}, "CollisionError", r"goal configuration .* is in collision \(\w+ touches sphere_0\)")
 api("plan_batch_no_key", "plan_batch", {"scene": FREE_SCENE, "q_starts": [READY], "q_goals": [READY], "key": None}, "InputError", "key is required")
