@@ -2,7 +2,7 @@
 
 Runs :func:`jaxplan.benchmark.mbm_benchmark` (what ``jaxplan mbm PATH`` runs) on
 ``ur5_problems.tar.bz2`` with the spherized UR5 beside it: problems planned in batches of
-``--batch`` (time per problem = batch wall time / batch size; the first batch, compilation
+``--batch`` (time per problem = batch wall time / batch size, warm; the first call, compilation
 included, apart), successes re-checked in native MuJoCo. ``--limit N`` takes N problems
 round-robin over the families. Without the data (``$JAXPLAN_MBM_DIR``, ``../shared/mbm``) the
 script records that it skipped. Writes ``<out>/04_mbm.json``.

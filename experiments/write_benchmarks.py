@@ -174,7 +174,7 @@ def section_04(r: dict[str, Any]) -> str:
              ", ".join(f"{k} {v}" for k, v in (x.get("failures") or {}).items()) or "-"] for x in fam]
     return head(r) + "\n".join([
         f"{r['n_problems']} problems (limit {r.get('limit')}), arm `{r['arm']}`, batches of {r['batch']} (one scene per problem); "
-        f"time per problem = batch wall / batch size; first batch (compilation included) {num(r.get('compile_s'))} s; "
+        f"time per problem = warm batch wall / batch size; first call (compilation included, the first batch then re-timed warm) {num(r.get('compile_s'))} s; "
         f"successes validated: {r.get('validate')}. Valid = start and goal within limits and collision-free in jaxplan's model; "
         "success is among the valid ones.", "",
         table(["family", "problems", "valid", "solved", "success", "median s", "median length rad", "failures"], rows),

@@ -10,8 +10,8 @@ MuJoCo on the exported MJCF (``validate="native"``).
 
 Time per problem: the problems are planned in batches of ``batch`` (one scene per problem,
 padded to one capacity so that one compile serves all); a problem's time is its batch's wall time
-divided by the batch size (the throughput view), and the first batch (compilation) is reported
-apart.
+divided by the batch size (the throughput view). The first batch is planned twice: its first call
+(compilation included) is reported apart as ``compile_s``, its second, warm one is timed.
 """
 
 from __future__ import annotations
@@ -136,12 +136,22 @@ def mbm_benchmark(
     per_time = np.full(n, np.nan)
     batch_times = []
     tick("mbm", 0, n)
+    compile_s = None
     for b0 in range(0, n, batch):
         idx = np.arange(b0, min(n, b0 + batch))
         sc = jax.tree.map(lambda x: x[idx], scenes)
+
+        def call():
+            return plan_batch(arm, sc, qs[idx], qg[idx], key=jax.random.fold_in(key, b0), config=cfg, on_invalid="status")  # noqa: B023
+
         t = time.perf_counter()
-        res = plan_batch(arm, sc, qs[idx], qg[idx], key=jax.random.fold_in(key, b0), config=cfg, on_invalid="status")
+        res = call()
         dt = time.perf_counter() - t
+        if compile_s is None:  # the first batch compiled: report it apart and time it again, warm
+            compile_s = dt
+            t = time.perf_counter()
+            res = call()
+            dt = time.perf_counter() - t
         batch_times.append(dt)
         status[idx] = np.asarray(res.status)
         success[idx] = np.asarray(res.success)
@@ -173,8 +183,8 @@ def mbm_benchmark(
         "batch": batch,
         "validate": validate,
         "load_s": load_s,
-        "compile_s": batch_times[0] if batch_times else None,
-        "steady_batches_s": batch_times[1:],
+        "compile_s": compile_s,
+        "batches_s": batch_times,
         "families": rows,
         "overall": row(np.ones(n, bool), "all"),
         "problems": [

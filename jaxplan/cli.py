@@ -331,7 +331,7 @@ def _mbm(args: argparse.Namespace) -> int:
     r = benchmark.mbm_benchmark(args.path, arm, limit=args.limit, families=args.families, batch=args.batch, seed=args.seed,
                                 validate=args.validate, progress=ProgressBar())
     print(benchmark.format_mbm_table(r))
-    print(f"  time per problem = batch wall time / batch size; first batch (compilation included) {r['compile_s']:.1f} s")
+    print(f"  time per problem = warm batch wall time / batch size; first call (compilation included) {r['compile_s']:.1f} s")
     from .scene import atomic_write_text
 
     atomic_write_text(args.out, json.dumps(_jsonable(r), indent=1))
