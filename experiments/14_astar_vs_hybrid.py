@@ -32,24 +32,19 @@ import os
 import sys
 import time
 
-import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import _common as C  # noqa: E402
+import _common as C
+from write_results import PAPER_FIG16
 
-import jaxplan as jp  # noqa: E402
+import jaxplan as jp
 
 NAME = "14_astar_vs_hybrid"
 RATIOS = (0.15, 0.25, 0.35)
 METHODS = {"A* alone": "astar", "research": "research"}
 
-#: Fig. 16 of the paper (text of §IV.B): search time (s) and generated nodes per obstacle ratio.
-PAPER = {
-    0.15: {"A* alone": {"time_s": 3.275, "nodes": 288}, "research": {"time_s": 0.739, "nodes": 32}},
-    0.25: {"A* alone": {"time_s": 5.943, "nodes": 464}, "research": {"time_s": 1.106, "nodes": 48}},
-    0.35: {"A* alone": {"time_s": 4.903, "nodes": 368}, "research": {"time_s": 1.229, "nodes": 47}},
-}
+PAPER = PAPER_FIG16  # the paper's numbers live in write_results.py, with their citations
 
 
 def _summary(r: dict, lat: dict | None) -> dict:
@@ -57,14 +52,14 @@ def _summary(r: dict, lat: dict | None) -> dict:
     nodes = r["astar_nodes"].astype(float)
     esc = r["escapes"] > 0
     return {
-        "n": int(len(ok)), "success_rate": float(ok.mean()),
+        "n": len(ok), "success_rate": float(ok.mean()),
         "mean_nodes": float(nodes.mean()), "median_nodes": float(np.median(nodes)),
         "mean_nodes_success": C.nanmean(nodes[ok]), "mean_nodes_escaping": C.nanmean(nodes[esc]),
         "n_escaping": int(esc.sum()), "stages": {str(s): int((r["stage"] == s).sum()) for s in (-1, 0, 1, 2)},
         "batch_wall_per_problem_s": r["batch_s"] / len(ok),
         "latency_mean_s": None if lat is None else C.nanmean(lat["planning_time"]),
         "latency_median_s": None if lat is None else C.nanmedian(lat["planning_time"]),
-        "latency_n": 0 if lat is None else int(len(lat["planning_time"])),
+        "latency_n": 0 if lat is None else len(lat["planning_time"]),
         "latency_success_rate": None if lat is None else float(np.mean(lat["success"])),
         "nodes": nodes.astype(int).tolist(), "latency_s": None if lat is None else lat["planning_time"].tolist(),
     }

@@ -22,27 +22,20 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import _common as C  # noqa: E402
+import _common as C
+from write_results import PAPER_TABLE3
 
-import jaxplan as jp  # noqa: E402
+import jaxplan as jp
 
 NAME = "15_fruit_families"
 FAMILIES = ("peach", "banana", "apricot", "apple", "lychee")  # Table 3's row order
 
-#: Table 3 of the paper (picking accuracy, %), rows = families, columns = planners.
-PAPER = {
-    "peach": {"IRRT": 86.0, "IAPF": 74.0, "classic APF [21]": 92.0, "research": 96.0},
-    "banana": {"IRRT": 78.0, "IAPF": 84.0, "classic APF [21]": 86.0, "research": 98.0},
-    "apricot": {"IRRT": 90.0, "IAPF": 78.0, "classic APF [21]": 66.0, "research": 94.0},
-    "apple": {"IRRT": 62.0, "IAPF": 94.0, "classic APF [21]": 82.0, "research": 98.0},
-    "lychee": {"IRRT": 90.0, "IAPF": 68.0, "classic APF [21]": 90.0, "research": 94.0},
-    "average": {"IRRT": 81.2, "IAPF": 79.6, "classic APF [21]": 83.2, "research": 96.0},
-}
+PAPER = PAPER_TABLE3  # the paper's numbers live in write_results.py, with their citations
 
 
 def _row(f: str, acc: dict, infos: list, skipped: list) -> dict:
     """Table row of one family from the per-problem results accumulated so far."""
-    row = {"family": f, "n_problems": int(len(acc["research"]["success"])) if acc else 0, "n_scenes": len(infos),
+    row = {"family": f, "n_problems": len(acc["research"]["success"]) if acc else 0, "n_scenes": len(infos),
            "skipped_scenes": skipped, "obstacle_ratio": C.nanmean([i["obstacle_ratio"] for i in infos]), "planners": {}}
     for name, r in acc.items():
         ok, st = np.asarray(r["success"]), np.asarray(r["status"])

@@ -161,7 +161,7 @@ def run_planner(arm, scene, qs, qg, method: str, *, seed: int, validate: str = "
     parts, wall = [], 0.0
     for c, i0 in enumerate(range(0, B, chunk)):
         sl = slice(i0, min(B, i0 + chunk))
-        s = jax.tree.map(lambda x: x[sl], scene) if batched else scene
+        s = jax.tree.map(lambda x, sl=sl: x[sl], scene) if batched else scene
         t0 = time.perf_counter()
         res = jp.plan_batch(arm, s, qs[sl], qg[sl], key=jax.random.fold_in(jax.random.PRNGKey(seed), c), config=cfg,
                             on_invalid="status")
