@@ -368,7 +368,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         s, pidx = sub(idx)
         P = len(pidx)
         r = _apf_batch(arm, s, rows(q_from, P), rows(q_to, P), take(params, pidx), margin_j, config=config.apf, scene_axis=ax, mesh=mesh)
-        return jax.tree.map(lambda x: np.asarray(x)[: len(idx)], r)
+        return jax.tree.map(lambda x: x[: len(idx)], _sh.host(r))
 
     # Stage 1: APF, then rounds of: connect the problems in the goal's range (d1), escape the stuck ones.
     if method in ("research", "apf", "iapf"):
@@ -388,7 +388,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             if len(short):
                 s, pidx = sub(short)
                 P = len(pidx)
-                free = np.asarray(_segment_batch(arm, s, rows(last[short], P), rows(qg[short], P),
+                free = _sh.host(_segment_batch(arm, s, rows(last[short], P), rows(qg[short], P),
                                                  jnp.float32(config.resolution), margin_j, scene_axis=ax, mesh=mesh))[: len(short)]
                 for i in short[free]:
                     segments[i].append(qg[i : i + 1])
@@ -401,7 +401,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             s, pidx = sub(stuck)
             P = len(pidx)
             q_temp, _, _ = _temp_batch(arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx), margin_j, scene_axis=ax, mesh=mesh)
-            q_temp = np.where(to_goal[stuck, None], qg[stuck], np.asarray(q_temp)[: len(stuck)])
+            q_temp = np.where(to_goal[stuck, None], qg[stuck], _sh.host(q_temp)[: len(stuck)])
             to_goal[stuck] = False
             stats["escapes"][stuck] += 1
             if method == "iapf":  # the field itself carries the arm to the temporary target
@@ -462,7 +462,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             P = len(pidx)
             rr = _rrt_batch(arm, s, rows(qs[todo], P), rows(qg[todo], P), take(keys, pidx), take(rrt_params, pidx),
                             config=config.rrt, scene_axis=ax, mesh=mesh)
-            rr = jax.tree.map(lambda x: np.asarray(x)[: len(todo)], rr)
+            rr = jax.tree.map(lambda x: x[: len(todo)], _sh.host(rr))
             stats["rrt_iterations"][todo] = rr.iterations
             for j, i in enumerate(todo):
                 if rr.success[j]:
@@ -478,7 +478,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     P = len(pidx)
     fin = _finish_batch(arm, s_all, rows(path, P), rows(count, P, np.int32), take(keys, pidx),
                         jnp.float32(config.resolution), margin_j, scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
-    fin = jax.tree.map(lambda x: np.asarray(x)[:B], fin)
+    fin = jax.tree.map(lambda x: x[:B], _sh.host(fin))
     tick("smooth", B, B)
     solved = status == Status.REACHED
     collide = solved & ~fin["free"]

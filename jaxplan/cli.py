@@ -416,11 +416,11 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--grid", action="append", metavar="NAME=V1,V2,...", help="an APFParams field and its values (repeat for more fields)")
     w.add_argument("--mode", choices=("grid", "random"), default="grid", help="grid: every combination; random: --samples uniform draws in each field's [min, max]")
     w.add_argument("--samples", type=int, help="settings to draw with --mode random")
-    w.add_argument("--chunk", type=int, help="rows (setting x problem) per planner call (default min(all, 1024))")
+    w.add_argument("--chunk", type=int, help="rows (setting x problem) per planner call (default: as many as fit in memory, at most 1024)")
     w.add_argument("--heatmap", metavar="X,Y", help="the two fields of the heat maps (default: the first two)")
     mc = sub.add_parser("mc", help="Monte-Carlo evaluation: random starts x fruit targets x random trees; success with 95 %% CI, histograms")
     mc.add_argument("--trees", type=int, default=8, help="random trees (default 8)")
-    mc.add_argument("--chunk", type=int, help="problems per planner call (default min(n, 1024))")
+    mc.add_argument("--chunk", type=int, help="problems per planner call (default: as many as fit in memory, at most 1024)")
     for sp, n_default, out in ((w, 64, "jaxplan_sweep"), (mc, 256, "jaxplan_mc")):
         sp.add_argument("--n", type=int, default=n_default, help=f"picking problems (default {n_default})")
         sp.add_argument("--seed", type=int, default=0)

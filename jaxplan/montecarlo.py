@@ -33,7 +33,7 @@ from .kinematics import Arm
 from .potentials import APFParams
 from .rrt import RRTParams
 from .scene import Scene
-from .sweep import Progress, _check_chunk, _digest, key_data, params_dict, run_rows, scene_digest
+from .sweep import Progress, _digest, chunk_size, key_data, params_dict, run_rows, scene_digest
 
 DISTRIBUTIONS = ("joint_path_length", "ee_path_length", "planning_time", "execution_time", "astar_nodes")
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
@@ -213,7 +213,7 @@ def monte_carlo(
       fruit: fruit family (:data:`jaxplan.orchard.FRUIT_FAMILIES`).
       n_trees: random trees; n_targets: pick targets per tree.
       params, rrt_params, config, margin: planner gains and configuration (:func:`jaxplan.plan_batch`).
-      chunk: problems per planner call (default ``min(n, 1024)``).
+      chunk: problems per planner call (default: as many as fit in memory, at most 1024).
       out: a ``.jsonl`` row log; rows are appended chunk by chunk and a rerun resumes from it.
       progress: callback ``progress("mc", done, n)`` after every chunk.
       devices: as :func:`jaxplan.plan_batch` (the chunk is split over the devices).
@@ -229,7 +229,8 @@ def monte_carlo(
       >>> rep.success_rate, rep.ci95
     """
     ps = problem_set(arm, n, key=key, obstacle_ratio=obstacle_ratio, fruit=fruit, n_trees=n_trees, n_targets=n_targets, margin=margin)
-    chunk = _check_chunk(chunk, n)
+    mesh = _sh.batch_mesh(devices)
+    chunk = chunk_size(arm, ps.scene, config, n, chunk, key=key, margin=margin, mesh=mesh)
     base = APFParams() if params is None else params
     trees = {"seeds": ps.tree_seeds.tolist(), "obstacle_ratios": ps.obstacle_ratios.tolist()}
     log = None
@@ -250,5 +251,5 @@ def monte_carlo(
         return ps.scenes(ids), ps.q_start[ids], ps.q_goal[ids], keys, base, extra
 
     rows = run_rows(arm, n, make_chunk, rrt_params=rrt_params, config=config, margin=margin, on_invalid="status",
-                    chunk=chunk, log=log, progress=progress, mesh=_sh.batch_mesh(devices), stage="mc")
+                    chunk=chunk, log=log, progress=progress, mesh=mesh, stage="mc")
     return report_of(rows, trees)

@@ -14,8 +14,10 @@ device runs its own loop to its own end. The per-device program is the 1-device 
 smaller batch, so results equal the 1-device run.
 
 Multi-host: call ``jax.distributed.initialize()`` in every process before planning;
-:func:`jax.devices` then lists the devices of every host and the same code shards over all of them
-(each host must pass the same inputs; see the README).
+:func:`jax.devices` then lists the devices of every host and the same code shards over all of them.
+Every process must make the same call with the same inputs (:func:`put` places each host's slice
+from the full array); results come back to every process (:func:`host` gathers the other hosts'
+shards). This path is written for multi-host but tested only on one host with several devices.
 """
 
 from __future__ import annotations
@@ -82,6 +84,19 @@ def put(tree: Any, mesh: Mesh | None, batched: bool = True) -> Any:
         return tree
     sharding = NamedSharding(mesh, PartitionSpec(AXIS) if batched else PartitionSpec())
     return jax.device_put(tree, sharding)
+
+
+def host(tree: Any) -> Any:
+    """Every leaf as a numpy array on this host; arrays split over other hosts' devices are gathered first."""
+
+    def one(x):
+        if isinstance(x, jax.Array) and not x.is_fully_addressable:  # multi-host: shards live on other processes
+            from jax.experimental import multihost_utils
+
+            return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+        return np.asarray(x)
+
+    return jax.tree.map(one, tree)
 
 
 def batch_map(fn: Callable, in_axes: tuple[int | None, ...], mesh: Mesh | None) -> Callable:

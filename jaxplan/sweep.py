@@ -274,11 +274,32 @@ def run_rows(
     return rows
 
 
-def _check_chunk(chunk: int | None, n_rows: int) -> int:
+def chunk_size(arm: Arm, scene: Scene, config: _batch.PlannerConfig, n_rows: int, chunk: int | None, *, key: Any,
+               margin: float, mesh: Any = None) -> int:
+    """Checks a sweep's planner arguments and picks its rows per planner call.
+
+    ``chunk=None``: the largest power of two (times the device count) whose largest stage fits in
+    the free device memory (:mod:`jaxplan.memory`), at most :data:`DEFAULT_CHUNK` and ``n_rows``.
+    A given ``chunk`` is checked against the memory the same way.
+
+    Raises:
+      InputError: a bad chunk or planner argument (:func:`jaxplan._checks.check_plan_call`).
+      BatchTooLargeError: the given chunk does not fit (the message says how many rows do).
+    """
+    from ._checks import check_plan_call
+    from .memory import USABLE_FRACTION, available_bytes, check_batch, estimate
+
+    check_plan_call(arm, scene, np.zeros((1, arm.n_joints)), key=key, config=config, margin=margin)
+    k = _sh.n_devices(mesh)
     if chunk is None:
-        return min(n_rows, DEFAULT_CHUNK)
+        per = estimate(arm, scene, 1, config).per_problem
+        avail, _ = available_bytes()
+        fits = int(USABLE_FRACTION * avail // per) if per > 0 and avail > 0 else DEFAULT_CHUNK
+        fits = 1 << (fits.bit_length() - 1) if fits >= 1 else 1  # batches pad to powers of two
+        return max(1, min(n_rows, DEFAULT_CHUNK, fits * k))
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise InputError(f"chunk must be a positive int (rows per planner call), got {chunk!r}")
+    check_batch(arm, scene, -(-int(chunk) // k), config)  # rows per device
     return int(chunk)
 
 
@@ -317,7 +338,8 @@ def sweep(
       config: static planner configuration (shared by every setting).
       margin: clearance every path keeps, m.
       on_invalid: as :func:`jaxplan.batch.plan_batch` (``"raise"`` or ``"status"``).
-      chunk: rows (setting × problem pairs) per planner call (default ``min(S·N, 1024)``).
+      chunk: rows (setting × problem pairs) per planner call (default: as many as fit in memory,
+        at most 1024; :func:`chunk_size`).
       out: a ``.jsonl`` row log (:class:`jaxplan.records.RowLog`): rows are appended chunk by chunk and
         a sweep rerun with the same arguments resumes from it.
       progress: callback ``progress("sweep", rows_done, rows_total)`` after every chunk
@@ -346,8 +368,8 @@ def sweep(
         _batch._check_apf_params(dataclasses.replace(base, **st), 1)
     N, S = len(qs), len(settings)
     n_rows = S * N
-    chunk = _check_chunk(chunk, n_rows)
     mesh = _sh.batch_mesh(devices)
+    chunk = chunk_size(arm, scene, config, n_rows, chunk, key=key, margin=margin, mesh=mesh)
     batched = _batch._scene_batched(scene)
     names = tuple(grid)
     log = None
