@@ -160,14 +160,14 @@ def random_scene(rng: np.random.Generator) -> jp.Scene:
     return jp.scenes.from_primitives(**kw, ground_z=-0.3, capacity=RANDOM_CAPACITY)
 
 
-def random_free(arm: jp.Arm, scene: jp.Scene, n: int, rng: np.random.Generator, clearance: float = 0.03) -> np.ndarray:
-    """``n`` configurations uniform in the joint limits with ``clearance`` m to every obstacle."""
+def random_free(arm: jp.Arm, scene: jp.Scene, n: int, rng: np.random.Generator, min_clearance: float = 0.03) -> np.ndarray:
+    """``n`` configurations uniform in the joint limits with ``min_clearance`` m to every obstacle."""
     lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
     out = []
     for _ in range(50):
         q = rng.uniform(lo, hi, (max(64, 8 * n), arm.n_joints))
         d = np.asarray(clearance(arm, scene, jax.numpy.asarray(q, jax.numpy.float32)))
-        out.extend(q[d > clearance])
+        out.extend(q[d > min_clearance])
         if len(out) >= n:
             return np.asarray(out[:n])
     raise jp.InputError(f"only {len(out)} free configurations found for {n} problems")

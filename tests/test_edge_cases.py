@@ -164,8 +164,14 @@ def test_planner_edge_cases(ur5):
     tool_goal = np.asarray(jp.tool_pose(ur5, goal))[:3, 3]
     near = _touching(ur5, Q0, 0.004)  # 4 mm from the start: inside the margin, not touching
     obs = np.asarray(near.sphere_center)[:1]
-    # an obstacle 5 cm from the tool at the goal (inside d0 = 10 cm) and one at 4 mm from the start's tool sphere
-    scene = jp.scenes.from_primitives(spheres=(np.concatenate([obs, tool_goal[None] + [0, 0, 0.12]]), [0.03, 0.03]), ground_z=-0.5)
+    # and an obstacle within d0 of the arm at the goal but clear of the margin, beside the tool
+    clear = jax.jit(jp.clearance)
+    for side in ([0, 0.1, 0], [0, -0.1, 0], [0.1, 0, 0], [-0.1, 0, 0], [0, 0, -0.1]):
+        scene = jp.scenes.from_primitives(spheres=(np.concatenate([obs, tool_goal[None] + side]), [0.03, 0.03]), ground_z=-0.5)
+        if margin < float(clear(ur5, scene, jnp.asarray(goal, jnp.float32))) < D0:
+            break
+    assert margin < float(clear(ur5, scene, jnp.asarray(goal, jnp.float32))) < D0
+    assert 0 < float(clear(ur5, scene, jnp.asarray(Q0, jnp.float32))) < margin
     touch = _touching(ur5, goal, -1e-3)
     scene_touch = jp.scenes.stack([scene, scene, scene, touch])
     qs = np.stack([at_lim, goal, Q0, goal])
