@@ -41,7 +41,7 @@ def _plan_row(arm, scene, probs, params, key, label: str) -> dict:
         valid[s] = jp.validate(arm, scene, res.path[s], res.n_waypoints[s], q_start=probs.q_start[s], q_goal=probs.q_goal[s],
                                backend="native")
     st = res.stats["stage"]
-    med = (lambda k: float(np.nanmedian(res.stats[k])) if s.any() else None)  # noqa: E731
+    med = (lambda k: float(np.nanmedian(res.stats[k])) if s.any() else None)
     return {
         "gains": label, "problems": len(s), "success": int(s.sum()), "mujoco_valid": int(valid.sum()),
         "apf_alone": int((st == 0).sum()), "apf_astar": int((st == 1).sum()), "irrt": int((st == 2).sum()),

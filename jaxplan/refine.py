@@ -40,16 +40,17 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from .batch import bucket
 from .errors import ConfigError, InputError
 from .geometry import link_clearance
 from .kinematics import Arm
 from .scene import Scene
-from .smoothing import ee_path_length, path_free, path_length, resample, time_scale
+from .smoothing import _canonical, ee_path_length, path_free, path_length, resample, time_scale
 from .types import PlanResult
 
 Array = jax.Array
 
-__all__ = ["RefineParams", "RefineConfig", "RefineTerms", "RefineInfo", "smoothing_basis", "objective", "refine_path", "refine_paths", "refine"]
+__all__ = ["RefineConfig", "RefineInfo", "RefineParams", "RefineTerms", "objective", "refine", "refine_path", "refine_paths", "smoothing_basis"]
 
 
 @functools.partial(
@@ -155,13 +156,6 @@ class RefineInfo(NamedTuple):
     free: Array
 
 
-def _canonical(path: Array, n_waypoints: Array) -> tuple[Array, Array]:
-    """Count clipped to [1, W]; rows past it repeat the last waypoint (as :mod:`jaxplan.smoothing`)."""
-    W = path.shape[0]
-    c = jnp.clip(jnp.asarray(n_waypoints, jnp.int32), 1, W)
-    return path[jnp.minimum(jnp.arange(W), c - 1)], c
-
-
 def smoothing_basis(n_waypoints: Array, W: int, dtype: Any = jnp.float32) -> Array:
     """[W, W] the basis ``G`` of the waypoint displacements, ``δq = G z`` (CHOMP's covariant step).
 
@@ -204,7 +198,7 @@ def objective(
     Example:
       >>> g = jax.grad(lambda p: objective(arm, scene, p, n).total)(path)   # [W, n]
     """
-    W, n = path.shape
+    W = path.shape[0]
     c = jnp.clip(jnp.asarray(n_waypoints, jnp.int32), 1, W)
     L = path_length(path, c)
     if W >= 3:
@@ -331,10 +325,6 @@ def refine_paths(
     return info
 
 
-def _bucket(n: int) -> int:
-    return 1 << max(0, int(n - 1).bit_length())
-
-
 def refine(
     arm: Arm,
     scene: Scene | Sequence[Scene],
@@ -394,7 +384,7 @@ def refine(
     et = np.asarray(stats.get("execution_time", np.full(B, np.nan)), float).copy()
     idx = np.where(success)[0]
     if len(idx):
-        pidx = np.concatenate([idx, np.repeat(idx[-1:], _bucket(len(idx)) - len(idx))])
+        pidx = np.concatenate([idx, np.repeat(idx[-1:], bucket(len(idx)) - len(idx))])
         sc = jax.tree.map(lambda x: x[pidx], scene) if batched else scene
         info, ee, dur = _refine_batch(arm, sc, jnp.asarray(path[pidx]), jnp.asarray(nw[pidx]), params, jnp.float32(margin),
                                       config=config, scene_axis=0 if batched else None)

@@ -52,7 +52,7 @@ from .scene import Scene
 
 Array = jax.Array
 
-__all__ = ["SURROGATE_FIELDS", "SurrogateConfig", "TuneConfig", "TuneResult", "soft_rollout", "surrogate_terms", "surrogate_loss", "log_gain_value_and_grad", "tune"]
+__all__ = ["SURROGATE_FIELDS", "SurrogateConfig", "TuneConfig", "TuneResult", "log_gain_value_and_grad", "soft_rollout", "surrogate_loss", "surrogate_terms", "tune"]
 
 # APFParams fields the surrogate depends on (the rest are thresholds of the planner's stopping tests).
 SURROGATE_FIELDS = ("k_a", "k_r", "d0", "k_q", "d_min", "step")

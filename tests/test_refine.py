@@ -2,7 +2,6 @@
 
 import sys
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -66,7 +65,7 @@ def test_refine_keeps_every_success_valid_in_mujoco(ur5, case):
 
 
 def test_refine_never_lengthens_keeps_ends_and_limits(ur5, case):
-    scene, res, out = case
+    _, res, out = case
     for i in np.where(res.success)[0]:
         p, c = out.path[i], int(out.n_waypoints[i])
         assert np.all(np.isfinite(p))
@@ -79,7 +78,7 @@ def test_refine_never_lengthens_keeps_ends_and_limits(ur5, case):
 
 
 def test_refine_shortens_the_detours_and_leaves_the_rest(ur5, case):
-    scene, res, out = case
+    _, res, out = case
     ref = out.stats["refined"]
     assert ref[0] and ref[3], "both detours must be refined"
     for i in (0, 3):
