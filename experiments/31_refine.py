@@ -72,7 +72,9 @@ def main(argv=None) -> dict:
     sm_b, sm_a = _smoothness(arm, scene, res.path, res.n_waypoints), _smoothness(arm, scene, ref.path, ref.n_waypoints)
     rows = []
     for i in range(args.n):
-        f = (lambda x: float(x[i]) if s[i] else None)
+        def f(x, i=i):
+            return float(x[i]) if s[i] else None
+
         rows.append({
             "problem": i, "success": bool(s[i]), "valid_before": bool(valid_before[i]), "valid_after": bool(valid_after[i]),
             "refined": bool(ref.stats["refined"][i]), "alpha": float(ref.stats["refine_alpha"][i]),
