@@ -10,7 +10,7 @@ At obstacle ratios 0.15 / 0.25 / 0.35, ``--scenes`` orchard scenes each with one
 Two time measurements, both reported:
 
 * **latency** (the figure's "search time") — each of the first ``--timed`` problems per ratio planned
-  alone (B = 1, no validation), compilation excluded: A* alone after a warm-up problem (its only
+  alone (B = 1, no validation), compilation excluded: A* alone after a short warm-up search (its only
   compiled shapes are the row buckets), the research method on each problem twice, timing the second
   run (its later stages compile on first use). ``stats["planning_time"]``: wall time from the call's
   start until the planner had its path (or gave up);
@@ -44,6 +44,8 @@ NAME = "14_astar_vs_hybrid"
 RATIOS = (0.15, 0.25, 0.35)
 METHODS = {"A* alone": "astar", "research": "research"}
 
+#: Smallest padded capacity per kind: apple scenes up to ratio 0.35 fit, so rounds share compiled shapes.
+FLOOR = {"sphere": 64, "capsule": 16, "ellipsoid": 256}
 PAPER = PAPER_FIG16  # the paper's numbers live in write_results.py, with their citations
 
 
@@ -60,7 +62,7 @@ def _summary(r: dict, lat: dict | None) -> dict:
         "latency_mean_s": None if lat is None else C.nanmean(lat["planning_time"]),
         "latency_median_s": None if lat is None else C.nanmedian(lat["planning_time"]),
         "latency_n": 0 if lat is None else len(lat["planning_time"]),
-        "latency_success_rate": None if lat is None else float(np.mean(lat["success"])),
+        "latency_success_rate": None if lat is None or not len(lat["success"]) else float(np.mean(lat["success"])),
         "nodes": nodes.astype(int).tolist(), "latency_s": None if lat is None else lat["planning_time"].tolist(),
     }
 
@@ -69,7 +71,8 @@ def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--ratios", type=float, nargs="+", default=list(RATIOS))
     p.add_argument("--scenes", type=int, default=50, help="scenes (= problems) per ratio")
-    p.add_argument("--timed", type=int, default=5, help="problems per ratio also planned alone (B = 1) for latency")
+    p.add_argument("--timed", type=int, default=3, help="problems per ratio also planned alone (B = 1) for latency")
+    p.add_argument("--round", type=int, default=8, help="scenes per ratio per round (the JSON is rewritten after each)")
     p.add_argument("--astar-nodes", type=int, default=None,
                    help="node budget of A* alone (default: jp.batch.for_method('astar')'s, 4000)")
     p.add_argument("--seed", type=int, default=0)
@@ -77,46 +80,77 @@ def main(argv=None) -> dict:
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
-        args.ratios, args.scenes, args.timed, args.astar_nodes = [0.15, 0.35], 2, 1, 100
+        args.ratios, args.scenes, args.timed, args.astar_nodes, args.round = [0.15, 0.35], 2, 1, 100, 2
     arm = jp.problems.orchard_arm()
     a_cfg = jp.batch.for_method("astar").astar
     if args.astar_nodes is not None:
         a_cfg = dataclasses.replace(a_cfg, max_nodes=args.astar_nodes)
     extra = {"astar": {"astar": a_cfg}, "research": {}}
     t_start = time.perf_counter()
-    made = {r: C.make_scenes([(args.seed + s, r, "apple") for s in range(C.spare(args.scenes))]) for r in args.ratios}
-    cap = C.common_capacity([s for r in args.ratios for s, _ in made[r]])
-    sets = {r: C.orchard_set(made[r], n_per_scene=1, key_base=args.seed, capacity=cap, n_scenes=args.scenes) for r in args.ratios}
     out = {"experiment": NAME, "command": C.command(NAME, argv), "machine": C.machine(), "paper": PAPER,
-           "scenes_per_ratio": args.scenes, "timed_per_ratio": args.timed, "validate": "native",
+           "scenes_requested": args.scenes, "timed_per_ratio": args.timed, "validate": "native",
            "astar_config": dict(a_cfg.__dict__),
            "research_astar_config": dict(jp.batch.for_method("research").astar.__dict__), "rows": []}
-
-    # Latency, B = 1: A* alone warms up on a problem outside the timed ones (compilation).
-    warm = sets[args.ratios[0]]
-    C.run_planner(arm, warm[0][-1], warm[2][-1:], warm[3][-1:], "astar", seed=args.seed, validate="none", **extra["astar"])
-    for r in args.ratios:
-        scenes, infos, qs, qg, scene_of = sets[r]
-        row = {"ratio": r, "measured_ratio": C.nanmean([i["obstacle_ratio"] for i in infos]), "n_scenes": len(scenes),
-               "skipped_scenes": infos[0]["skipped"], "methods": {}}
-        batched = C.per_problem_scene(scenes, scene_of)
-        for name, m in METHODS.items():
-            lat = {"planning_time": [], "success": []}
-            for i in range(min(args.timed, len(qs))):
-                for _ in range(2 if m == "research" else 1):  # research: the second run is compile-free
-                    one = C.run_planner(arm, scenes[scene_of[i]], qs[i : i + 1], qg[i : i + 1], m, seed=args.seed + i, validate="none",
-                                        **extra[m])
-                lat["planning_time"].append(float(one["planning_time"][0]))
-                lat["success"].append(bool(one["success"][0]))
-            lat = {k: np.asarray(v) for k, v in lat.items()}
-            res = C.run_planner(arm, batched, qs, qg, m, seed=args.seed, **extra[m])
-            row["methods"][name] = _summary(res, lat)
-            s = row["methods"][name]
-            print(f"ratio {r:.2f} {name:>9}: success {100 * s['success_rate']:5.1f} %  nodes {s['mean_nodes']:7.1f}  "
-                  f"latency {s['latency_mean_s'] or float('nan'):.3f} s  batch wall/B {s['batch_wall_per_problem_s']:.3f} s", flush=True)
-        out["rows"].append(row)
-        out["total_s"] = time.perf_counter() - t_start
-        C.write_json(args.out, NAME, out)
+    keys = ("success", "astar_nodes", "escapes", "stage")
+    acc = {r: {m: {k: [] for k in (*keys, "batch_s")} for m in METHODS} for r in args.ratios}
+    lat = {r: {m: {"planning_time": [], "success": []} for m in METHODS} for r in args.ratios}
+    infos = {r: [] for r in args.ratios}
+    skipped = {r: [] for r in args.ratios}
+    nxt = {r: args.seed for r in args.ratios}  # next scene seed per ratio (the same trees at every ratio)
+    rnd = 0
+    # Rounds of --round scenes per ratio; the JSON is rewritten after each, so a run cut short keeps
+    # every ratio at about the same size (n in the JSON).
+    while any(len(infos[r]) < args.scenes for r in args.ratios):
+        for r in args.ratios:
+            want = min(args.round, args.scenes - len(infos[r]))
+            if want <= 0:
+                continue
+            made = C.make_scenes([(nxt[r] + s, r, "apple") for s in range(want)])
+            nxt[r] += want
+            cap = {k: max(v, FLOOR.get(k, 1)) for k, v in C.common_capacity([m for m, _ in made]).items()}
+            try:
+                scenes, inf, qs, qg, scene_of = C.orchard_set(made, n_per_scene=1, key_base=args.seed, capacity=cap)
+            except jp.UnreachableError:
+                skipped[r] += [i["seed"] for _, i in made]
+                continue
+            skipped[r] += inf[0]["skipped"]
+            infos[r] += inf
+            batched = C.per_problem_scene(scenes, scene_of)
+            for name, m in METHODS.items():
+                res = C.run_planner(arm, batched, qs, qg, m, seed=args.seed + rnd, **extra[m])
+                for k in keys:
+                    acc[r][name][k] += np.asarray(res[k]).tolist()
+                acc[r][name]["batch_s"].append(res["batch_s"])
+                # Latency, B = 1, compilation excluded (see the module docstring).
+                if m == "astar" and rnd == 0:  # warm-up: a short search compiles the row buckets of one scene
+                    C.run_planner(arm, scenes[0], qs[:1], qg[:1], m, seed=args.seed, validate="none",
+                                  astar=dataclasses.replace(a_cfg, max_nodes=64))
+                for i in range(min(args.timed - len(lat[r][name]["success"]), len(qs))):
+                    for _ in range(2 if m == "research" else 1):
+                        one = C.run_planner(arm, scenes[scene_of[i]], qs[i : i + 1], qg[i : i + 1], m, seed=args.seed + i,
+                                            validate="none", **extra[m])
+                    lat[r][name]["planning_time"].append(float(one["planning_time"][0]))
+                    lat[r][name]["success"].append(bool(one["success"][0]))
+            out["rows"] = []
+            for q in args.ratios:
+                if not infos[q]:
+                    continue
+                row = {"ratio": q, "measured_ratio": C.nanmean([i["obstacle_ratio"] for i in infos[q]]), "n_scenes": len(infos[q]),
+                       "skipped_scenes": skipped[q], "methods": {}}
+                for name in METHODS:
+                    a = {k: np.asarray(v) for k, v in acc[q][name].items() if k != "batch_s"}
+                    a["batch_s"] = float(sum(acc[q][name]["batch_s"]))
+                    row["methods"][name] = _summary(a, {k: np.asarray(v) for k, v in lat[q][name].items()})
+                out["rows"].append(row)
+            out["scenes_per_ratio"] = min(len(infos[q]) for q in args.ratios)
+            out["total_s"] = time.perf_counter() - t_start
+            C.write_json(args.out, NAME, out)
+            row = next(x for x in out["rows"] if x["ratio"] == r)
+            lat_s = {n: v["latency_mean_s"] for n, v in row["methods"].items()}
+            print(f"round {rnd} ratio {r:.2f} (n={row['n_scenes']}): " + "  ".join(
+                f"{n} success {100 * v['success_rate']:.0f} % nodes {v['mean_nodes']:.0f} latency {C.nanmean([lat_s[n]])} s"
+                for n, v in row["methods"].items()) + f"  ({out['total_s']:.0f} s)", flush=True)
+        rnd += 1
     fig = os.path.join(args.out, f"{NAME}.png")
     _figure(out, fig)
     out["figures"] = [fig]

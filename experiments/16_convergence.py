@@ -19,7 +19,7 @@ Scene sets: **A** = apple orchards at obstacle ratio 0.15, **B** = at 0.35 (``--
   smaller APF budget would hand over to A*/IRRT earlier). The solved fraction is reported beside it.
   All successes are validated with MuJoCo (native).
 
-  python experiments/16_convergence.py                 # 2 sets x 16 problems x 4 planners x 2 budgets
+  python experiments/16_convergence.py                 # 2 sets x 8 problems x 4 planners x 2 budgets
   python experiments/16_convergence.py --small         # smoke test
 """
 
@@ -93,9 +93,9 @@ def mape_curve(iters: np.ndarray, length: np.ndarray, ok: np.ndarray, ref: np.nd
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--scenes", type=int, default=8, help="scenes per set")
+    p.add_argument("--scenes", type=int, default=4, help="scenes per set")
     p.add_argument("--per-scene", type=int, default=2)
-    p.add_argument("--traced", type=int, default=4, help="set-A problems traced for Fig. 10")
+    p.add_argument("--traced", type=int, default=3, help="set-A problems traced for Fig. 10")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
