@@ -39,16 +39,31 @@ NAME = "02_planning"
 SETS = ("orchard0.15", "orchard0.25", "orchard0.35", "tabletop20")
 
 
-def problem_set(name: str, n: int, seed: int, args) -> dict:
+def orchard_scenes(names: list[str], seed: int) -> dict[str, tuple]:
+    """The orchard scene and info of every ``orchardR`` set, padded to one capacity per primitive kind.
+
+    Padded slots are masked out (no effect on results), so every orchard set runs the same compiled
+    executables: one compilation per batch size for all ratios. The sparser orchards pay for the
+    padded slots in the distance kernels, so their times are slightly pessimistic.
+    """
+    made = {n: jp.scenes.orchard(seed=seed, obstacle_ratio=float(n[len("orchard"):]), n_targets=8, return_info=True)
+            for n in names if n.startswith("orchard")}
+    if not made:
+        return {}
+    cap = {k: max(sc.capacity(k) for sc, _ in made.values()) for k in jp.scene.KINDS}
+    cap["target"] = max(int(sc.target.shape[-2]) for sc, _ in made.values())
+    return {n: (jp.scenes.pad(sc, cap), info) for n, (sc, info) in made.items()}
+
+
+def problem_set(name: str, n: int, seed: int, args, orchards: dict) -> dict:
     """Arm, scene (one, or batched per problem), ``q_start``/``q_goal`` [n, 6] and a description."""
     if name.startswith("orchard"):
-        ratio = float(name[len("orchard"):])
-        scene, info = jp.scenes.orchard(seed=seed, obstacle_ratio=ratio, n_targets=8, return_info=True)
+        scene, info = orchards[name]
         arm = jp.problems.orchard_arm()
         pr = jp.problems.orchard_problems(arm, scene, n, key=jax.random.PRNGKey(seed), approach=-info["approach"])
         return {"arm": arm, "scene": scene, "q_start": pr.q_start, "q_goal": pr.q_goal, "batched": False,
                 "describe": f"apple orchard seed {seed}, measured obstacle ratio {info['obstacle_ratio']:.3f}, "
-                            f"{scene.n_obstacles} primitives, orchard UR5 ({arm.n_spheres} spheres)",
+                            f"{scene.n_obstacles} primitives (padded to the densest orchard's capacity), orchard UR5 ({arm.n_spheres} spheres)",
                 "obstacle_ratio": info["obstacle_ratio"], "distinct": n}
     if name.startswith("tabletop"):
         n_obs = int(name[len("tabletop"):])
@@ -100,10 +115,11 @@ def main(argv=None) -> dict:
     rows, latency, sets = [], [], {}
     print(f"{dev['device']}")
     print(f"{'set':>12} {'B':>6} {'first s':>8} {'median s':>9} {'plans/s':>9} {'success':>8} {'q len':>7} {'ee len':>7}")
+    orchards = orchard_scenes(args.sets, args.seed)
     for name in args.sets:
         n = max(max(args.batches), args.latency_n)
         t0 = time.perf_counter()
-        ps = problem_set(name, n, args.seed, args)
+        ps = problem_set(name, n, args.seed, args, orchards)
         sets[name] = {"describe": ps["describe"], "distinct_problems": ps["distinct"], "setup_s": time.perf_counter() - t0}
         arm = ps["arm"]
         for B in sorted(args.batches):
