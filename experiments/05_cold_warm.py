@@ -4,7 +4,7 @@ Three fresh Python processes plan the same ``--B`` table-top problems (20 sphere
 benchmark arm) with ``--method``:
 
 1. **no cache**: the first ``plan_batch`` call compiles every stage (cold compile time), the
-   second call is the warm steady-state time (left out by ``--small``);
+   second call is the warm steady-state time (left out by ``--small`` and ``--cache-only``);
 2. **cache, cold**: the same with JAX's persistent compilation cache on, in an empty temporary
    folder (:func:`jaxplan.cli.enable_compile_cache`), which it fills;
 3. **cache, warm**: a new process with that folder: its first call loads the executables
@@ -88,6 +88,7 @@ def main(argv=None) -> dict:
     p.add_argument("--method", default="research")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache-only", action="store_true", help="skip the no-cache process (the cache-cold one compiles too)")
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -104,7 +105,7 @@ def main(argv=None) -> dict:
     rows = []
     with tempfile.TemporaryDirectory(prefix="jaxplan_cache_") as cache:
         runs = (("no cache", None), ("cache, cold", cache), ("cache, warm", cache))
-        for label, c in runs[1:] if args.small else runs:  # smoke test: the two cache runs only
+        for label, c in runs[1:] if (args.small or args.cache_only) else runs:  # the two cache runs only
             r = run_child(passed, c)
             r["run"] = label
             rows.append(r)

@@ -6,9 +6,10 @@
 #   bash experiments/device_suite.sh
 #
 # Sizes can be changed without editing (defaults in brackets):
-#   SUITE_COLLISION_MAX_BATCH [1048576]   SUITE_BATCHES ["1 1024 16384"]   SUITE_SETS ["tabletop20 orchard0.25"]
+#   SUITE_COLLISION_MAX_BATCH [1048576]   SUITE_BATCHES ["1 1024 16384"]
+#   SUITE_SETS ["tabletop20 orchard0.25 orchard0.15 orchard0.35"] (orchards share one compile; run in this order)
 #   SUITE_PEERS_N [8]   SUITE_COLD_B [16]   SUITE_SKIP ["" or e.g. "03 05"]
-# Each step has its own time limit (seconds: T01 [90], T02 [240], T03 [90], T05 [170]), so one slow
+# Each step has its own time limit (seconds: T01 [75], T02 [240], T03 [60], T05 [120]), so one slow
 # step cannot take the others' time; 01 and 02 write their JSON after every scene / problem set, so
 # a step cut short keeps what it measured.
 set -u
@@ -39,17 +40,17 @@ step() {  # step NN SECONDS command...
   echo "== $nn done in $(( $(date +%s) - t )) s (exit $rc$( [ "$rc" = 124 ] && echo ': time limit, partial output kept' ))"
 }
 
-step 01 "${T01:-90}" python3 experiments/01_collision_throughput.py --out "$OUT" --max-batch "${SUITE_COLLISION_MAX_BATCH:-1048576}" \
+step 01 "${T01:-75}" python3 experiments/01_collision_throughput.py --out "$OUT" --max-batch "${SUITE_COLLISION_MAX_BATCH:-1048576}" \
   --chunk 1048576 --repeats 5
 # shellcheck disable=SC2086
 step 02 "${T02:-240}" python3 experiments/02_planning.py --out "$OUT" --batches ${SUITE_BATCHES:-1 1024 16384} \
-  --sets ${SUITE_SETS:-tabletop20 orchard0.25} --repeats 2 --latency-n 20
+  --sets ${SUITE_SETS:-tabletop20 orchard0.25 orchard0.15 orchard0.35} --repeats 2 --latency-n 20
 if ls wheels/ompl-*.whl >/dev/null 2>&1; then
-  step 03 "${T03:-90}" python3 experiments/03_peers.py --out "$OUT" --tabletop "${SUITE_PEERS_N:-8}" --mbm-per-family 0 --timeout 5
+  step 03 "${T03:-60}" python3 experiments/03_peers.py --out "$OUT" --tabletop "${SUITE_PEERS_N:-8}" --mbm-per-family 0 --timeout 5
 else
   echo "== 03 skipped: no ompl wheel in wheels/"
 fi
-step 05 "${T05:-170}" python3 experiments/05_cold_warm.py --out "$OUT" --B "${SUITE_COLD_B:-16}"
+step 05 "${T05:-120}" python3 experiments/05_cold_warm.py --out "$OUT" --B "${SUITE_COLD_B:-16}" --cache-only
 
 echo "== suite: $(( $(date +%s) - T0 )) s in all; outputs in $OUT:"
 ls "$OUT"
