@@ -100,7 +100,7 @@ def _figure(arm, pr, paths, out, path, tool) -> None:
     ax.set_title("tool path, problem 0 (no obstacles)", fontsize=9)
     a2 = fig.add_subplot(1, 2, 2)
     data = [[v for v in r["ee_ratio"] if v is not None and np.isfinite(v)] for r in out["rows"]]
-    a2.boxplot([d if d else [np.nan] for d in data], labels=[r["method"] for r in out["rows"]])
+    a2.boxplot([d if d else [np.nan] for d in data], tick_labels=[r["method"] for r in out["rows"]])
     a2.axhline(1.0, color="k", ls=":", lw=1)
     a2.set_ylabel("tool path length / straight line")
     fig.tight_layout()

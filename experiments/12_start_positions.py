@@ -100,7 +100,7 @@ def _figure(arm, scene, paths, out, path) -> None:
     for name, col in (("IRRT", "tab:orange"), ("research", "tab:blue")):
         for i, g in enumerate(np.repeat(list(STARTS), out["n_goals"])):
             if paths[name][i] is not None:
-                ax.plot(*tool(paths[name][i]).T, color=col, lw=1.2, label=name if i == 0 or g != "a" else None)
+                ax.plot(*tool(paths[name][i]).T, color=col, lw=1.2, label=name if i == 0 else None)
     ax.set_title("tool paths from a, b, c", fontsize=9)
     ax.legend(fontsize=7)
     planners = list(out["planners"])

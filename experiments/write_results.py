@@ -14,6 +14,7 @@ experiment whose JSON is missing gets a "not run" section.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -179,10 +180,13 @@ def sec_13(d: dict) -> tuple[str, str, str]:
     j = max(range(len(err)), key=lambda i: err[i])
     lo, hi = PAPER_FIG15["ee_range_m"]
     span = [max(r["ee_max_m"]) - min(r["ee_min_m"]) for r in rr.values()]
+    qa = pa.get("q", [])
+    jump = max((abs(b - a) for p0, p1 in itertools.pairwise(qa) for a, b in zip(p0, p1)), default=None)
     s = (f"With the paper's arm and its goal angles our plan takes {pa.get('steps', '–')} steps (the paper: "
          f"{PAPER_FIG15['steps']}; the count depends on the step size δ, which the paper does not give) and ends on "
          f"the goal (error {f(pa.get('max_final_error_rad'), 3)} rad) because the pipeline connects the last stretch, "
-         f"densely checked, where the paper stops inside an \"effective range\" (its joint {j + 1} ends {f(err[j], 2)} rad off); "
+         f"densely checked, once the tool is inside the goal range d1 (so the last step is long: up to {f(jump, 2)} rad on "
+         f"one joint), where the paper stops inside an \"effective range\" (its joint {j + 1} ends {f(err[j], 2)} rad off); "
          f"our tool coordinates span at most {f(max(span, default=None), 2)} m, inside the paper's [{f(lo, 1)}, {f(hi, 1)}] m band.")
     return "one plan per row (research method, raw steps before smoothing)", t, s
 
