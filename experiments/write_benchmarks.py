@@ -236,7 +236,7 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
             x["configs_per_s"] >= 2e9)
     else:
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s", "-", "-", None)
-    lat_c = [(x, r) for r in _get(results, "02_planning", False) for x in r.get("latency", [])]
+    lat_c = sorted(((x, r) for r in _get(results, "02_planning", False) for x in r.get("latency", [])), key=lambda t: t[0]["n"])
     if lat_c:
         best = {x["set"]: ms(x["median_s"]) for x, _ in lat_c}
         x, r = min(lat_c, key=lambda t: t[0]["median_s"])
@@ -294,6 +294,12 @@ def build(results: list[dict[str, Any]], log_text: str | None = None, sources: l
         "",
         table(["target", "measured", "where", "verdict"], targets(results)),
         "",
+        "How to read: compile time is always apart from run time; a *contended* CPU run shared its 2 cores with other jobs, so its "
+        "times are upper bounds. Table-top problems (`scenes.tabletop`): a table in front of the arm and random spheres above it; start "
+        "and goal collision-free within the joint limits with the hand among the obstacles, at least 1 rad apart (Euclidean joint-space "
+        "norm), the straight joint-space motion between them penetrating an obstacle, so none is trivial. Path lengths are joint-space "
+        "Σ‖Δq‖₂ (rad) of the final paths.",
+        "",
     ]
     for name, title in SCRIPTS.items():
         rs = [r for r in results if r["experiment"] == name]
@@ -302,7 +308,7 @@ def build(results: list[dict[str, Any]], log_text: str | None = None, sources: l
             lines += [f"Not run yet: `python experiments/{name}.py`.", ""]
         for r in rs:
             if len(rs) > 1:
-                lines += [f"### {r.get('device', '?')}", ""]
+                lines += [f"### {r.get('device', '?')} (`{os.path.relpath(os.path.dirname(r['_path']))}`)", ""]
             lines += [SECTIONS[name](r), ""]
     if log_text:
         lines += ["## Optimisation log", "", log_text.strip(), ""]
@@ -313,7 +319,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--results", nargs="+", default=["experiments/results"], help="folders of NN_*.json outputs")
     p.add_argument("--out", default="BENCHMARKS.md")
-    p.add_argument("--log", default=None, help="optional markdown file: the optimisation log, included as is")
+    p.add_argument("--log", default="experiments/optimisation_log.md", help="optional markdown file: the optimisation log, included as is")
     args = p.parse_args(argv)
     results = load_results(args.results)
     if not results:

@@ -89,7 +89,7 @@ def test_every_section_and_target(tmp_path):
         assert f"## {name[:2]}. {title}" in text
         assert "Not run yet" not in text
     assert text.count("Command: `python experiments/02_planning.py`") == 2  # one section per machine
-    assert "### gpu:NVIDIA H100 80GB HBM3" in text and "### cpu:cpu" in text
+    assert "### gpu:NVIDIA H100 80GB HBM3" in text and "### cpu:cpu" in text  # one subsection per machine
     assert "shared machine" in text  # the contended CPU run says so
     assert "import vamp failed" in text  # a skipped peer keeps its reason
     rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ") and "verdict" not in line}
