@@ -21,12 +21,14 @@ def as_float_array(x: Any, name: str, shape_tail: tuple[int, ...] = (), *, allow
     Raises:
       InputError: not numeric, wrong trailing shape, or NaN/inf present.
     """
-    if np.iscomplexobj(x):  # np.asarray(..., float64) would silently drop the imaginary part
-        raise InputError(f"{name} must be real, got a complex array")
     try:
-        a = np.asarray(x, dtype=np.float64)
+        raw = np.asarray(x)
+        complex_ = np.iscomplexobj(raw)  # np.asarray(..., float64) would silently drop the imaginary part
+        a = np.asarray(raw, dtype=np.float64) if not complex_ else raw
     except (TypeError, ValueError) as e:
         raise InputError(f"{name} must be numeric, got {type(x).__name__}: {e}") from None
+    if complex_:
+        raise InputError(f"{name} must be real, got a complex array")
     if shape_tail:
         n = len(shape_tail)
         if a.ndim < n or tuple(a.shape[a.ndim - n :]) != tuple(shape_tail):

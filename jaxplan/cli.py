@@ -167,11 +167,9 @@ def _plan(args: argparse.Namespace) -> int:
     if args.fruit is not None:
         xyz = _floats(args.fruit, 3, "--fruit")
         from .ik import ik
-        from .kinematics import fk
+        from .kinematics import reach_sphere
 
-        # Cheap bound before IK: the tool is never farther from joint 1's origin than the sum of the link offsets.
-        o1 = np.asarray(fk(arm, np.zeros(arm.n_joints)))[1, :3, 3]
-        reach = float(np.linalg.norm(np.asarray(arm.T_parent_joint)[1:, :3, 3], axis=-1).sum() + np.linalg.norm(np.asarray(arm.T_link_tool)[:3, 3]))
+        o1, reach = reach_sphere(arm)  # cheap bound before IK
         if np.linalg.norm(xyz - o1) > reach:
             raise UnreachableError(f"fruit at {xyz.tolist()} m is {np.linalg.norm(xyz - o1):.2f} m from the shoulder, out of reach (the arm reaches {reach:.2f} m)")
 

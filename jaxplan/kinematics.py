@@ -205,6 +205,18 @@ def tool_pose(arm: Arm, q: Array) -> Array:
     return fk(arm, q)[..., -1, :, :]
 
 
+def reach_sphere(arm: Arm) -> tuple[np.ndarray, float]:
+    """A sphere the tool point never leaves (host): ``(centre [3] m, radius m)``.
+
+    The centre is joint 1's origin (on its axis, so it never moves); the radius is the sum of the
+    fixed offsets from there to the tool (triangle inequality). A target outside it is unreachable
+    in any configuration, which is cheap to say before running IK.
+    """
+    center = np.asarray(fk(arm, jnp.zeros(arm.n_joints)))[1, :3, 3]
+    radius = float(np.linalg.norm(np.asarray(arm.T_parent_joint)[1:, :3, 3], axis=-1).sum() + np.linalg.norm(np.asarray(arm.T_link_tool)[:3, 3]))
+    return center, radius
+
+
 def sphere_centers(arm: Arm, q: Array, frames: Array | None = None) -> Array:
     """World positions of the collision spheres.
 

@@ -17,7 +17,7 @@ import numpy as np
 from .errors import InputError, UnreachableError
 from .geometry import clearance
 from .ik import ik
-from .kinematics import Arm, rot_z
+from .kinematics import Arm, reach_sphere, rot_z
 from .scene import Scene, as_primitives
 
 # Tucked posture of the UR5 (base yawed π so that q = 0 reaches along +x, towards the tree): the
@@ -84,6 +84,11 @@ def orchard_problems(
     targets = as_primitives(scene)["target"]["center"]
     if len(targets) == 0:
         raise InputError("the scene has no pick targets (scene.target is empty)")
+    center, reach = reach_sphere(arm)
+    dist = np.linalg.norm(targets - center, axis=-1)
+    if np.all(dist > reach):  # cheap: no IK needed to say so
+        raise UnreachableError(f"all {len(targets)} pick targets are out of reach: the nearest is {dist.min():.2f} m from the shoulder, "
+                               f"the arm reaches {reach:.2f} m")
     k_goal, k_start = jax.random.split(jnp.asarray(key))
     n_var = 4  # goal variants per target, from different IK seeds
     fruit = np.repeat(targets, n_var, axis=0)

@@ -51,7 +51,7 @@ def _raises(case: dict, fn) -> None:
 def _scene(spec, arm):
     if "orchard" in spec:
         return jp.scenes.orchard(**spec["orchard"])
-    kw = dict(spec)
+    kw = {k: tuple(v) if k != "ground_z" else v for k, v in spec.items()}  # JSON lists -> the (centers, radii, ...) tuples
     if "spheres" in kw and isinstance(kw["spheres"][0], dict):  # a sphere on the tool of a configuration
         q = np.asarray(kw["spheres"][0]["tool_of"])
         kw["spheres"] = (np.asarray(jp.tool_pose(arm, q))[:3, 3][None], kw["spheres"][1])
@@ -165,9 +165,11 @@ def test_bad_api_call(case, tmp_path):
 
 
 def _argv(case: dict, tmp_path) -> list[str]:
+    """The case's argv, with --no-cache so the test process keeps JAX's default (no persistent compilation cache)."""
     if case["kind"] == "scene":
-        return ["plan", "--scene", os.path.join(HERE, case["file"]), "--start", READY, "--goal", READY, "--out", str(tmp_path / "p.json")]
-    return [a.replace("{dir}", HERE).replace("{tmp}", str(tmp_path)) for a in case["argv"]]
+        return ["plan", "--scene", os.path.join(HERE, case["file"]), "--start", READY, "--goal", READY, "--out", str(tmp_path / "p.json"), "--no-cache"]
+    argv = [a.replace("{dir}", HERE).replace("{tmp}", str(tmp_path)) for a in case["argv"]]
+    return argv if "invalid choice" in case["match"] else argv + ["--no-cache"]  # an unknown command takes no flags
 
 
 def _check_cli(case: dict, rc: int, err: str) -> None:
@@ -203,7 +205,7 @@ def test_unwritable_output_is_one_line(tmp_path, capsys):
     """An OSError (here: --out inside a file) is reported in one line, not a traceback."""
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    rc = cli.main(["demo", "--n", "1", "--out", str(blocker / "sub")])
+    rc = cli.main(["demo", "--n", "1", "--out", str(blocker / "sub"), "--no-cache"])
     err = capsys.readouterr().err
     assert rc == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
 

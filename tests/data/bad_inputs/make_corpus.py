@@ -167,6 +167,7 @@ api("from_primitives_capsule_nan", "from_primitives", {"capsules": [[[0, 0, 0]],
 api("orchard_ratio_too_high", "orchard", {"obstacle_ratio": 0.9}, "ConfigError", "obstacle_ratio must be finite and in \\[0.0, 0.6\\], got 0.9")
 api("orchard_unknown_fruit", "orchard", {"fruit": "mango"}, "ConfigError", "unknown fruit 'mango'")
 api("orchard_problems_no_targets", "orchard_problems", {"scene": FREE_SCENE, "n": 4, "key": 0}, "InputError", "no pick targets")
+api("orchard_problems_unreachable_targets", "orchard_problems", {"scene": {**FREE_SCENE, "targets": [[[5.0, 5.0, 1.0]], [0.04]]}, "n": 4, "key": 0}, "UnreachableError", r"all 1 pick targets are out of reach: the nearest is \d+\.\d\d m from the shoulder, the arm reaches \d\.\d\d m")
 api("stack_no_scenes", "stack", {"scenes": []}, "SceneError", "at least one scene")
 api("fk_wrong_width", "fk", {"q": [0.0] * 5}, "InputError", r"q must be \[\.\.\., 6\] rad")
 api("clearance_wrong_width", "clearance", {"scene": FREE_SCENE, "q": [0.0] * 7}, "InputError", r"q must be \[\.\.\., 6\] rad")
