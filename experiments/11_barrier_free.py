@@ -13,7 +13,6 @@ length over ``‖q_goal − q_start‖`` (1 = the straight joint-space segment).
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -35,11 +34,8 @@ PAPER = PAPER_FIG12  # the paper's numbers live in write_results.py, with their 
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = C.parser(__doc__)
     p.add_argument("--problems", type=int, default=32)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--small", action="store_true")
-    p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
         args.problems = 2
@@ -103,11 +99,8 @@ def _figure(arm, pr, paths, out, path, tool) -> None:
     a2.boxplot([d if d else [np.nan] for d in data], tick_labels=[r["method"] for r in out["rows"]])
     a2.axhline(1.0, color="k", ls=":", lw=1)
     a2.set_ylabel("tool path length / straight line")
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    C.save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    C.enable_compile_cache()
-    main(sys.argv[1:])
+    C.run_main(main)

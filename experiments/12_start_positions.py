@@ -13,7 +13,6 @@ joint velocity/acceleration limits, ``jp.smoothing.time_scale``) and the plannin
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -35,12 +34,9 @@ PAPER = PAPER_FIG14  # the paper's numbers live in write_results.py, with their 
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = C.parser(__doc__)
     p.add_argument("--ratio", type=float, default=0.25)
     p.add_argument("--targets", type=int, default=5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--small", action="store_true")
-    p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
         args.targets = 1
@@ -120,11 +116,8 @@ def _figure(arm, scene, paths, out, path) -> None:
         a.set_yscale("log")
         if j == 0:
             a.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    C.save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    C.enable_compile_cache()
-    main(sys.argv[1:])
+    C.run_main(main)

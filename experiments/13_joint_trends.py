@@ -17,7 +17,6 @@ x, y, z; both paths are validated with MuJoCo (native).
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -51,10 +50,7 @@ def _plan(name: str, arm, scene, q0: np.ndarray, q1: np.ndarray, seed: int) -> t
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--small", action="store_true")
-    p.add_argument("--out", default="experiments/results")
+    p = C.parser(__doc__)
     args = p.parse_args(argv)
     t_start = time.perf_counter()
     out = {"experiment": NAME, "command": C.command(NAME, argv), "machine": C.machine(), "paper": PAPER, "validate": "native",
@@ -100,11 +96,8 @@ def _figure(r: dict, path: str) -> None:
     a2.set_xlabel("step")
     a2.set_ylabel("tool position (m)")
     a2.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    C.save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    C.enable_compile_cache()
-    main(sys.argv[1:])
+    C.run_main(main)

@@ -26,7 +26,6 @@ Nodes and success rates come from the batched runs, whose successes are validate
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -68,16 +67,13 @@ def _summary(r: dict, lat: dict | None) -> dict:
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = C.parser(__doc__)
     p.add_argument("--ratios", type=float, nargs="+", default=list(RATIOS))
     p.add_argument("--scenes", type=int, default=50, help="scenes (= problems) per ratio")
     p.add_argument("--timed", type=int, default=3, help="problems per ratio also planned alone (B = 1) for latency")
     p.add_argument("--round", type=int, default=8, help="scenes per ratio per round (the JSON is rewritten after each)")
     p.add_argument("--astar-nodes", type=int, default=None,
                    help="node budget of A* alone (default: jp.batch.for_method('astar')'s, 4000)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--small", action="store_true")
-    p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
         args.ratios, args.scenes, args.timed, args.astar_nodes, args.round = [0.15, 0.35], 2, 1, 100, 2
@@ -179,11 +175,8 @@ def _figure(out: dict, path: str) -> None:
         a.set_ylabel(yl)
     a1.plot([], [], "k^", label="paper (Fig. 16)")
     a1.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    C.save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    C.enable_compile_cache()
-    main(sys.argv[1:])
+    C.run_main(main)

@@ -14,7 +14,6 @@ rewritten after each, so a run cut short keeps every family at about the same si
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -49,15 +48,12 @@ def _row(f: str, acc: dict, infos: list, skipped: list) -> dict:
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = C.parser(__doc__)
     p.add_argument("--families", nargs="+", default=list(FAMILIES), choices=FAMILIES)
     p.add_argument("--problems", type=int, default=200, help="problems per family")
     p.add_argument("--per-scene", type=int, default=8, help="problems per scene")
     p.add_argument("--round", type=int, default=2, help="scenes per family per round (the JSON is rewritten after each)")
     p.add_argument("--ratio", type=float, default=0.25, help="obstacle ratio of every scene")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--small", action="store_true")
-    p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
         args.families, args.problems, args.per_scene, args.round = ["apple"], 2, 2, 1
@@ -134,11 +130,8 @@ def _figure(out: dict, path: str) -> None:
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 105)
     ax.legend(fontsize=7, ncol=3, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    C.save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    C.enable_compile_cache()
-    main(sys.argv[1:])
+    C.run_main(main)

@@ -25,7 +25,6 @@ Scene sets: **A** = apple orchards at obstacle ratio 0.15, **B** = at 0.35 (``--
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -92,13 +91,10 @@ def mape_curve(iters: np.ndarray, length: np.ndarray, ok: np.ndarray, ref: np.nd
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = C.parser(__doc__)
     p.add_argument("--scenes", type=int, default=4, help="scenes per set")
     p.add_argument("--per-scene", type=int, default=2)
     p.add_argument("--traced", type=int, default=3, help="set-A problems traced for Fig. 10")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--small", action="store_true")
-    p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     if args.small:
         args.scenes, args.per_scene, args.traced = 1, 1, 1
@@ -177,9 +173,7 @@ def _fig10(out: dict, path: str) -> str:
     a2.set_xlabel("iteration (waypoint of the raw path)")
     a2.set_ylabel("tool distance to goal (m)")
     a1.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    C.save_figure(fig, path)
     return path
 
 
@@ -201,12 +195,9 @@ def _fig11(out: dict, path: str) -> str:
         ax2.set_ylabel("solved fraction (dashed)")
         ax.set_title(f"set {k} (obstacle ratio {out['sets'][k]})", fontsize=9)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    C.save_figure(fig, path)
     return path
 
 
 if __name__ == "__main__":
-    C.enable_compile_cache()
-    main(sys.argv[1:])
+    C.run_main(main)

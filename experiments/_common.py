@@ -7,6 +7,7 @@ experiments on the public API: ``jp.scenes.orchard``, ``jp.problems.orchard_prob
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -46,6 +47,33 @@ def machine() -> dict[str, Any]:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return {"cpu": cpu, "cpu_count": os.cpu_count(), "load_avg_1min": load,
             "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}", "jax": jax.__version__}
+
+
+def parser(doc: str) -> argparse.ArgumentParser:
+    """The experiments' argument parser: description from the docstring, and ``--seed``, ``--small``, ``--out``."""
+    p = argparse.ArgumentParser(description=doc.split("\n")[0])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--small", action="store_true", help="tiny sizes for the smoke test")
+    p.add_argument("--out", default="experiments/results")
+    return p
+
+
+def save_figure(fig, path: str) -> str:
+    """Lays out, writes (small PNG, 80 dpi) and closes a matplotlib figure; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def run_main(main) -> None:
+    """Command-line entry point of an experiment: persistent compile cache, then ``main(sys.argv[1:])``."""
+    import sys
+
+    enable_compile_cache()
+    main(sys.argv[1:])
 
 
 def write_json(out_dir: str, name: str, data: dict[str, Any]) -> str:
