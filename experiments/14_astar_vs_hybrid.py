@@ -167,8 +167,8 @@ def _figure(out: dict, path: str) -> None:
         nodes = [r["methods"][name]["mean_nodes"] for r in out["rows"]]
         a1.bar(x + (k - 0.5) * 0.35, lat, 0.35, color=col, label=f"{name} (ours)")
         a2.bar(x + (k - 0.5) * 0.35, nodes, 0.35, color=col, label=f"{name} (ours)")
-        a1.plot(x + (k - 0.5) * 0.35, [out["paper"][r][name]["time_s"] for r in ratios], "k^", ms=6)
-        a2.plot(x + (k - 0.5) * 0.35, [out["paper"][r][name]["nodes"] for r in ratios], "k^", ms=6)
+        a1.plot(x + (k - 0.5) * 0.35, [PAPER[r][name]["time_s"] for r in ratios], "k^", ms=6)
+        a2.plot(x + (k - 0.5) * 0.35, [PAPER[r][name]["nodes"] for r in ratios], "k^", ms=6)
     for a, yl in ((a1, "search time per problem (s, B = 1)"), (a2, "expanded A* nodes (mean)")):
         a.set_xticks(x, [f"{r:.2f}" for r in ratios])
         a.set_xlabel("obstacle ratio")

@@ -3,11 +3,13 @@
 Scene sets: **A** = apple orchards at obstacle ratio 0.15, **B** = at 0.35 (``--scenes`` scenes per set,
 ``--per-scene`` problems each). Planners: IRRT, IAPF, classic APF, research.
 
-* **Fig. 10 (convergence)** — on the first ``--traced`` problems of set A each planner plans with
-  ``smooth=False``, so its path is the sequence of configurations it stepped through (APF steps, A*
-  moves, IRRT tree edges). Along it: the total potential U (eq. 12, improved repulsive eq. 11, the same
-  field for every planner) and the tool's distance to the goal's tool point, against the iteration
-  (waypoint) index. Table: median iterations until the tool is within 1 cm of the goal, and the final
+Every planner runs with ``smooth=False`` (and room for 512 waypoints), so its path is the sequence of
+configurations it stepped through (APF steps, A* moves, IRRT tree edges), and path lengths are those
+of these raw paths.
+
+* **Fig. 10 (convergence)** — on the first ``--traced`` problems of set A, along each planner's
+  path: the total potential U (eq. 12, improved repulsive eq. 11, the same field for every planner)
+  and the tool's distance to the goal's tool point, against the iteration (waypoint) index. Table: median iterations until the tool is within 1 cm of the goal, and the final
   potential.
 * **Fig. 11 (MAPE)** — every planner plans every problem with its default budget and with a long
   budget (4× APF steps, 4× IRRT iterations and tree, 4× A* escape nodes, 6 escapes). The reference
@@ -45,6 +47,7 @@ from jaxplan.astar import AStarConfig
 NAME = "16_convergence"
 SETS = {"A": 0.15, "B": 0.35}
 CONVERGED_M = 0.01  # tool within 1 cm of the goal's tool point
+RAW = 512  # waypoint capacity: a default-budget APF path (≤ 302 steps) is kept whole
 
 PAPER = {"convergence": PAPER_FIG10, "mape": PAPER_FIG11}  # the paper's numbers live in write_results.py, with their citations
 
@@ -94,7 +97,7 @@ def main(argv=None) -> dict:
     p = C.parser(__doc__)
     p.add_argument("--scenes", type=int, default=4, help="scenes per set")
     p.add_argument("--per-scene", type=int, default=2)
-    p.add_argument("--traced", type=int, default=3, help="set-A problems traced for Fig. 10")
+    p.add_argument("--traced", type=int, default=8, help="set-A problems traced for Fig. 10")
     args = p.parse_args(argv)
     if args.small:
         args.scenes, args.per_scene, args.traced = 1, 1, 1
@@ -110,21 +113,20 @@ def main(argv=None) -> dict:
            "long_budget": {m: {k: (v.__dict__ if hasattr(v, "__dict__") else v) for k, v in long_budget(m).items()} for m in C.PLANNERS.values()},
            "rows": [], "traces": {}}
 
-    # Fig. 10: raw paths of the first problems of set A.
-    kA = min(args.traced, len(sets["A"][2]))
-    sA = jax.tree.map(lambda x: x[:kA], scenes["A"])
-    for name, m in C.PLANNERS.items():
-        r = C.run_planner(arm, sA, sets["A"][2][:kA], sets["A"][3][:kA], m, seed=args.seed + 11, smooth=False)
-        out["traces"][name] = _traces(arm, sA, r, sets["A"][3][:kA], params)
-    C.write_json(args.out, NAME, out)
-
-    # Fig. 11: default and long budgets on both sets.
+    # Every run keeps its raw path (smooth=False): Fig. 10 traces it, Fig. 11 measures its length; one
+    # configuration per planner and budget, shared by both sets (same batch size), so few compilations.
     runs = {}
     for k in SETS:
         _, _, qs, qg, _ = sets[k]
         for name, m in C.PLANNERS.items():
-            runs[k, name, "default"] = C.run_planner(arm, scenes[k], qs, qg, m, seed=args.seed + 13)
-            runs[k, name, "long"] = C.run_planner(arm, scenes[k], qs, qg, m, seed=args.seed + 13, **long_budget(m))
+            runs[k, name, "default"] = C.run_planner(arm, scenes[k], qs, qg, m, seed=args.seed + 13, smooth=False, capacity=RAW)
+            runs[k, name, "long"] = C.run_planner(arm, scenes[k], qs, qg, m, seed=args.seed + 13, smooth=False, capacity=RAW,
+                                               **long_budget(m))
+            if k == "A":
+                kA = min(args.traced, len(qs))
+                sA = jax.tree.map(lambda x, kA=kA: x[:kA], scenes["A"])
+                r = {key: v[:kA] for key, v in runs[k, name, "default"].items() if key != "batch_s"}
+                out["traces"][name] = _traces(arm, sA, r, qg[:kA], params)
             print(f"set {k} {name:>18}: default {100 * runs[k, name, 'default']['success'].mean():.0f} %  "
                   f"long {100 * runs[k, name, 'long']['success'].mean():.0f} %", flush=True)
     for k in SETS:
