@@ -45,7 +45,10 @@ one = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg, params=params, devi
 four = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg, params=params)  # default: every device
 same = {f: bool(np.array_equal(getattr(one, f), getattr(four, f))) for f in ("path", "n_waypoints", "status", "success")}
 same.update({k: bool(np.array_equal(one.stats[k], four.stats[k], equal_nan=True)) for k in one.stats if k not in ("planning_time", "batch_time")})
-out = {"same": same, "seen": json.loads(json.dumps(seen)), "status": one.status.tolist(), "stage": one.stats["stage"].tolist()}
+diff = {"path": float(np.max(np.abs(one.path - four.path)))}
+diff.update({k: float(np.nanmax(np.abs(one.stats[k] - four.stats[k]), initial=0.0)) for k in one.stats
+             if one.stats[k].dtype.kind == "f" and k not in ("planning_time", "batch_time")})
+out = {"same": same, "diff": diff, "seen": json.loads(json.dumps(seen)), "status": one.status.tolist(), "stage": one.stats["stage"].tolist()}
 if len(sys.argv) > 3:  # a sweep over a batched scene (one scene per problem), rows split over 2 devices
     scenes = jp.scenes.stack([scene, scene, jp.scenes.from_primitives(spheres=([[0.3, 0.3, 0.5]], [0.1]), ground_z=-0.5)])
     grid = {"k_r": [0.001, 0.004], "d0": [0.08, 0.12]}
@@ -99,7 +102,12 @@ def test_sharded_sweep_over_batched_scenes_equals_one_device():
 def test_sharded_research_pipeline_equals_one_device():
     """Trap problems: temporary targets, A* escapes and IRRT run sharded too; results unchanged."""
     out = _run("research")
-    assert all(out["same"].values()), out["same"]
+    # Every discrete outcome is identical; float32 paths agree to 1e-5 rad (the vmap == loop tolerance
+    # of test_planner): smoothing and IRRT on a 1-row slice per device and on the 4-row batch may
+    # round differently in XLA's batched kernels.
+    discrete = ("n_waypoints", "status", "success", "apf_steps", "escapes", "astar_nodes", "rrt_iterations", "stage", "smoothed")
+    assert all(out["same"][k] for k in discrete), out["same"]
+    assert all(v <= 1e-5 for v in out["diff"].values()), out["diff"]
     assert set(out["stage"]) - {0}, out["stage"]  # something needed an escape or IRRT
     for name in ("_apf_batch", "_finish_batch"):
         _check_split(out["seen"], name)
