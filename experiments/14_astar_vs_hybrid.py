@@ -74,7 +74,10 @@ def main(argv=None) -> dict:
     p.add_argument("--round", type=int, default=8, help="scenes per ratio per round (the JSON is rewritten after each)")
     p.add_argument("--astar-nodes", type=int, default=None,
                    help="node budget of A* alone (default: jp.batch.for_method('astar')'s, 4000)")
+    p.add_argument("--replot", action="store_true", help="only redraw the figure from <out>/14_astar_vs_hybrid.json (e.g. of a run cut short)")
     args = p.parse_args(argv)
+    if args.replot:
+        return C.replot(args.out, NAME, _figure)
     if args.small:
         args.ratios, args.scenes, args.timed, args.astar_nodes, args.round = [0.15, 0.35], 2, 1, 100, 2
     arm = jp.problems.orchard_arm()

@@ -54,7 +54,10 @@ def main(argv=None) -> dict:
     p.add_argument("--per-scene", type=int, default=8, help="problems per scene")
     p.add_argument("--round", type=int, default=2, help="scenes per family per round (the JSON is rewritten after each)")
     p.add_argument("--ratio", type=float, default=0.25, help="obstacle ratio of every scene")
+    p.add_argument("--replot", action="store_true", help="only redraw the figure from <out>/15_fruit_families.json (e.g. of a run cut short)")
     args = p.parse_args(argv)
+    if args.replot:
+        return C.replot(args.out, NAME, _figure)
     if args.small:
         args.families, args.problems, args.per_scene, args.round = ["apple"], 2, 2, 1
     arm = jp.problems.orchard_arm()

@@ -84,6 +84,20 @@ def write_json(out_dir: str, name: str, data: dict[str, Any]) -> str:
     return path
 
 
+def replot(out_dir: str, name: str, figure) -> dict[str, Any]:
+    """Redraws ``<out_dir>/<name>.png`` from ``<out_dir>/<name>.json`` with ``figure(out, path)`` and records it there.
+
+    For a run stopped before its end: its JSON holds every round it finished, but no figure yet.
+    """
+    with open(os.path.join(out_dir, f"{name}.json")) as fh:
+        out = json.load(fh)
+    path = os.path.join(out_dir, f"{name}.png")
+    figure(out, path)
+    out["figures"] = [path]
+    write_json(out_dir, name, out)
+    return out
+
+
 def command(name: str, argv: list[str] | None) -> str:
     """The command line that reproduces a run (for RESULTS.md)."""
     args = " ".join(argv) if argv else ""

@@ -264,8 +264,9 @@ def sec_16(d: dict) -> tuple[str, str, str]:
                      pct(r["success_rate"]), pct(r["long_success_rate"])])
     t2 = table(["set", "planner", "paper MAPE %", "ours MAPE % (default budget)", "ours success (default)", "ours success (long budget)"], rows)
     by = {(r["set"], r["planner"]): r for r in d["rows"]}
-    s = ("The paper's loss, fitness and MAPE are not defined for a planner; we measure the potential and tool distance "
-         "along each planner's iterations and the MAPE of the tool path length against the best path any planner found. "
+    s = ("The paper does not define its loss, fitness or MAPE for a planner; we measure the potential and tool distance "
+         "along each planner's iterations and the MAPE of the (raw, unsmoothed) tool path length against the shortest "
+         "path any planner found at the default or the long budget. "
          "Our MAPEs at the default budget (set A: " + ", ".join(f"{n} {f(by.get(('A', n), {}).get('final_mape_pct'), 2)} %" for n in PLANNERS)
          + "; set B: " + ", ".join(f"{n} {f(by.get(('B', n), {}).get('final_mape_pct'), 2)} %" for n in PLANNERS)
          + ") stay above the paper's values, which reach " + f(max(v[n] for v in PAPER_FIG11.values() for n in PLANNERS), 3)
