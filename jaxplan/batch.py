@@ -41,7 +41,8 @@ from .errors import CollisionError, ConfigError, InputError
 from .geometry import clearance, within_limits
 from .kinematics import Arm
 from .potentials import APFParams
-from .rrt import RRTConfig, RRTParams, _check_params as _check_rrt_params, plain_rrt_params, rrt_core
+from .rrt import RRTConfig, RRTParams, plain_rrt_params, rrt_core
+from .rrt import _check_params as _check_rrt_params
 from .scene import Scene
 from .types import PlanResult, Status
 

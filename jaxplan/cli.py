@@ -255,8 +255,8 @@ def _grid_of(items: list[str]) -> dict[str, list[float]]:
 def _sweep(args: argparse.Namespace) -> int:
     import jax
 
-    from .sweep import heatmaps, settings_of, sweep
     from .scene import atomic_write_text
+    from .sweep import heatmaps, settings_of, sweep
 
     grid = _grid_of(args.grid)
     cfg = _config_of(args)
@@ -313,7 +313,7 @@ def _mc(args: argparse.Namespace) -> int:
     for k, d in rep.distributions.items():
         if d["n"]:
             print(f"  {k:<18} median {d['median']:9.3f}   p5 {d['p5']:9.3f}   p95 {d['p95']:9.3f}   (n {d['n']})")
-    print(f"  stages: " + ", ".join(f"{k} {v}" for k, v in rep.stage_counts.items()))
+    print("  stages: " + ", ".join(f"{k} {v}" for k, v in rep.stage_counts.items()))
     print(f"  wrote {log}, {report}, {fig}  ({time.perf_counter() - t0:.1f} s)")
     return 0
 

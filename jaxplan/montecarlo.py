@@ -167,7 +167,7 @@ def _distribution(v: list) -> dict[str, float | None]:
     if not len(x):
         return {"median": None, "p5": None, "p95": None, "mean": None, "n": 0}
     p5, med, p95 = np.percentile(x, [5, 50, 95])
-    return {"median": float(med), "p5": float(p5), "p95": float(p95), "mean": float(x.mean()), "n": int(len(x))}
+    return {"median": float(med), "p5": float(p5), "p95": float(p95), "mean": float(x.mean()), "n": len(x)}
 
 
 def report_of(rows: list[dict], trees: dict[str, list]) -> MonteCarloReport:

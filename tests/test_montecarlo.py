@@ -13,7 +13,7 @@ from jaxplan.montecarlo import problem_set, report_of, wilson_interval
 from jaxplan.sweep import TIMING_FIELDS
 
 CFG = batch.PlannerConfig(method="apf", smooth=False, capacity=64, apf=dataclasses.replace(batch.PlannerConfig().apf, max_steps=60))
-KW = dict(key=jax.random.PRNGKey(3), n_trees=2, n_targets=4, obstacle_ratio=0.15, config=CFG)
+KW = {"key": jax.random.PRNGKey(3), "n_trees": 2, "n_targets": 4, "obstacle_ratio": 0.15, "config": CFG}
 N = 4
 CHUNK = 2  # two planner calls per run; every call of these tests shares one bucket
 
@@ -70,7 +70,8 @@ def test_report_statistics_and_histograms(tmp_path):
     assert rep.distributions["astar_nodes"]["n"] == 100  # A* nodes: over every problem
     assert rep.stage_counts == {"apf": 75, "apf+astar": 0, "irrt": 0, "failed": 25}
     f = rep.histograms(str(tmp_path / "h.png"))
-    assert open(f, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    with open(f, "rb") as fh:
+        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
     assert "rows" not in rep.to_dict() and rep.to_dict()["ci95"] == list(rep.ci95)
 
 
@@ -87,7 +88,7 @@ def test_monte_carlo_resumes_from_its_row_log(mc, tmp_path):
         jp.monte_carlo(arm, N, **KW, chunk=CHUNK, out=out, progress=stop)
     assert len(out.read_text().splitlines()) == 1 + CHUNK
     again = jp.monte_carlo(arm, N, **KW, chunk=CHUNK, out=out)
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows]  # noqa: E731
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows]
     assert strip(again.rows) == strip(rep.rows)
     with pytest.raises(jp.ConfigError, match="obstacle_ratio"):
         jp.monte_carlo(arm, N, **{**KW, "obstacle_ratio": 0.2}, chunk=CHUNK, out=out)

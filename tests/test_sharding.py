@@ -65,7 +65,7 @@ def _run(method: str, with_sweep: bool = False) -> dict:
     env = dict(os.environ)
     env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4 --xla_cpu_experimental_ynn_fusion_type="
     trap = os.path.join(os.path.dirname(__file__), "..", "scenes", "u_trap.json")
-    r = subprocess.run([sys.executable, "-c", _SCRIPT, method, trap, *(["sweep"] if with_sweep else [])], capture_output=True, text=True, timeout=1200, env=env)
+    r = subprocess.run([sys.executable, "-c", _SCRIPT, method, trap, *(["sweep"] if with_sweep else [])], capture_output=True, text=True, timeout=1200, env=env, check=False)
     assert r.returncode == 0, r.stderr[-3000:]
     line = next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))
     return json.loads(line[len("RESULT "):])

@@ -75,7 +75,7 @@ def test_rows_equal_separate_plan_batch_calls(swept, ur5):
 
 
 def test_gains_are_traced_so_the_core_compiles_once_per_bucket(swept, ur5):
-    res, new_entries, calls = swept
+    _, new_entries, calls = swept
     assert calls == [CHUNK] * 9  # 36 rows in 9 chunks, one planner-core call each
     assert new_entries <= 1  # one compile (none if an earlier test compiled this bucket)
     scene, qs, qg = _problems()
@@ -125,7 +125,8 @@ def test_summary_and_heat_maps(swept, tmp_path):
     files = heatmaps(res, str(tmp_path), "k_r", "step")
     assert [os.path.basename(f) for f in files] == ["sweep_success_rate.png", "sweep_path_length.png", "sweep_execution_time.png"]
     for f in files:
-        assert open(f, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+        with open(f, "rb") as fh:
+            assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
 
 
 def test_random_settings_are_seeded_and_in_range():
@@ -205,12 +206,11 @@ def test_cli_sweep_killed_with_sigkill_resumes(tmp_path):
     n_first = len(log.read_text().splitlines()) - 1
     assert 0 < n_first < 24, n_first  # killed part-way
     for out in (killed, full):
-        r = subprocess.run(_cli(out, cache), capture_output=True, text=True, timeout=900)
+        r = subprocess.run(_cli(out, cache), capture_output=True, text=True, timeout=900, check=False)
         assert r.returncode == 0, r.stderr[-2000:]
     a = [json.loads(x) for x in log.read_text().splitlines()]
     b = [json.loads(x) for x in (full / "sweep.jsonl").read_text().splitlines()]
     assert a[0] == b[0]  # same header
-    key = lambda r: r["id"]  # noqa: E731
-    assert _outcome(sorted(a[1:], key=key)) == _outcome(sorted(b[1:], key=key))
+    assert _outcome(sorted(a[1:], key=lambda r: r["id"])) == _outcome(sorted(b[1:], key=lambda r: r["id"]))
     assert sorted(r["id"] for r in a[1:]) == list(range(24))
     assert (full / "sweep_success_rate.png").is_file() and (full / "summary.json").is_file()
