@@ -129,12 +129,17 @@ def sec_11(d: dict) -> tuple[str, str, str]:
                "tool / straight (median)", "joint path / ‖Δq‖ (mean)"], rows)
     by = {r["method"]: r for r in d["rows"]}
     res, irrt = by.get("research", {}), by.get("IRRT", {})
-    s = (f"The paper shows no numbers; ours: without obstacles the research method's joint-space path is "
-         f"{f(res.get('mean_joint_ratio'), 3)}× the straight joint segment (APF walks the goal step, then smoothing), "
-         f"so it is a straight line in joint space — its tool path, the image of that segment under forward kinematics, "
-         f"is {f(res.get('mean_ee_ratio'), 3)}× the straight tool line, not a straight line in the workspace as the paper's "
-         f"Cartesian figure suggests; IRRT's tool path is {f(irrt.get('mean_ee_ratio'), 3)}× (joint {f(irrt.get('mean_joint_ratio'), 3)}×), "
-         f"its tree edges and the goal bias leave detours that smoothing only partly removes.")
+    rj, ij = res.get("mean_joint_ratio"), irrt.get("mean_joint_ratio")
+    re_, ie = res.get("mean_ee_ratio"), irrt.get("mean_ee_ratio")
+    shorter = "research" if (re_ or 9e9) < (ie or 9e9) else "IRRT"
+    s = (f"The paper shows no numbers, only straight-looking Cartesian paths. Ours: no planner's tool path is straight — "
+         f"the research method's is {f(re_, 3)}× the straight tool line and IRRT's {f(ie, 3)}×, so the {shorter} path is "
+         f"the shorter one in the workspace. In joint space IRRT's path is {f(ij, 3)}× the straight segment (its goal "
+         f"bias and the straight connection to the goal it tries after each new node keep it near the segment, and a "
+         f"straight joint segment maps to a curved tool path), the research method's {f(rj, 3)}× (APF follows the steepest descent of the workspace "
+         f"potential over single-joint moves and the goal step, which pulls the tool towards the goal rather than "
+         f"moving along the joint segment). The paper plans in the Cartesian workspace, we in joint space, which is "
+         f"where the two differ.")
     return f"{d['n_problems']} problems in one obstacle-free scene ({d['n_obstacles']} obstacles: ground plane only)", t, s
 
 
