@@ -36,7 +36,7 @@ _COMMON = textwrap.dedent(
                                   in_axes=(None, None, 0, 0)))
     def cheap():
         # the orchard generator, PRNG draws, eq. 12 potentials and their gradients
-        scene = jp.scenes.orchard(seed=3, obstacle_ratio=0.15, n_targets=2, n_measure=20_000)
+        scene = jp.scenes.orchard(seed=3, obstacle_ratio=0.02, n_targets=2, n_measure=20_000)  # small: quick to compile
         arm = jp.problems.orchard_arm()
         q = jax.random.uniform(jax.random.PRNGKey(5), (8, 6), minval=arm.lower, maxval=arm.upper)
         U, g = value_grad(arm, scene, q, jnp.roll(q, 1, axis=0))

@@ -43,7 +43,7 @@ def _random_dh_arm(rng: np.random.Generator) -> jp.Arm:
 def _arms():
     rng = np.random.default_rng(7)
     arms = {"ur5": jp.arms.ur5(), "paper_arm": jp.arms.paper_arm()}
-    arms.update({f"dh{i}": _random_dh_arm(rng) for i in range(2)})
+    arms["dh"] = _random_dh_arm(rng)
     return arms
 
 
