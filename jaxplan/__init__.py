@@ -15,6 +15,8 @@ from . import batch as batch
 from . import geometry as geometry
 from . import kinematics as kinematics
 from . import mbm as mbm
+from . import memory as memory
+from . import records as records
 from . import urdf as urdf
 from . import orchard as orchard
 from . import potentials as potentials
