@@ -10,7 +10,16 @@ import os
 import numpy as np
 
 from .kinematics import Arm
-from .scene import Scene, as_primitives
+from .scene import Scene, as_primitives, atomic_write_text
+
+
+def _save(fig, path: str) -> None:
+    """Saves a figure atomically (rendered in memory, then temporary file + rename)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110, format=os.path.splitext(path)[1].lstrip(".") or "png")
+    atomic_write_text(path, buf.getvalue())
 
 
 def _plt():
@@ -80,7 +89,7 @@ def paths_3d(arm: Arm, scene: Scene, paths: list[np.ndarray], path: str, title: 
     ax.legend(loc="upper left")
     ax.view_init(elev=22, azim=-120)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
     return path
 
@@ -106,7 +115,7 @@ def joint_angles(arm: Arm, q: np.ndarray, path: str, title: str = "joint angles 
     a2.set_ylabel("tool position (m)")
     a2.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
     return path
 
@@ -146,7 +155,7 @@ def heatmap(x_values: np.ndarray, y_values: np.ndarray, Z: np.ndarray, path: str
     ax.set_title(title)
     fig.colorbar(im, ax=ax)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
     return path
 
@@ -168,6 +177,6 @@ def histograms(data: dict[str, np.ndarray], path: str, title: str = "", bins: in
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
     return path

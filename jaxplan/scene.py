@@ -364,8 +364,8 @@ def _fsync_dir(folder: str) -> None:
         os.close(fd)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Writes ``text`` to ``path`` atomically (temporary file in the same folder + rename)."""
+def atomic_write_text(path: str | os.PathLike, text: str | bytes) -> None:
+    """Writes ``text`` (or bytes) to ``path`` atomically (temporary file in the same folder, fsync, rename)."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
@@ -373,7 +373,7 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     try:
         # mkstemp makes the file 0600: keep the mode of the file replaced, else the usual 0644
         os.chmod(tmp, (os.stat(path).st_mode & 0o777) if os.path.exists(path) else 0o644)
-        with os.fdopen(fd, "w") as f:
+        with os.fdopen(fd, "wb" if isinstance(text, bytes) else "w") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
