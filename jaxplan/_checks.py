@@ -105,7 +105,7 @@ def _check_key(key: Any) -> None:
         return
     try:
         a = np.asarray(key)
-    except Exception:  # any object numpy cannot hold
+    except (TypeError, ValueError, OverflowError):  # an object numpy cannot hold
         raise InputError(f"key must be {allowed}, got {type(key).__name__}") from None
     if a.dtype != np.uint32 or a.shape != (2,):
         raise InputError(f"key must be {allowed}, got {type(key).__name__} of dtype {a.dtype} and shape {a.shape}")

@@ -166,7 +166,7 @@ def from_mjcf(xml: str) -> Scene:
 
     import mujoco
 
-    root = re.search(r"<\s*([A-Za-z_][\w.-]*)", re.sub(r"<\?.*?\?>|<!--.*?-->", "", str(xml), flags=re.S))
+    root = re.search(r"<\s*([A-Za-z_][\w.-]*)", re.sub(r"<\?.*?\?>|<!--.*?-->", "", str(xml), flags=re.DOTALL))
     if root is not None and root.group(1) != "mujoco":  # MuJoCo also compiles URDF: not a scene
         raise SceneError(f"an MJCF scene must have a <mujoco> root element, got <{root.group(1)}>")
     try:
