@@ -146,10 +146,12 @@ def heatmap(x_values: np.ndarray, y_values: np.ndarray, Z: np.ndarray, path: str
     im = ax.imshow(np.ma.masked_invalid(Z), origin="lower", aspect="auto", cmap="viridis")
     ax.set_xticks(range(len(x_values)), [f"{v:.3g}" for v in x_values])
     ax.set_yticks(range(len(y_values)), ["" if np.isnan(v) else f"{v:.3g}" for v in y_values])
+    lo, hi = (np.nanmin(Z), np.nanmax(Z)) if np.isfinite(Z).any() else (0.0, 1.0)
     for j in range(Z.shape[0]):
         for i in range(Z.shape[1]):
             if np.isfinite(Z[j, i]):
-                ax.text(i, j, format(Z[j, i], fmt), ha="center", va="center", color="w", fontsize=8)
+                bright = (Z[j, i] - lo) > 0.6 * (hi - lo)  # dark text on the light end of viridis
+                ax.text(i, j, format(Z[j, i], fmt), ha="center", va="center", color="k" if bright else "w", fontsize=8)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
