@@ -5,7 +5,7 @@ positions: a, b, c = the ready posture with the base joint turned by −0.6, 0 a
 places the arm waits at). From each start every planner (IRRT, IAPF, classic APF, research) plans
 to the IK goal of every reachable target; successes are validated with MuJoCo (native). Per start
 and planner: mean end-effector path length (m), mean execution time of the time-scaled path (s,
-joint velocity/acceleration limits, ``jp.smoothing.time_scale``) and the planning time.
+joint velocity/acceleration limits, ``jp.smoothing.time_scale``), and which stage solved each problem.
 
   python experiments/12_start_positions.py             # 3 starts x 5 targets x 4 planners
   python experiments/12_start_positions.py --small     # smoke test
@@ -67,7 +67,8 @@ def main(argv=None) -> dict:
                 "start": g, "planner": name, "n": int(sel.sum()), "success_rate": float(ok.mean()),
                 "mean_ee_path_length_m": C.nanmean(r["ee_path_length"][sel]),
                 "mean_execution_time_s": C.nanmean(r["execution_time"][sel]),
-                "mean_planning_time_s": C.nanmean(np.where(r["success"][sel], r["planning_time"][sel], np.nan)),
+                "stages": {str(s): int((r["stage"][sel] == s).sum()) for s in (-1, 0, 1, 2)},
+                "ee_path_length_m": r["ee_path_length"][sel].tolist(),
             })
         paths[name] = [r["path"][i, : r["n_waypoints"][i]] if r["success"][i] else None for i in range(len(qs))]
         print(f"{name:>18}: " + "  ".join(f"{x['start']}: {x['mean_ee_path_length_m'] or float('nan'):.3f} m "

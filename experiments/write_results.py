@@ -96,6 +96,11 @@ def f(x: Any, nd: int = 2, unit: str = "") -> str:
     return f"{x:.{nd}f}{unit}"
 
 
+def g(x: Any) -> str:
+    """A paper constant with all its printed digits (``–`` for None)."""
+    return "–" if x is None else f"{x:g}"
+
+
 def pct(x: Any, nd: int = 0) -> str:
     """A fraction as a percentage."""
     return "–" if x is None else f"{100 * x:.{nd}f} %"
@@ -147,20 +152,27 @@ def sec_12(d: dict) -> tuple[str, str, str]:
     rows = []
     for r in d["rows"]:
         pp = PAPER_FIG14.get(r["start"], {}).get(r["planner"], {})
-        rows.append([r["start"], r["planner"], f(pp.get("length_m"), 3), f(r["mean_ee_path_length_m"], 3), f(pp.get("time_s"), 3),
-                     f(r["mean_execution_time_s"], 2), f(r["mean_planning_time_s"], 2), f"{pct(r['success_rate'])} of {r['n']}"])
-    t = table(["start", "planner", "paper length (m)", "ours tool path (m)", "paper time (s)", "ours execution (s)",
-               "ours planning (s)", "success"], rows)
+        st = r.get("stages", {})
+        rows.append([r["start"], r["planner"], g(pp.get("length_m")), f(r["mean_ee_path_length_m"], 3), g(pp.get("time_s")),
+                     f(r["mean_execution_time_s"], 2), f"{pct(r['success_rate'])} of {r['n']}",
+                     " / ".join(str(st.get(k, 0)) for k in ("0", "1", "2"))])
+    t = table(["start", "planner", "paper length (m)", "ours tool path (m, mean over successes)", "paper time (s)",
+               "ours execution time (s)", "success", "solved by APF / APF+A* / IRRT"], rows)
     get = lambda g, p, k: next((r[k] for r in d["rows"] if r["start"] == g and r["planner"] == p), None)
-    ours = [_ratio(get(g, "research", "mean_ee_path_length_m"), get(g, "IRRT", "mean_ee_path_length_m")) for g in "abc"]
-    paper = [PAPER_FIG14[g]["research"]["length_m"] / PAPER_FIG14[g]["IRRT"]["length_m"] for g in "abc"]
+    ours = [_ratio(get(k, "research", "mean_ee_path_length_m"), get(k, "IRRT", "mean_ee_path_length_m")) for k in "abc"]
+    paper = [PAPER_FIG14[k]["research"]["length_m"] / PAPER_FIG14[k]["IRRT"]["length_m"] for k in "abc"]
+    res = [r for r in d["rows"] if r["planner"] == "research" and "stages" in r]
+    n_irrt, n_all = sum(r["stages"]["2"] for r in res), sum(r["n"] for r in res)
+    irrt_note = (f" The research method handed {n_irrt} of its {n_all} problems to its IRRT fallback (APF with its A* escapes "
+                 f"did not reach the goal); there its path is IRRT's (same key), "
+                 f"which is why the two lengths are close.") if res else ""
     lens = [v[k]["length_m"] for v in PAPER_FIG14.values() for k in v]
     ours_len = [r["mean_ee_path_length_m"] for r in d["rows"] if r["mean_ee_path_length_m"] is not None]
     s = (f"The paper's lengths ({f(min(lens), 1)}–{f(max(lens), 1)} m) and times are those of a field robot whose motion "
          f"to the fruit includes the platform; ours are tool paths of the arm alone within its reach "
          f"({f(min(ours_len, default=None), 2)}–{f(max(ours_len, default=None), 2)} m), so the absolute numbers are not "
          f"comparable. The comparable quantity is the research/IRRT length ratio: paper {', '.join(f(x, 2) for x in paper)} "
-         f"for a, b, c, ours {', '.join(f(x, 2) for x in ours)}.")
+         f"for a, b, c, ours {', '.join(f(x, 2) for x in ours)}." + irrt_note)
     return f"1 apple scene (obstacle ratio {f(d.get('obstacle_ratio'), 3)}), 3 starts × {d['n_goals']} goals × 4 planners", t, s
 
 
