@@ -259,12 +259,12 @@ def _sweep(args: argparse.Namespace) -> int:
     from .sweep import heatmaps, settings_of, sweep
 
     grid = _grid_of(args.grid)
+    n_set = len(settings_of(grid)) if args.mode == "grid" else args.samples  # checks the grid before any planning
     cfg = _config_of(args)
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     arm, scene, info, probs, k_plan = _orchard_problem_set(args)
     log = os.path.join(args.out, "sweep.jsonl")
-    n_set = len(settings_of(grid)) if args.mode == "grid" else args.samples
     print(f"jaxplan sweep: {n_set} settings of {', '.join(grid)} x {args.n} picks (orchard seed {args.seed}, ratio {args.ratio}), "
           f"{jax.default_backend().upper()} x {len(jax.devices())}; rows -> {log}")
     res = sweep(arm, scene, probs.q_start, probs.q_goal, grid, key=k_plan, mode=args.mode, n_samples=args.samples,
