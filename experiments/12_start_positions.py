@@ -94,7 +94,7 @@ def _figure(arm, scene, paths, out, path) -> None:
     for k, c in (("wood", "saddlebrown"), ("foliage", "forestgreen"), ("fruit", "tab:red")):
         if len(pts[k]):
             ax.scatter(*pts[k].T, s=0.5, c=c, alpha=0.3, depthshade=False)
-    for name, col in (("IRRT", "tab:orange"), ("research", "tab:blue")):
+    for name, col in (("IRRT", "C0"), ("research", "C3")):  # the bar colours of the same planners
         for i, g in enumerate(np.repeat(list(STARTS), out["n_goals"])):
             if paths[name][i] is not None:
                 ax.plot(*tool(paths[name][i]).T, color=col, lw=1.2, label=name if i == 0 else None)
