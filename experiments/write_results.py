@@ -223,6 +223,7 @@ def sec_14(d: dict) -> tuple[str, str, str]:
     a_succ = [r["methods"]["A* alone"]["success_rate"] for r in d["rows"]]
     esc = [r["methods"]["research"]["n_escaping"] / max(1, r["methods"]["research"]["n"]) for r in d["rows"]]
     esc_nodes = [r["methods"]["research"]["mean_nodes_escaping"] for r in d["rows"]]
+    by_irrt = [r["methods"]["research"]["stages"]["2"] for r in d["rows"]]
     pn = [v["research"]["nodes"] for v in PAPER_FIG16.values()]
     ratio_t = [_ratio(r["methods"]["research"]["latency_mean_s"], r["methods"]["A* alone"]["latency_mean_s"]) for r in d["rows"]]
     s = (f"Ours keeps the paper's direction — the hybrid needs a fraction of A*'s time (research/A* time ratio "
@@ -232,9 +233,15 @@ def sec_14(d: dict) -> tuple[str, str, str]:
          f"within its {a_nodes}-node budget it solves {', '.join(pct(x) for x in a_succ)} of the problems, so its node count is "
          f"the budget, not the paper's few hundred. Only {', '.join(pct(x) for x in esc)} of the hybrid's problems needed an "
          f"A* escape (APF alone reaches the goal in the rest), so its mean node count differs from the paper's "
-         f"{min(pn)}–{max(pn)}; over the problems that did escape it is {', '.join(f(x, 0) for x in esc_nodes)}.")
-    size = (f"{d['scenes_per_ratio']} scenes (one problem each) per ratio; latency on the first {d['timed_per_ratio']} per ratio, "
-            f"planned alone (B = 1, compile excluded)")
+         f"{min(pn)}–{max(pn)}; over the problems that did escape it is {', '.join(f(x, 0) for x in esc_nodes)}, and "
+         f"{', '.join(str(x) for x in by_irrt)} problems were finished by the IRRT fallback (the escape's A* in 6-D "
+         f"joint space also runs out of its budget); the paper reports no such fallback.")
+    n = [r["n_scenes"] for r in d["rows"]]
+    size = (", ".join(f"{c} scenes at ratio {r['ratio']:.2f}" for c, r in zip(n, d["rows"])) + " (one problem each); "
+            f"latency on the first {d['timed_per_ratio']} per ratio, planned alone (B = 1, compile excluded)")
+    req = d.get("scenes_requested")
+    if req and (len(n) < len(PAPER_FIG16) or min(n) < req):
+        size += f" — requested {req} scenes at each of {len(PAPER_FIG16)} ratios; the run was cut short by the time budget"
     return size, t, s
 
 
