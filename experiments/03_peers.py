@@ -230,6 +230,10 @@ def run_jaxplan(arm, problems, args) -> dict:
         ok = bool(r.success)
         rows.append({"id": p["id"], "success": ok, "status": jp.Status(int(r.status)).name, "time_s": dt,
                      "path": np.asarray(r.path)[: int(r.n_waypoints)] if ok else None})
+    out = {"available": True, "version": jp.__version__, "planner": "plan (research: APF + A* escape + IRRT + B-spline)",
+           "compile_s": compile_s, "batch": {}, "problems": rows}
+    if not args.batch:
+        return out
     qs = np.stack([p["q_start"] for p in problems])
     qg = np.stack([p["q_goal"] for p in problems])
     t0 = time.perf_counter()
@@ -238,9 +242,9 @@ def run_jaxplan(arm, problems, args) -> dict:
     t0 = time.perf_counter()
     rb = jp.plan_batch(arm, cap, qs, qg, key=key, config=cfg, margin=args.margin, on_invalid="status")
     batch_s = time.perf_counter() - t0
-    return {"available": True, "version": jp.__version__, "planner": "plan (research: APF + A* escape + IRRT + B-spline)",
-            "compile_s": compile_s, "batch": {"B": len(problems), "first_s": batch_first, "wall_s": batch_s, "per_problem_s": batch_s / len(problems),
-                                              "success": float(np.mean(rb.success))}, "problems": rows}
+    out["batch"] = {"B": len(problems), "first_s": batch_first, "wall_s": batch_s, "per_problem_s": batch_s / len(problems),
+                    "success": float(np.mean(rb.success))}
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -299,6 +303,7 @@ def main(argv=None) -> dict:
     p.add_argument("--resolution", type=float, default=0.02, help="motion-check resolution, rad (∞-norm)")
     p.add_argument("--margin", type=float, default=0.01, help="obstacle clearance, m")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
+    p.add_argument("--no-batch", dest="batch", action="store_false", help="skip jaxplan's one-call plan_batch of all problems")
     p.add_argument("--seed", type=int, default=100)
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")

@@ -159,8 +159,9 @@ def section_03(r: dict[str, Any]) -> str:
         f"{num(r['jaxplan_compile_s'])} s and is not in its times. Path length: Σ‖Δq‖₂ of the final path (after smoothing / simplification). "
         "Every solved path is re-checked densely in native MuJoCo.", "",
         table(["planner", "solved", "median s", "p95 s", "median length rad", "MuJoCo-valid", "planner"], rows), "",
-        f"jaxplan, all {num(b.get('B'))} problems in one `plan_batch` call: {num(b.get('wall_s'))} s wall "
-        f"({num(b.get('per_problem_s'))} s per problem; first call {num(b.get('first_s'))} s), success {pct(b.get('success'))}.", "",
+        (f"jaxplan, all {num(b.get('B'))} problems in one `plan_batch` call: {num(b.get('wall_s'))} s wall "
+         f"({num(b.get('per_problem_s'))} s per problem; first call {num(b.get('first_s'))} s), success {pct(b.get('success'))}."
+         if b else "(jaxplan's one-call batch of all problems was not run: `--no-batch`.)"), "",
         "Ratios jaxplan / peer, measured in this run on the problems both solved (median of each):", "",
         table(["peer", "both solved", "time ratio", "path length ratio", "success ratio"], ratio) if ratio else "(no problem solved by both)",
     ])
