@@ -247,21 +247,58 @@ def _field_directions(
     return _unit(-J[1]), _unit(-J[0])
 
 
-def rrt_core(
-    arm: Arm, scene: Scene, q_start: Array, q_goal: Array, key: Array, params: RRTParams, config: RRTConfig
-) -> RRTResult:
-    """Traceable IRRT for one problem, no host checks (for composition under jit/vmap; see :func:`rrt`)."""
-    n, C, W = arm.n_joints, config.capacity, config.max_path
-    dtype = q_start.dtype
+class RRTState(NamedTuple):
+    """Resumable IRRT state of one problem: the loop carry and the input checks."""
+
+    carry: _Carry
+    in_limits: Array
+    start_ok: Array
+    goal_ok: Array
+
+
+def _derived(params: RRTParams, config: RRTConfig, dtype) -> tuple[RRTParams, Array, Array]:
     p = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
-    lo, hi = arm.lower.astype(dtype), arm.upper.astype(dtype)
-    k_edge, k_conn = config.edge_samples, config.connect_samples
-    step = jnp.minimum(p.step, k_edge * p.resolution)  # keeps the edge check dense
-    reach = jnp.minimum(config.connect_range, k_conn * p.resolution)
+    step = jnp.minimum(p.step, config.edge_samples * p.resolution)  # keeps the edge check dense
+    reach = jnp.minimum(config.connect_range, config.connect_samples * p.resolution)
+    return p, step, reach
+
+
+def rrt_init(arm: Arm, scene: Scene, q_start: Array, q_goal: Array, key: Array, params: RRTParams, config: RRTConfig) -> RRTState:
+    """The state before pass 0: a tree holding only the start; start/goal checked."""
+    n, C = arm.n_joints, config.capacity
+    dtype = q_start.dtype
+    p, _, _ = _derived(params, config, dtype)
     in_limits = within_limits(arm, q_start) & within_limits(arm, q_goal)
     start_ok, goal_ok = is_free(arm, scene, jnp.stack([q_start, q_goal]), p.margin)
-    active = start_ok & goal_ok
+    nodes0 = jnp.broadcast_to(q_start, (C, n)).astype(dtype)
+    zero = jnp.array(0, jnp.int32)
+    carry = _Carry(key, nodes0, jnp.zeros(C, jnp.int32), zero + 1, zero, jnp.array(False), zero)
+    return RRTState(carry, in_limits, start_ok, goal_ok)
+
+
+def rrt_running(state: RRTState, config: RRTConfig) -> Array:
+    """[] bool: the tree may still grow (inputs valid, goal not reached, budget and capacity left)."""
+    c = state.carry
+    return state.start_ok & state.goal_ok & ~c.done & (c.it < config.max_iters) & (c.count < config.capacity)
+
+
+def rrt_grow(
+    arm: Arm, scene: Scene, q_start: Array, q_goal: Array, params: RRTParams, config: RRTConfig, state: RRTState,
+    until: Array | int | None = None,
+) -> RRTState:
+    """Grows the tree until it reaches the goal, its budget or capacity runs out, or pass ``until``.
+
+    Growing in several calls (``until`` = 64, then 256, ...) gives exactly the tree of one call:
+    the host can set aside the problems already solved between calls instead of running them in
+    lockstep with the slowest (:func:`jaxplan.batch.plan_batch` does).
+    """
+    n = arm.n_joints
+    dtype = q_start.dtype
+    p, step, reach = _derived(params, config, dtype)
+    lo, hi = arm.lower.astype(dtype), arm.upper.astype(dtype)
+    k_edge, k_conn = config.edge_samples, config.connect_samples
     C_goal = joint_positions(arm, q_goal)  # [n, 3], loop-invariant
+    until = config.max_iters if until is None else until
 
     def body(c: _Carry) -> _Carry:
         key, k_goal, k_rand = jax.random.split(c.key, 3)
@@ -288,12 +325,14 @@ def rrt_core(
         return _Carry(key, nodes, parent, c.count + ok.astype(jnp.int32), c.it + 1, done, last)
 
     def cond(c: _Carry) -> Array:
-        return active & ~c.done & (c.it < config.max_iters) & (c.count < C)
+        return rrt_running(state._replace(carry=c), config) & (c.it < until)
 
-    nodes0 = jnp.broadcast_to(q_start, (C, n)).astype(dtype)
-    zero = jnp.array(0, jnp.int32)
-    c = jax.lax.while_loop(cond, body, _Carry(key, nodes0, jnp.zeros(C, jnp.int32), zero + 1, zero, jnp.array(False), zero))
+    return state._replace(carry=jax.lax.while_loop(cond, body, state.carry))
 
+
+def rrt_result(state: RRTState, q_goal: Array, config: RRTConfig) -> RRTResult:
+    """The :class:`RRTResult` of a grown tree: the start → goal chain, padded with the goal."""
+    c, W, n = state.carry, config.max_path, q_goal.shape[-1]
     # Walk parents back from the connecting node (root 0 is its own parent), then reverse.
     _, chain = jax.lax.scan(lambda i, _: (c.parent[i], i), c.last, None, length=W)  # [W] node indices
     at_root = chain == 0
@@ -307,11 +346,20 @@ def rrt_core(
     n_wp = jnp.where(success, depth + 1 - ends_at_goal.astype(jnp.int32), 0)
     assert path.shape == (W, n)
     status = jnp.select(
-        [~in_limits, ~start_ok, ~goal_ok, success],
+        [~state.in_limits, ~state.start_ok, ~state.goal_ok, success],
         [Status.OUT_OF_LIMITS, Status.START_IN_COLLISION, Status.GOAL_IN_COLLISION, Status.SUCCESS],
         Status.RRT_FAILED,
     ).astype(jnp.int32)
     return RRTResult(path, n_wp.astype(jnp.int32), success, status, c.it, c.count)
+
+
+def rrt_core(
+    arm: Arm, scene: Scene, q_start: Array, q_goal: Array, key: Array, params: RRTParams, config: RRTConfig
+) -> RRTResult:
+    """Traceable IRRT for one problem, no host checks (for composition under jit/vmap; see :func:`rrt`)."""
+    state = rrt_init(arm, scene, q_start, q_goal, key, params, config)
+    state = rrt_grow(arm, scene, q_start, q_goal, params, config, state)
+    return rrt_result(state, q_goal, config)
 
 
 def _nearest(nodes: Array, count: Array, q: Array) -> Array:

@@ -131,6 +131,28 @@ def test_vmap_equals_loop(arm, empty, clutter, problems):
             np.testing.assert_allclose(getattr(batch, name)[b], getattr(one, name), rtol=0, atol=1e-6, err_msg=name)
 
 
+def test_staged_growth_equals_one_call(arm, clutter, problems):
+    """rrt_grow in stages (until = 1, 3, then the budget) builds exactly the tree of one rrt call."""
+    qs, qg = (jnp.asarray(x[5], jnp.float32) for x in problems)
+    key = jax.random.key(3)
+
+    @jax.jit
+    def staged(qs, qg, key):
+        st = R.rrt_init(arm, clutter, qs, qg, key, PARAMS, CONFIG)
+        for until in (1, 3, None):
+            st = R.rrt_grow(arm, clutter, qs, qg, PARAMS, CONFIG, st, until)
+            if until is not None:
+                assert st.carry.it.shape == ()
+        return R.rrt_result(st, qg, CONFIG), st
+
+    got, st = staged(qs, qg, key)
+    want = R.rrt(arm, clutter, qs, qg, key, PARAMS, config=CONFIG)
+    assert int(want.iterations) > 3  # the stages really split the growth
+    assert not bool(R.rrt_running(st, CONFIG))
+    for name in R.RRTResult._fields:  # the same tree; floats may differ by rounding between the two programs
+        np.testing.assert_allclose(np.asarray(getattr(got, name)), np.asarray(getattr(want, name)), rtol=0, atol=1e-6, err_msg=name)
+
+
 def test_same_key_same_tree_different_key_differs(arm, clutter, problems):
     qs, qg = problems[0][3], problems[1][3]
     a = R.rrt(arm, clutter, qs, qg, jax.random.key(1), PARAMS, config=CONFIG)
