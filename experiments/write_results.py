@@ -246,32 +246,40 @@ def sec_14(d: dict) -> tuple[str, str, str]:
 
 
 def sec_15(d: dict) -> tuple[str, str, str]:
+    fams = [k for k in PAPER_TABLE3 if k != "average"]
+    done = {r["family"]: r for r in d["rows"]}
     rows = []
-    for r in d["rows"]:
-        cells = [r["family"], str(r["n_problems"])]
+    for fam in fams:
+        r = done.get(fam)
+        cells = [fam, str(r["n_problems"]) if r else "not run"]
         for name in PLANNERS:
-            cells += [f(PAPER_TABLE3[r["family"]][name], 1), f(100 * r["planners"][name]["success_rate"], 1)]
+            cells += [f(PAPER_TABLE3[fam][name], 1), f(100 * r["planners"][name]["success_rate"], 1) if r else "–"]
         rows.append(cells)
     av = d.get("average", {})
-    rows.append(["average", str(sum(r["n_problems"] for r in d["rows"]))]
+    rows.append([f"average ({len(done)} of {len(fams)} families run)", str(sum(r["n_problems"] for r in d["rows"]))]
                 + [c for name in PLANNERS for c in (f(PAPER_TABLE3["average"][name], 1), f(100 * av[name], 1) if name in av else "–")])
     t = table(["family", "n"] + [c for name in PLANNERS for c in (f"{name} paper %", f"{name} ours %")], rows)
     n_req = d.get("problems_requested")
     n_run = [r["n_problems"] for r in d["rows"]]
     best = {name: av.get(name) for name in PLANNERS}
-    top = max((n for n in PLANNERS if best.get(n) is not None), key=lambda n: best[n], default="research")
+    hi = max((v for v in best.values() if v is not None), default=None)
+    top = [n for n in PLANNERS if hi is not None and best[n] == hi]
     worst = sorted(d["rows"], key=lambda r: r["planners"]["classic APF [21]"]["success_rate"])[:2]
+    rs, ir = best.get("research"), best.get("IRRT")
+    cmp_ = "–" if rs is None or ir is None else ("matches" if abs(rs - ir) < 1e-9 else "exceeds" if rs > ir else "falls below")
+    low = ", ".join(f"{r['family']} {pct(r['planners']['classic APF [21]']['success_rate'])}" for r in worst)
     s = (f"Success = a MuJoCo-validated collision-free path (the paper's \"picking accuracy\" includes grasping, which we do "
-         f"not model). Ours on average: research {pct(best['research'], 1)}, IRRT {pct(best['IRRT'], 1)}, IAPF "
-         f"{pct(best['IAPF'], 1)}, classic APF {pct(best['classic APF [21]'], 1)} (highest: {top}; the paper's: research). "
-         f"The research method's IRRT fallback catches what APF and the A* escape miss; classic APF has no escape and fails "
-         f"wherever the field traps the arm, most in {' and '.join(r['family'] for r in worst)} "
-         f"({', '.join(pct(r['planners']['classic APF [21]']['success_rate']) for r in worst)}). Our families differ from the "
-         f"paper's orchards in geometry only (the generator's fruit size, clusters and foliage), so the per-family spread "
-         f"is ours, not the paper's.")
-    size = f"{', '.join(str(n) for n in n_run)} problems per family (requested {n_req}), obstacle ratio {d['ratio']}"
-    if n_req and min(n_run, default=0) < n_req:
-        size += " — the run was cut short by the time budget; the table holds what finished"
+         f"not model). Ours on average over the families run: research {pct(best['research'], 1)}, IRRT "
+         f"{pct(best['IRRT'], 1)}, IAPF {pct(best['IAPF'], 1)}, classic APF {pct(best['classic APF [21]'], 1)} (highest: "
+         f"{' and '.join(top)}; the paper's: research). The research method's IRRT fallback catches what APF and the A* "
+         f"escape miss, so its rate {cmp_} IRRT's; classic APF has no escape and fails wherever the field traps the arm "
+         f"(lowest: {low}). "
+         f"Our families differ from the paper's orchards in geometry only (the generator's fruit size, clusters and "
+         f"foliage), so the per-family spread is ours, not the paper's.")
+    size = (", ".join(f"{r['n_problems']} {r['family']}" for r in d["rows"]) + f" problems (requested {n_req} per family), "
+            f"obstacle ratio {d['ratio']}")
+    if n_req and (len(n_run) < len(fams) or min(n_run, default=0) < n_req):
+        size += " — the run was cut short by the time budget; the table holds the rounds that finished"
     return size, t, s
 
 
