@@ -292,17 +292,19 @@ def sec_16(d: dict) -> tuple[str, str, str]:
     rows = []
     for r in d["rows"]:
         p = PAPER_FIG11[r["set"]]
-        rows.append([r["set"], r["planner"], f"{f(p[r['planner']], 3)} (at iteration {p['iteration']})", f(r["final_mape_pct"], 2),
+        rows.append([r["set"], r["planner"], f"{g(p[r['planner']])} (at iteration {p['iteration']})", f(r["final_mape_pct"], 2),
                      pct(r["success_rate"]), pct(r["long_success_rate"])])
     t2 = table(["set", "planner", "paper MAPE %", "ours MAPE % (default budget)", "ours success (default)", "ours success (long budget)"], rows)
     by = {(r["set"], r["planner"]): r for r in d["rows"]}
+    top = max(v[n] for v in PAPER_FIG11.values() for n in PLANNERS)
+    ours = [r["final_mape_pct"] for r in d["rows"] if r["final_mape_pct"] is not None]
+    verdict = "stay above" if ours and min(ours) > top else "are mostly above" if ours and sorted(ours)[len(ours) // 2] > top else "are comparable to"
     s = ("The paper does not define its loss, fitness or MAPE for a planner; we measure the potential and tool distance "
          "along each planner's iterations and the MAPE of the (raw, unsmoothed) tool path length against the shortest "
          "path any planner found at the default or the long budget. "
          "Our MAPEs at the default budget (set A: " + ", ".join(f"{n} {f(by.get(('A', n), {}).get('final_mape_pct'), 2)} %" for n in PLANNERS)
          + "; set B: " + ", ".join(f"{n} {f(by.get(('B', n), {}).get('final_mape_pct'), 2)} %" for n in PLANNERS)
-         + ") stay above the paper's values, which reach " + f(max(v[n] for v in PAPER_FIG11.values() for n in PLANNERS), 3)
-         + " % at most: a planner's MAPE is 0 only where its path is the best any planner found, and the planners take "
+         + f") {verdict} the paper's values, which reach " + g(top) + " % at most: a planner's MAPE is 0 only where its path is the best any planner found, and the planners take "
          "different routes (APF descends the field, IRRT follows its random tree), so no one of them is best on every problem.")
     size = f"sets A / B: {d['n_problems']['A']} / {d['n_problems']['B']} problems (obstacle ratio {d['sets']['A']} / {d['sets']['B']})"
     return size, t1 + "\n\n" + t2, s
