@@ -183,10 +183,16 @@ def chunk_problems(c: int, chunk: int, seed: int, sources: list[str]):
         scene = random_scene(rng)
         return src, arm, scene, random_free(arm, scene, chunk, rng), random_free(arm, scene, chunk, rng)
     ratio, fruit = src[len("orchard"):].split("_")
-    scene, info = jp.scenes.orchard(seed=seed * 100003 + c, obstacle_ratio=float(ratio), fruit=fruit, n_targets=6, return_info=True)
     arm = jp.problems.orchard_arm()
-    pr = jp.problems.orchard_problems(arm, scene, chunk, key=key, approach=-info["approach"])
-    return src, arm, scene, pr.q_start, pr.q_goal
+    for attempt in range(8):  # a tree whose targets are all blocked has no problems: take the next tree (deterministic)
+        scene, info = jp.scenes.orchard(seed=seed * 100003 + c + 7919 * attempt, obstacle_ratio=float(ratio), fruit=fruit,
+                                        n_targets=6, return_info=True)
+        try:
+            pr = jp.problems.orchard_problems(arm, scene, chunk, key=key, approach=-info["approach"])
+        except jp.UnreachableError:
+            continue
+        return src, arm, scene, pr.q_start, pr.q_goal
+    raise jp.UnreachableError(f"chunk {c}: 8 {src} trees in a row have no reachable target")
 
 
 def main(argv: list[str] | None = None) -> dict:
