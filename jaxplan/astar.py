@@ -171,6 +171,11 @@ def _next_pow2(x: int) -> int:
     return 1 << max(0, (int(x) - 1).bit_length())
 
 
+def _next_pow4(x: int) -> int:
+    b = max(0, (int(x) - 1).bit_length())
+    return 1 << (b + (b & 1))
+
+
 @dataclasses.dataclass
 class _Search:
     """Host state of one problem (private; mutated only by :func:`astar_batch`'s loop)."""
@@ -346,7 +351,7 @@ def astar_batch(
 
         # One batched device call for every row of every active problem, padded to a bucket.
         R = n_rows[0]
-        Rp = max(cfg.min_bucket, _next_pow2(max(R, 1)))
+        Rp = max(cfg.min_bucket, _next_pow4(max(R, 1)))  # powers of 4: few distinct shapes, few compiles
         q_rows = np.zeros((Rp, n), np.float32)
         b_rows = np.zeros(Rp, np.int32)
         if R:

@@ -101,6 +101,18 @@ def bucket(n: int) -> int:
     return 1 << max(0, int(n - 1).bit_length())
 
 
+#: Smallest padded size of a later stage's subset (the stuck problems, an escape round's few): a
+#: round of 1, 2 or 5 problems runs padded to 16 rows (when the batch has that many), so a new tiny
+#: subset reuses a compiled program instead of compiling the stage anew for its size.
+SUBSET_BUCKET = 16
+
+
+def subset_bucket(n: int, B: int) -> int:
+    """Padded size of a subset of n problems of a batch of B: :func:`bucket`, at least
+    ``min(SUBSET_BUCKET, bucket(B))`` (so a single problem still runs unpadded)."""
+    return max(bucket(n), min(SUBSET_BUCKET, bucket(B)))
+
+
 def _scene_batched(scene: Scene) -> bool:
     return np.ndim(scene.ground_z) == 1
 
@@ -352,7 +364,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
 
     def sub(idx: np.ndarray):
         """Scene of the problems ``idx`` and their row indices, padded to a bucket (a multiple of the devices)."""
-        P = _sh.padded_size(bucket(len(idx)), mesh)
+        P = _sh.padded_size(subset_bucket(len(idx), B), mesh)
         pidx = _pad_rows(idx, P)
         return (_sh.put(_take(scene, pidx), mesh) if batched else shared_scene), pidx
 
