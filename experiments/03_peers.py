@@ -319,6 +319,9 @@ def main(argv=None) -> dict:
     padded = jp.scenes.stack([q["scene"] for q in problems])  # common capacities: one compile per checker for all
     for i, q in enumerate(problems):
         q["scene"] = jax.tree.map(lambda x, i=i: x[i], padded)
+    m = jnp.float32(args.margin)
+    for q in problems:  # OMPL's checker demands the margin at the start and goal too; jaxplan only demands no contact there
+        q["endpoints_keep_margin"] = all(bool(_state_free(arm, q["scene"], jnp.asarray(x, jnp.float32), m)) for x in (q["q_start"], q["q_goal"]))
     print(f"{len(problems)} problems; arm {arm.name} ({label}); {dev['device']}")
     runs = {"jaxplan": run_jaxplan(arm, problems, args)}
     if "ompl" in args.peers:
@@ -336,12 +339,13 @@ def main(argv=None) -> dict:
               f"{ml if ml is not None else float('nan'):>8.3f} {r['mujoco_valid']:>9}")
     for k, v in ratios.items():
         print(f"jaxplan / {k}: time x{v['time']:.2f}, path length x{v['path_length']:.2f} on {v['common_solved']} problems both solved")
-    per_problem = [{"id": q["id"], "source": q["source"],
+    per_problem = [{"id": q["id"], "source": q["source"], "endpoints_keep_margin": q["endpoints_keep_margin"],
                     **{f"{n}_{f}": next((x.get(f) for x in runs[n].get("problems", []) if x["id"] == q["id"]), None)
                        for n in runs for f in ("success", "time_s", "mujoco_valid")}} for q in problems]
     out = {"experiment": NAME, "command": _bench.command_line(), "arm": arm.name, "arm_source": label,
            "resolution_rad": args.resolution, "margin_m": args.margin, "timeout_s": args.timeout,
            "sources": sorted({q["source"] for q in problems}), "n_problems": len(problems),
+           "n_endpoints_within_margin": int(sum(not q["endpoints_keep_margin"] for q in problems)),
            "jaxplan_compile_s": runs["jaxplan"]["compile_s"], "jaxplan_batch": runs["jaxplan"]["batch"],
            **dev, "rows": rows, "ratios": ratios, "per_problem": per_problem}
     _bench.write_json(args.out, NAME, out)

@@ -156,7 +156,11 @@ def section_03(r: dict[str, Any]) -> str:
         f"{r['n_problems']} problems from {', '.join(r['sources'])}; arm `{r['arm']}` ({r.get('arm_source', '')}); every planner uses "
         f"jaxplan's collision model with {num(r['margin_m'])} m obstacle margin and motion checks every {num(r['resolution_rad'])} rad "
         f"(∞-norm); OMPL time limit {num(r['timeout_s'])} s per problem. jaxplan's first call (compilation) took "
-        f"{num(r['jaxplan_compile_s'])} s and is not in its times. Path length: Σ‖Δq‖₂ of the final path (after smoothing / simplification). "
+        f"{num(r['jaxplan_compile_s'])} s and is not in its times. "
+        + (f"{r['n_endpoints_within_margin']} of the problems have a start or goal closer than the margin to an obstacle: jaxplan "
+           "accepts those endpoints (it asks only for no contact there), OMPL's validity checker rejects them, so OMPL cannot solve them. "
+           if r.get("n_endpoints_within_margin") is not None else "")
+        + "Path length: Σ‖Δq‖₂ of the final path (after smoothing / simplification). "
         "Every solved path is re-checked densely in native MuJoCo.", "",
         table(["planner", "solved", "median s", "p95 s", "median length rad", "MuJoCo-valid", "planner"], rows), "",
         (f"jaxplan, all {num(b.get('B'))} problems in one `plan_batch` call: {num(b.get('wall_s'))} s wall "
