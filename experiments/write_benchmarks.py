@@ -162,7 +162,7 @@ def section_03(r: dict[str, Any]) -> str:
            if r.get("n_endpoints_within_margin") is not None else "")
         + "Path length: Σ‖Δq‖₂ of the final path (after smoothing / simplification). "
         "Every solved path is re-checked densely in native MuJoCo.", "",
-        table(["planner", "solved", "median s", "p95 s", "median length rad", "MuJoCo-valid", "planner"], rows), "",
+        table(["planner", "solved", "median s", "p95 s", "median length rad", "MuJoCo-valid", "detail"], rows), "",
         (f"jaxplan, all {num(b.get('B'))} problems in one `plan_batch` call: {num(b.get('wall_s'))} s wall "
          f"({num(b.get('per_problem_s'))} s per problem; first call {num(b.get('first_s'))} s), success {pct(b.get('success'))}."
          if b else "(jaxplan's one-call batch of all problems was not run: `--no-batch`.)"), "",
