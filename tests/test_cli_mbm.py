@@ -4,12 +4,11 @@ import json
 
 import numpy as np
 import pytest
+from conftest import mbm_path
 
 import jaxplan as jp
 from jaxplan import benchmark
 from jaxplan.cli import main
-
-from conftest import mbm_path
 
 
 def test_round_robin_limit():
@@ -17,7 +16,7 @@ def test_round_robin_limit():
     fams = [p[0] for p in probs]
     assert len(fams) == 9 and len(set(fams[:7])) == 7  # one of every family before any second one
     assert fams[7] == fams[0] and [p[1] for p in probs[:7]] == [1] * 7
-    f, i, scene, q0, q1 = next(jp.scenes.iter_mbm(mbm_path("ur5_problems.tar.bz2")))  # the loader's own parse agrees
+    f, i, scene, q0, _ = next(jp.scenes.iter_mbm(mbm_path("ur5_problems.tar.bz2")))  # the loader's own parse agrees
     assert (f, i) == probs[0][:2]
     np.testing.assert_array_equal(q0, probs[0][3])
     np.testing.assert_array_equal(np.asarray(scene.box_center), np.asarray(probs[0][2].box_center))
