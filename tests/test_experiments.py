@@ -1,6 +1,7 @@
 """Every experiment script (``experiments/NN_name.py``) runs in its --small mode and writes its JSON.
 
-Scripts are discovered, so a new experiment is smoke-tested by being there. Each one has
+Scripts are discovered, so a new experiment is smoke-tested by being there (the planner-running
+ones under ``-m slow``, see ``QUICK``). Each one has
 ``main(argv) -> dict`` with a non-empty ``"rows"`` list and writes ``<out>/NN_name.json`` with
 ``"experiment": "NN_name"``.
 """
@@ -29,7 +30,13 @@ def test_experiments_found():
     assert all(re.fullmatch(r"\d\d_[a-z0-9_]+", n) for n in NAMES)
 
 
-@pytest.mark.parametrize("name", NAMES)
+# Scripts whose --small run takes seconds. The others plan with the full pipeline, and compiling it
+# for each script's shapes takes minutes on a 2-core CPU, so their smoke runs are marked slow
+# (`pytest -m slow` runs them all).
+QUICK = {"01_collision_throughput"}
+
+
+@pytest.mark.parametrize("name", [n if n in QUICK else pytest.param(n, marks=pytest.mark.slow) for n in NAMES])
 def test_experiment_small(name, tmp_path):
     out = _load(name).main(["--small", "--out", str(tmp_path)])
     assert out["rows"]
