@@ -84,4 +84,4 @@ def test_small_outputs_give_every_section(tmp_path):
         assert figs, f"{name}: no figure"
         for fig in figs:
             assert os.path.getsize(tmp_path / fig) > 1000
-    assert "None" not in text and "nan" not in text
+    assert not re.search(r"\bNone\b|\bnan\b", text)  # "banana" is fine
