@@ -12,6 +12,7 @@ PUBLIC = [
     "scenes.orchard", "scenes.load", "scenes.save", "scenes.to_mjcf", "scenes.from_mjcf", "scenes.load_mbm",
     "scenes.from_primitives", "scenes.stack", "scenes.measure_obstacle_ratio", "clearance", "is_free", "link_clearance",
     "APFParams", "potential", "ik", "plan", "plan_batch", "PlannerConfig", "Status", "PlanResult", "Path", "Scene",
+    "sweep", "monte_carlo", "refine", "validate", "scenes.tabletop", "tuning.tune",
     "JaxplanError", "InputError", "SceneError", "RobotModelError", "ConfigError", "CollisionError", "UnreachableError",
 ]
 
