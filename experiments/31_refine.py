@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 
 import jax
@@ -22,6 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxplan as jp
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import write_json  # noqa: E402
 from jaxplan.refine import objective
 from jaxplan.validate import densify
 
@@ -105,11 +109,7 @@ def main(argv=None) -> dict:
     dev = jax.devices()[0]
     out = {"experiment": "31_refine", "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}", "cpu_count": os.cpu_count(),
            "obstacle_ratio": info["obstacle_ratio"], "jax": jax.__version__, "summary": summary, "rows": rows}
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "31_refine.json")
-    with open(path + ".tmp", "w") as fh:
-        json.dump(out, fh, indent=1)
-    os.replace(path + ".tmp", path)
+    write_json(args.out, "31_refine", out)
     return out
 
 

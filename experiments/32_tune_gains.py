@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 
 import jax
@@ -23,6 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxplan as jp
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _common import write_json  # noqa: E402
 from jaxplan import tuning as T
 
 
@@ -94,11 +98,7 @@ def main(argv=None) -> dict:
            "jax": jax.__version__, "obstacle_ratio": args.ratio, "train_problems": args.train, "test_problems": args.test,
            "tune_iters": args.iters, "surrogate_steps": args.steps, "tune_s": tune_s, "gains": gains, "surrogate": sur,
            "loss_history": out_t.loss.tolist(), "best_iter": out_t.best, "rows": rows}
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "32_tune_gains.json")
-    with open(path + ".tmp", "w") as fh:
-        json.dump(out, fh, indent=1)
-    os.replace(path + ".tmp", path)
+    write_json(args.out, "32_tune_gains", out)
     return out
 
 

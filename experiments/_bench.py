@@ -148,26 +148,11 @@ def command_line() -> str:
 
 
 def write_json(out_dir: str, name: str, data: dict[str, Any]) -> str:
-    """Writes ``<out_dir>/<name>.json`` atomically; returns the path."""
+    """Writes ``<out_dir>/<name>.json`` atomically (NaN/inf become null); returns the path."""
+    from jaxplan.cli import _jsonable
     from jaxplan.scene import atomic_write_text
 
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, name + ".json")
-    atomic_write_text(path, json.dumps(_plain(data), indent=1))
+    atomic_write_text(path, json.dumps(_jsonable(data), indent=1))
     return path
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
