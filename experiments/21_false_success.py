@@ -210,8 +210,9 @@ def main(argv: list[str] | None = None) -> dict:
     if args.small:
         args.n, args.chunk, args.config, args.sources = 8, 4, "tiny", "random"
     if args.cache:
-        jax.config.update("jax_compilation_cache_dir", os.path.abspath(args.cache))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        from jaxplan.cli import enable_compile_cache
+
+        enable_compile_cache(os.path.abspath(args.cache))
     sources = {"all": SOURCES, "random": ["random"], "orchard": [s for s in SOURCES if s != "random"]}[args.sources]
     n_chunks = -(-args.n // args.chunk)
     cfg = CONFIGS[args.config]

@@ -31,8 +31,9 @@ def enable_compile_cache(path: str = ".jax_cache") -> None:
 
     Only the command-line entry points call it: the test process keeps JAX's defaults.
     """
-    jax.config.update("jax_compilation_cache_dir", os.path.abspath(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    from jaxplan.cli import enable_compile_cache as enable
+
+    enable(os.path.abspath(path))
 
 
 def machine() -> dict[str, Any]:

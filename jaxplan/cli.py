@@ -194,10 +194,13 @@ def enable_compile_cache(cache_dir: str | None = None) -> str | None:
 
     Folder: ``cache_dir``, else ``$JAXPLAN_CACHE_DIR``, else ``~/.cache/jaxplan/xla``. Every program
     that took at least 0.05 s to compile is stored, so a second run of a command loads the planner's
-    stages instead of compiling them.
+    stages instead of compiling them. ``$JAXPLAN_NO_CACHE`` set to a non-empty value turns it off
+    everywhere (the test suite does: a process-wide cache must not outlive one test).
     """
     import jax
 
+    if os.environ.get("JAXPLAN_NO_CACHE"):
+        return None
     path = os.path.expanduser(cache_dir or os.environ.get("JAXPLAN_CACHE_DIR") or os.path.join("~", ".cache", "jaxplan", "xla"))
     try:
         os.makedirs(path, exist_ok=True)

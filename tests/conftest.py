@@ -7,6 +7,9 @@ import numpy as np
 import pytest
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
+# No persistent compilation cache in tests (jaxplan.cli.enable_compile_cache honours this): a
+# process-wide cache switched on by one in-process CLI or experiment call would outlive its test.
+os.environ["JAXPLAN_NO_CACHE"] = "1"
 
 MBM_DIR = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "mbm")
 MBM_DIR = os.environ.get("JAXPLAN_MBM_DIR", MBM_DIR)

@@ -64,10 +64,6 @@ print("RESULT " + json.dumps(out))
 def _run(method: str, with_sweep: bool = False) -> dict:
     env = dict(os.environ)
     env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4 --xla_cpu_experimental_ynn_fusion_type="
-    # The experiments' persistent compilation cache (ignored by git): a rerun of the suite loads the
-    # two programs of each stage instead of compiling them again.
-    env.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".jax_cache"))
-    env.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.05")
     trap = os.path.join(os.path.dirname(__file__), "..", "scenes", "u_trap.json")
     r = subprocess.run([sys.executable, "-c", _SCRIPT, method, trap, *(["sweep"] if with_sweep else [])], capture_output=True, text=True, timeout=1200, env=env, check=False)
     assert r.returncode == 0, r.stderr[-3000:]
