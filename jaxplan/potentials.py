@@ -46,13 +46,29 @@ Array = jax.Array
 REPULSIVE_FORMS = ("improved", "improved_printed", "classic")
 
 
+class TracedGains:
+    """Base of the frozen gain dataclasses (:class:`APFParams`, :class:`jaxplan.refine.RefineParams`):
+    Python numbers become arrays (default float dtype: float32, or float64 under x64), so every field
+    is a pytree leaf and a new value never recompiles; :meth:`replace` copies with fields replaced."""
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (int, float)):
+                object.__setattr__(self, f.name, jnp.asarray(float(v)))
+
+    def replace(self, **kw):
+        """Returns a copy with fields replaced."""
+        return dataclasses.replace(self, **kw)
+
+
 @functools.partial(
     jax.tree_util.register_dataclass,
     data_fields=["k_a", "k_r", "d0", "k_q", "d_min", "step", "eta", "d1", "m", "goal_tol"],
     meta_fields=[],
 )
 @dataclasses.dataclass(frozen=True)
-class APFParams:
+class APFParams(TracedGains):
     """Gains, radii and thresholds of the potential field and its stepping (all traced arrays).
 
     Attributes:
@@ -81,16 +97,6 @@ class APFParams:
     d1: Array = 0.15
     m: Array = 1.5
     goal_tol: Array = 0.02
-
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, (int, float)):  # default float dtype: float32, or float64 under x64
-                object.__setattr__(self, f.name, jnp.asarray(float(v)))
-
-    def replace(self, **kw) -> APFParams:
-        """Returns a copy with fields replaced."""
-        return dataclasses.replace(self, **kw)
 
 
 def attractive_potential(d_goal: Array, k_a: Array) -> Array:

@@ -44,6 +44,7 @@ from .batch import bucket
 from .errors import ConfigError, InputError
 from .geometry import link_clearance
 from .kinematics import Arm
+from .potentials import TracedGains
 from .scene import Scene
 from .smoothing import _canonical, ee_path_length, path_free, path_length, resample, time_scale
 from .types import PlanResult
@@ -59,7 +60,7 @@ __all__ = ["RefineConfig", "RefineInfo", "RefineParams", "RefineTerms", "objecti
     meta_fields=[],
 )
 @dataclasses.dataclass(frozen=True)
-class RefineParams:
+class RefineParams(TracedGains):
     """Weights of the refinement objective ``J`` and the step size (traced: changing one never recompiles).
 
     Attributes:
@@ -75,16 +76,6 @@ class RefineParams:
     w_clear: Array = 10.0
     band: Array = 0.02
     learning_rate: Array = 0.003
-
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, (int, float)):
-                object.__setattr__(self, f.name, jnp.asarray(float(v)))
-
-    def replace(self, **kw) -> RefineParams:
-        """Returns a copy with fields replaced."""
-        return dataclasses.replace(self, **kw)
 
 
 @dataclasses.dataclass(frozen=True)
