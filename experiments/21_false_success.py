@@ -24,6 +24,7 @@ Rows (one per problem) go to ``<out>/21_false_success.rows.jsonl`` through
 stopped with no lost or duplicated problem; the summary is ``<out>/21_false_success.json``.
 
   python experiments/21_false_success.py --n 10240 --chunk 64      # the long run (hours on 2 CPU cores)
+  python experiments/21_false_success.py --n 10240 --group 8 --workers 12 --config default   # on a GPU host
   python experiments/21_false_success.py --small                   # smoke test (8 problems)
 """
 
@@ -43,7 +44,7 @@ from jaxplan.apf import APFConfig
 from jaxplan.astar import AStarConfig
 from jaxplan.records import RowLog
 from jaxplan.rrt import RRTConfig
-from jaxplan.scene import atomic_write_text
+from jaxplan.scene import KINDS, atomic_write_text
 from jaxplan.types import Status
 from jaxplan.validate import validation_resolution
 
@@ -72,7 +73,8 @@ def check_resolution(arm: jp.Arm, margin: float) -> float:
     return margin / validation_resolution(arm, 1.0)
 
 
-def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray, q_goal: np.ndarray, margin: float) -> list[str]:
+def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray, q_goal: np.ndarray, margin: float,
+          pool=None) -> list[str]:
     """Independent check of a batch result; returns, per problem, ``""`` or why it is a false success.
 
     Args:
@@ -80,6 +82,7 @@ def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray,
       res: the :class:`~jaxplan.types.PlanResult` of ``plan_batch`` ([B] leading axis).
       q_start, q_goal: [B, n] rad, as given to the planner (not taken from the result).
       margin: the planner's clearance margin, m (sets the MuJoCo check resolution).
+      pool: optional process pool (:func:`_validation_pool`) the MuJoCo checks are spread over.
 
     Returns:
       [B] strings; for unsolved problems only NaN in the path or status is reported.
@@ -120,14 +123,65 @@ def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray,
             why[i] = "outside the joint limits"
     todo = np.array([i for i in idx if not why[i]], int)
     if len(todo):
-        sc = jax.tree.map(lambda x: x[todo], scene) if np.ndim(scene.ground_z) == 1 else scene
-        free = jp.validate(arm, sc, path[todo], nw[todo], q_start=q_start[todo], q_goal=q_goal[todo], backend="native",
-                           resolution=check_resolution(arm, margin), goal_tol=ENDPOINT_TOL)
+        free = _native_free(arm, scene, todo, path, nw, q_start, q_goal, check_resolution(arm, margin), pool)
         for j, i in enumerate(todo):
             if not free[j]:
                 one = scene if np.ndim(scene.ground_z) == 0 else jax.tree.map(lambda x, i=i: x[i], scene)
                 why[i] = f"MuJoCo contact ({_where(arm, one, path[i, : nw[i]])})"
     return why
+
+
+def _native(arm, scene, path, nw, q_start, q_goal, resolution) -> np.ndarray:
+    return jp.validate(arm, scene, path, nw, q_start=q_start, q_goal=q_goal, backend="native", resolution=resolution,
+                       goal_tol=ENDPOINT_TOL)
+
+
+def _native_free(arm, scene, idx, path, nw, q_start, q_goal, resolution, pool) -> np.ndarray:
+    """Native MuJoCo validity of the problems ``idx`` (in parts over ``pool``'s processes when given)."""
+    batched = np.ndim(scene.ground_z) == 1
+    parts = np.array_split(idx, pool._max_workers if pool is not None else 1)
+    parts = [q for q in parts if len(q)]
+
+    def args(q):
+        sc = jax.tree.map(lambda x: np.asarray(x)[q], scene) if batched else jax.tree.map(np.asarray, scene)
+        return (jax.tree.map(np.asarray, arm), sc, path[q], nw[q], q_start[q], q_goal[q], resolution)
+
+    if pool is None:
+        return np.concatenate([_native(*args(q)) for q in parts])
+    return np.concatenate([f.result() for f in [pool.submit(_native, *args(q)) for q in parts]])
+
+
+def _validation_pool(workers: int):
+    """A pool of ``workers`` fresh processes (JAX on the CPU there: they only run MuJoCo), or None for 1."""
+    if workers <= 1:
+        return None
+    import concurrent.futures
+    import multiprocessing
+
+    saved = os.environ.get("JAX_PLATFORMS")
+    os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only (this process has its backend)
+    try:
+        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        pool.submit(int, 0).result()  # start them now, under this environment
+    finally:
+        os.environ.pop("JAX_PLATFORMS") if saved is None else os.environ.__setitem__("JAX_PLATFORMS", saved)
+    return pool
+
+
+def _round_up(x: int, m: int) -> int:
+    return -(-int(x) // m) * m
+
+
+def _groups(chunks: list[int], sources: list[str], size: int) -> list[list[int]]:
+    """Consecutive chunks of one arm (orchard or random sources), at most ``size`` per group."""
+    out: list[list[int]] = []
+    for c in chunks:
+        kind = sources[c % len(sources)] == "random"
+        if out and len(out[-1]) < size and (sources[out[-1][0] % len(sources)] == "random") == kind:
+            out[-1].append(c)
+        else:
+            out.append([c])
+    return out
 
 
 def _where(arm, scene, p: np.ndarray) -> str:
@@ -205,6 +259,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results"))
     ap.add_argument("--small", action="store_true", help="smoke test: 2 chunks of 4 random problems, tiny budgets")
+    ap.add_argument("--group", type=int, default=1,
+                    help="chunks of one arm planned in one plan_batch call (a scene per problem; e.g. 16 on a GPU)")
+    ap.add_argument("--workers", type=int, default=1, help="processes for the native MuJoCo audit (e.g. the CPU count)")
     ap.add_argument("--cache", default=None, help="persistent XLA compilation cache folder (speeds up a resumed run)")
     args = ap.parse_args(argv)
     if args.small:
@@ -219,28 +276,40 @@ def main(argv: list[str] | None = None) -> dict:
     os.makedirs(args.out, exist_ok=True)
     meta = {"experiment": NAME, "n": n_chunks * args.chunk, "chunk": args.chunk, "config": args.config, "sources": sources,
             "margin": args.margin, "seed": args.seed}
+    if args.group > 1:  # grouping changes the problems' PRNG keys (one key per group), so it is part of the run
+        meta["group"] = args.group
     log = RowLog(os.path.join(args.out, f"{NAME}.rows.jsonl"), meta)
     t0 = time.perf_counter()
     resumed = len(log)
-    for c in range(n_chunks):
-        ids = [f"{c}:{i}" for i in range(args.chunk)]
-        if all(i in log.done for i in ids):
-            continue
-        src, arm, scene, qs, qg = chunk_problems(c, args.chunk, args.seed, sources)
+    pool = _validation_pool(args.workers)
+    todo = [c for c in range(n_chunks) if not all(f"{c}:{i}" in log.done for i in range(args.chunk))]
+    for group in _groups(todo, sources, args.group):
+        made = [chunk_problems(c, args.chunk, args.seed, sources) for c in group]
+        arm = made[0][1]
+        if len(group) == 1:
+            scene = made[0][2]
+        else:  # one batched scene, a scene per problem, capacities rounded up so groups share programs
+            cap = {k: _round_up(max(m[2].capacity(k) for m in made), 32) for k in KINDS}
+            cap["target"] = _round_up(max(int(m[2].target.shape[-2]) for m in made), 8)
+            scene = jp.scenes.stack([jp.scenes.pad(m[2], cap) for m in made for _ in range(args.chunk)])
+        qs, qg = np.concatenate([m[3] for m in made]), np.concatenate([m[4] for m in made])
         t = time.perf_counter()
-        res = jp.plan_batch(arm, scene, qs, qg, key=jax.random.fold_in(jax.random.PRNGKey(args.seed + 1), c), config=cfg,
+        res = jp.plan_batch(arm, scene, qs, qg, key=jax.random.fold_in(jax.random.PRNGKey(args.seed + 1), group[0]), config=cfg,
                             margin=args.margin, on_invalid="status")
         t_plan = time.perf_counter() - t
-        why = audit(arm, scene, res, qs, qg, args.margin)
-        rows = [{"id": ids[i], "chunk": c, "source": src, "status": Status(int(res.status[i])).name, "success": bool(res.success[i]),
-                 "false_success": bool(res.success[i]) and bool(why[i]), "why": why[i],
-                 "n_waypoints": int(res.n_waypoints[i]), "plan_time_s": t_plan / args.chunk} for i in range(args.chunk)]
+        why = audit(arm, scene, res, qs, qg, args.margin, pool=pool)
+        rows = [{"id": f"{c}:{i}", "chunk": c, "source": made[g][0], "status": Status(int(res.status[j])).name,
+                 "success": bool(res.success[j]), "false_success": bool(res.success[j]) and bool(why[j]), "why": why[j],
+                 "n_waypoints": int(res.n_waypoints[j]), "plan_time_s": t_plan / len(qs)}
+                for g, c in enumerate(group) for i in range(args.chunk) for j in [g * args.chunk + i]]
         log.append(rows)
         done = len(log)
         fs = sum(r["false_success"] for r in log.rows())
-        print(f"[{NAME}] chunk {c + 1}/{n_chunks} {src}: {int(np.sum(res.success))}/{args.chunk} solved, "
-              f"{sum(r['false_success'] for r in rows)} false; total {done} problems, {fs} false successes "
-              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+        print(f"[{NAME}] chunks {group[0] + 1}-{group[-1] + 1}/{n_chunks} {made[0][0] if len(group) == 1 else ('random' if made[0][0] == 'random' else 'orchards')}: "
+              f"{int(np.sum(res.success))}/{len(qs)} solved, {sum(r['false_success'] for r in rows)} false; total {done} problems, "
+              f"{fs} false successes (plan {t_plan:.0f} s, {time.perf_counter() - t0:.0f} s in all)", flush=True)
+    if pool is not None:
+        pool.shutdown()
     all_rows = log.rows()
     by_src: dict[str, dict] = {}
     for r in all_rows:

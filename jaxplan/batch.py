@@ -41,7 +41,7 @@ from .errors import CollisionError, ConfigError, InputError
 from .geometry import clearance, within_limits
 from .kinematics import Arm
 from .potentials import APFParams
-from .rrt import RRTConfig, RRTParams, plain_rrt_params, rrt_core
+from .rrt import RRTConfig, RRTParams, plain_rrt_params, rrt_grow, rrt_init, rrt_result, rrt_running
 from .rrt import _check_params as _check_rrt_params
 from .scene import Scene
 from .types import PlanResult, Status
@@ -69,7 +69,7 @@ class PlannerConfig:
 
     method: str = "research"
     apf: APFConfig = APFConfig()
-    astar: AStarConfig = AStarConfig(max_nodes=600, max_path=128)
+    astar: AStarConfig = AStarConfig(max_nodes=200, max_path=128)
     rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=1500, max_path=128)
     max_escapes: int = 3
     capacity: int = 128
@@ -144,11 +144,31 @@ def _segment_batch(arm, scene, qa, qb, resolution, margin, *, scene_axis, mesh=N
 
 
 @functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
-def _rrt_batch(arm, scene, qs, qg, keys, params, *, config: RRTConfig, scene_axis, mesh=None):
+def _rrt_init_batch(arm, scene, qs, qg, keys, params, *, config: RRTConfig, scene_axis, mesh=None):
     def one(arm, s, a, b, k, p):
-        return rrt_core(arm, s, a, b, k, p, config)
+        return rrt_init(arm, s, a, b, k, p, config)
 
     return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, keys, params)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
+def _rrt_grow_batch(arm, scene, qs, qg, params, state, until, *, config: RRTConfig, scene_axis, mesh=None):
+    """Grows B IRRT trees up to pass ``until`` (traced: every round reuses one program per bucket).
+
+    Returns the grown states, their :class:`~jaxplan.rrt.RRTResult` and [B] "still running".
+    """
+
+    def one(arm, s, a, b, p, st, until):
+        st = rrt_grow(arm, s, a, b, p, config, st, until)
+        return st, rrt_result(st, b, config), rrt_running(st, config)
+
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, qs, qg, params, state, until)
+
+
+#: Passes after which the IRRT stage sets aside the solved (or exhausted) trees and regroups the rest
+#: into a smaller bucket, instead of growing every tree in lockstep with the slowest (doubling, then
+#: ``RRTConfig.max_iters``).
+RRT_ROUNDS = (32, 64, 128, 256, 512, 1024, 2048)
 
 
 @functools.partial(jax.jit, static_argnames=("scene_axis", "n_out", "do_smooth", "mesh"))
@@ -383,6 +403,35 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         r = _apf_batch(arm, s, rows(q_from, P), rows(q_to, P), take(params, pidx), margin_j, config=config.apf, scene_axis=ax, mesh=mesh)
         return jax.tree.map(lambda x: x[: len(idx)], _sh.host(r))
 
+    def run_rrt(idx: np.ndarray):
+        """IRRT for the problems ``idx`` in rounds (:data:`RRT_ROUNDS`): after each, the finished trees are
+        read out and the rest regrouped into the smallest bucket that holds them (same trees as one call)."""
+        s, pidx = sub(idx)
+        P = len(pidx)
+        a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(rrt_params, pidx)
+        st = _rrt_init_batch(arm, s, a, b, take(keys, pidx), p, config=config.rrt, scene_axis=ax, mesh=mesh)
+        live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
+        for until in [u for u in RRT_ROUNDS if u < config.rrt.max_iters] + [config.rrt.max_iters]:
+            st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, jnp.int32(until), config=config.rrt, scene_axis=ax, mesh=mesh)
+            rr, running = _sh.host((rr, running))
+            for i, j in zip(live[~running[pos]], pos[~running[pos]]):
+                stats["rrt_iterations"][i] = rr.iterations[j]
+                if rr.success[j]:
+                    path[i], count[i] = _to_capacity([rr.path[j, : rr.n_waypoints[j]]], W)
+                    status[i], stats["stage"][i] = Status.REACHED, 2
+                    t_done[i] = time.perf_counter() - t_begin
+                else:
+                    status[i] = Status.RRT_FAILED
+            live, pos = live[running[pos]], pos[running[pos]]
+            if not len(live):
+                break
+            P2 = _sh.padded_size(subset_bucket(len(live), B), mesh)
+            if P2 < P:  # regroup the still-growing trees into a smaller bucket
+                rows_kept = jnp.asarray(_pad_rows(pos, P2))
+                st, a, b, p = jax.tree.map(lambda x: _sh.put(x[rows_kept], mesh), (st, a, b, p))
+                s, _ = sub(live)
+                P, pos = P2, np.arange(len(live))
+
     # Stage 1: APF, then rounds of: connect the problems in the goal's range (d1), escape the stuck ones.
     if method in ("research", "apf", "iapf"):
         idx = np.where(valid)[0]
@@ -471,18 +520,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         todo = np.where(valid & (status != Status.REACHED))[0]
         tick("irrt", 0, len(todo))
         if len(todo):
-            s, pidx = sub(todo)
-            P = len(pidx)
-            rr = _rrt_batch(arm, s, rows(qs[todo], P), rows(qg[todo], P), take(keys, pidx), take(rrt_params, pidx),
-                            config=config.rrt, scene_axis=ax, mesh=mesh)
-            rr = jax.tree.map(lambda x: x[: len(todo)], _sh.host(rr))
-            stats["rrt_iterations"][todo] = rr.iterations
-            for j, i in enumerate(todo):
-                if rr.success[j]:
-                    path[i], count[i] = _to_capacity([rr.path[j, : rr.n_waypoints[j]]], W)
-            status[todo] = np.where(rr.success, Status.REACHED, Status.RRT_FAILED)
-            stats["stage"][todo[rr.success]] = 2
-            t_done[todo[rr.success]] = time.perf_counter() - t_begin
+            run_rrt(todo)
         tick("irrt", len(todo), len(todo))
 
     # Stage 4: dense re-check, smoothing, statistics.

@@ -120,3 +120,20 @@ def test_baselines_run_through_the_same_api(ur5, method):
     assert checked.all()
     if method in ("rrt", "irrt"):
         assert np.all(res.stats["stage"][ok] == 2)
+
+
+def test_irrt_rounds_equal_one_long_run(trap, ur5, monkeypatch):
+    """The IRRT stage grows trees in rounds and regroups the unfinished ones: the same plans as one run."""
+    scene, q0, q1 = trap
+    shift = np.linspace(-0.1, 0.1, 6)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 6, 0)  # 6 problems: buckets of 8, 4, 2, 1
+    cfg = batch.for_method("irrt")
+    key = jax.random.PRNGKey(3)
+    monkeypatch.setattr(batch, "RRT_ROUNDS", ())
+    one = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg)
+    monkeypatch.setattr(batch, "RRT_ROUNDS", (1, 2, 3, 5, 8, 13, 21, 34))
+    staged = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg)
+    assert len(set(one.stats["rrt_iterations"].tolist())) > 2, one.stats["rrt_iterations"]  # finish in different rounds
+    for f in ("path", "n_waypoints", "status", "success"):
+        np.testing.assert_array_equal(getattr(one, f), getattr(staged, f), err_msg=f)
+    np.testing.assert_array_equal(one.stats["rrt_iterations"], staged.stats["rrt_iterations"])

@@ -32,7 +32,7 @@ else:
     cfg = batch.PlannerConfig(method="apf", smooth=False, capacity=64, apf=dataclasses.replace(batch.PlannerConfig().apf, max_steps=60))
 params = jp.APFParams(step=np.array([0.03, 0.04, 0.05]))  # per-problem gains travel with their rows
 seen = {}
-for name in ("_apf_batch", "_finish_batch", "_rrt_batch", "_temp_batch"):
+for name in ("_apf_batch", "_finish_batch", "_rrt_grow_batch", "_temp_batch"):
     def spy(*a, _orig=getattr(batch, name), _name=name, **k):
         out = _orig(*a, **k)
         leaf = jax.tree.leaves(out)[0]
