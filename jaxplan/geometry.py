@@ -12,6 +12,7 @@ gradient at a zero vector is 0, not NaN).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -121,6 +122,24 @@ def obstacle_distances(scene: Scene, centers: Array, radii: Array) -> Array:
       [..., S, K] with K = :func:`n_obstacle_slots`, columns ordered sphere, capsule, box,
       cylinder, ellipsoid slots, then the ground; masked slots read :data:`FAR`.
     """
+    cols = _distance_columns(scene, centers)
+    d = jnp.concatenate([jnp.where(m, dist, FAR) for dist, m in cols], axis=-1)
+    return d - radii.reshape((1,) * (d.ndim - 2) + radii.shape + (1,))
+
+
+def nearest_obstacle_distances(scene: Scene, centers: Array, radii: Array) -> Array:
+    """[..., S] each sphere's distance to its nearest obstacle: ``min`` over :func:`obstacle_distances`' columns.
+
+    Reduced kind by kind, so the [..., S, K] table is never built (on a 2-core CPU the table costs
+    more memory traffic than the distances themselves).
+    """
+    cols = _distance_columns(scene, centers)
+    d = functools.reduce(jnp.minimum, [jnp.min(jnp.where(m, dist, FAR), axis=-1) for dist, m in cols])
+    return d - radii.reshape((1,) * (d.ndim - 1) + radii.shape)
+
+
+def _distance_columns(scene: Scene, centers: Array) -> list[tuple[Array, Array]]:
+    """Per primitive kind (and the ground): the point distances [..., S, N_kind] of the centres and the slot mask."""
     p = centers[..., :, None, :]  # [..., S, 1, 3]
     lead = (1,) * (p.ndim - 2)
 
@@ -128,7 +147,7 @@ def obstacle_distances(scene: Scene, centers: Array, radii: Array) -> Array:
         return x.reshape(lead + x.shape)
 
     scene = jax.tree.map(lift, scene)
-    cols = [
+    return [
         (point_sphere(p, scene.sphere_center, scene.sphere_radius), scene.sphere_mask),
         (point_capsule(p, scene.capsule_a, scene.capsule_b, scene.capsule_radius), scene.capsule_mask),
         (point_box(p, scene.box_center, scene.box_rot, scene.box_half), scene.box_mask),
@@ -139,8 +158,6 @@ def obstacle_distances(scene: Scene, centers: Array, radii: Array) -> Array:
         (point_ellipsoid(p, scene.ellipsoid_center, scene.ellipsoid_rot, scene.ellipsoid_radii), scene.ellipsoid_mask),
         (point_ground(p, scene.ground_z[..., None]), scene.has_ground[..., None]),
     ]
-    d = jnp.concatenate([jnp.where(m, dist, FAR) for dist, m in cols], axis=-1)
-    return d - radii.reshape((1,) * (d.ndim - 2) + radii.shape + (1,))
 
 
 def self_distances(arm: Arm, centers: Array) -> Array:
@@ -156,7 +173,7 @@ def self_distances(arm: Arm, centers: Array) -> Array:
 def sphere_clearance(arm: Arm, scene: Scene, q: Array) -> Array:
     """[..., S] distance from each arm sphere to its nearest obstacle, m (self-collision excluded)."""
     c = sphere_centers(arm, q)
-    return jnp.min(obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=-1)
+    return nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype))
 
 
 def link_clearance(arm: Arm, scene: Scene, q: Array, frames: Array | None = None) -> Array:
@@ -172,7 +189,7 @@ def link_clearance(arm: Arm, scene: Scene, q: Array, frames: Array | None = None
     if frames is None:
         frames = fk(arm, q)
     c = sphere_centers(arm, q, frames)
-    return per_link_min(arm, jnp.min(obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=-1))
+    return per_link_min(arm, nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)))
 
 
 def clearance(arm: Arm, scene: Scene, q: Array) -> Array:
@@ -189,7 +206,7 @@ def clearance(arm: Arm, scene: Scene, q: Array) -> Array:
       >>> d = jp.clearance(arm, scene, q)          # q [1000, 6] -> d [1000]
     """
     c = sphere_centers(arm, q)
-    d_obs = jnp.min(obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=(-2, -1))
+    d_obs = jnp.min(nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=-1)
     return jnp.minimum(d_obs, jnp.min(self_distances(arm, c), axis=-1))
 
 
@@ -207,7 +224,7 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Ar
     a few millimetres apart in every pose (the UR5's wrists, MotionBenchMaker's base sphere).
     """
     c = sphere_centers(arm, q)
-    d_obs = jnp.min(obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=(-2, -1))
+    d_obs = jnp.min(nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=-1)
     d_self = jnp.min(self_distances(arm, c), axis=-1)
     return within_limits(arm, q) & (d_obs > margin) & (d_self > 0.0)
 

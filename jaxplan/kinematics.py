@@ -133,6 +133,17 @@ def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
     )
 
 
+def _mm(a: Array, b: Array) -> Array:
+    """``a @ b`` for small matrices [..., i, k] × [..., k, j] as broadcast products and a sum.
+
+    XLA:CPU runs a batched dot of 3×3/4×4 matrices as many tiny GEMMs: FK of 8192 configurations of
+    the orchard UR5 took 81 ms that way and takes 3.1 ms in this form (2-core CPU, jaxlib 0.10).
+    """
+    nd = max(a.ndim, b.ndim)
+    a, b = (x.reshape((1,) * (nd - x.ndim) + x.shape) for x in (a, b))
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
+
+
 def _axis_angle(axis: Array, angle: Array) -> Array:
     """Rodrigues: axis [n, 3] (unit), angle [..., n] -> [..., n, 4, 4] homogeneous rotations."""
     K = jnp.stack(
@@ -146,7 +157,7 @@ def _axis_angle(axis: Array, angle: Array) -> Array:
     K = jnp.broadcast_to(K, angle.shape + (3, 3))
     s = jnp.sin(angle)[..., None, None]
     c = jnp.cos(angle)[..., None, None]
-    R = jnp.broadcast_to(jnp.eye(3, dtype=angle.dtype), K.shape) + s * K + (1.0 - c) * (K @ K)
+    R = jnp.broadcast_to(jnp.eye(3, dtype=angle.dtype), K.shape) + s * K + (1.0 - c) * _mm(K, K)
     T = jnp.zeros(angle.shape + (4, 4), angle.dtype)
     T = T.at[..., :3, :3].set(R).at[..., 3, 3].set(1.0)
     return T
@@ -178,11 +189,10 @@ def fk(arm: Arm, q: Array) -> Array:
     R = _axis_angle(arm.axis.astype(dtype), q)  # [..., n, 4, 4]
     T = jnp.broadcast_to(arm.T_world_base.astype(dtype), q.shape[:-1] + (4, 4))
     frames = [T]
-    batch = q.shape[:-1] + (4, 4)
     for i in range(n):
-        T = T @ jnp.broadcast_to(arm.T_parent_joint[i].astype(dtype), batch) @ R[..., i, :, :]
+        T = _mm(_mm(T, arm.T_parent_joint[i].astype(dtype)), R[..., i, :, :])
         frames.append(T)
-    frames.append(T @ jnp.broadcast_to(arm.T_link_tool.astype(dtype), batch))
+    frames.append(_mm(T, arm.T_link_tool.astype(dtype)))
     out = jnp.stack(frames, axis=-3)
     assert out.shape == q.shape[:-1] + (n + 2, 4, 4)
     return out
@@ -231,7 +241,8 @@ def sphere_centers(arm: Arm, q: Array, frames: Array | None = None) -> Array:
         frames = fk(arm, q)
     T = jnp.take(frames, arm.sphere_link, axis=-3)  # [..., S, 4, 4]
     c = arm.sphere_center.astype(T.dtype)
-    return jnp.einsum("...sij,sj->...si", T[..., :3, :3], c) + T[..., :3, 3]
+    c = c.reshape((1,) * (T.ndim - 3) + (c.shape[0], 1, 3))
+    return jnp.sum(T[..., :3, :3] * c, axis=-1) + T[..., :3, 3]  # elementwise (see _mm)
 
 
 # ---------------------------------------------------------------------------------------------
