@@ -152,20 +152,20 @@ def _native_free(arm, scene, idx, path, nw, q_start, q_goal, resolution, pool) -
 
 
 def _validation_pool(workers: int):
-    """A pool of ``workers`` fresh processes (JAX on the CPU there: they only run MuJoCo), or None for 1."""
+    """A pool of ``workers`` fresh processes that only run MuJoCo (JAX on the CPU there), or None for 1.
+
+    The pool spawns its processes lazily, on later submits, so ``JAX_PLATFORMS=cpu`` stays set in this
+    process's environment while the pool lives (this process's backend is already chosen): a worker
+    that inherited a GPU would preallocate most of the card and starve the planner.
+    """
     if workers <= 1:
         return None
     import concurrent.futures
     import multiprocessing
 
-    saved = os.environ.get("JAX_PLATFORMS")
-    os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only (this process has its backend)
-    try:
-        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
-        pool.submit(int, 0).result()  # start them now, under this environment
-    finally:
-        os.environ.pop("JAX_PLATFORMS") if saved is None else os.environ.__setitem__("JAX_PLATFORMS", saved)
-    return pool
+    jax.devices()  # fix this process's backend before the variable is set
+    os.environ["JAX_PLATFORMS"] = "cpu"
+    return concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
 
 
 def _round_up(x: int, m: int) -> int:

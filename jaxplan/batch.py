@@ -143,6 +143,11 @@ def _segment_batch(arm, scene, qa, qb, resolution, margin, *, scene_axis, mesh=N
     return _sh.batch_map(smoothing.segment_free, (None, scene_axis, 0, 0, None, None), mesh)(arm, scene, qa, qb, resolution, margin)
 
 
+@functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
+def _path_free_batch(arm, scene, path, n, resolution, margin, *, scene_axis, mesh=None):
+    return _sh.batch_map(smoothing.path_free, (None, scene_axis, 0, 0, None, None), mesh)(arm, scene, path, n, resolution, margin)
+
+
 @functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
 def _rrt_init_batch(arm, scene, qs, qg, keys, params, *, config: RRTConfig, scene_axis, mesh=None):
     def one(arm, s, a, b, k, p):
@@ -513,6 +518,13 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     for i in range(B):
         path[i], count[i] = _to_capacity(segments[i], W)
     reached = np.where(status == Status.REACHED)[0]
+    if method == "research" and len(reached):  # the field and lattice check sparsely: re-check, IRRT re-plans misses
+        s, pidx = sub(reached)
+        P = len(pidx)
+        free = _sh.host(_path_free_batch(arm, s, rows(path[reached], P), rows(count[reached], P, np.int32), jnp.float32(config.resolution),
+                                         margin_j, scene_axis=ax, mesh=mesh))[: len(reached)]
+        status[reached[~free]] = Status.PATH_IN_COLLISION
+        reached = reached[free]
     t_done[reached] = time.perf_counter() - t_begin
 
     # Stage 3: IRRT for what is left (or everything, for the RRT baselines).
