@@ -116,6 +116,13 @@ def main(argv=None) -> dict:
     print(f"{dev['device']}")
     print(f"{'set':>12} {'B':>6} {'first s':>8} {'median s':>9} {'plans/s':>9} {'success':>8} {'q len':>7} {'ee len':>7}")
     orchards = orchard_scenes(args.sets, args.seed)
+
+    def save() -> dict:
+        out = {"experiment": NAME, "command": _bench.command_line(), "method": "research", "sets": sets,
+               "batches": sorted(args.batches), "repeats": args.repeats, **dev, "rows": rows, "latency": latency}
+        _bench.write_json(args.out, NAME, out)
+        return out
+
     for name in args.sets:
         n = max(max(args.batches), args.latency_n)
         t0 = time.perf_counter()
@@ -141,6 +148,7 @@ def main(argv=None) -> dict:
             ql, el = row["median_joint_path_length_rad"], row["median_ee_path_length_m"]
             print(f"{name:>12} {B:>6} {first:>8.2f} {med:>9.3f} {B / med:>9.2f} {row['success']:>8.2f} "
                   f"{ql if ql is not None else float('nan'):>7.3f} {el if el is not None else float('nan'):>7.3f}")
+            save()  # after every batch size: a run cut short keeps what it measured
         # Single-problem latency: plan() per problem, warm (one call first compiles the B = 1 bucket).
         times, ok, qlen = [], [], []
         one = lambda i: jp.plan(arm, _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
@@ -158,9 +166,7 @@ def main(argv=None) -> dict:
                "times_s": times}
         latency.append(lat)
         print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
-        out = {"experiment": NAME, "command": _bench.command_line(), "method": "research", "sets": sets,
-               "batches": sorted(args.batches), "repeats": args.repeats, **dev, "rows": rows, "latency": latency}
-        _bench.write_json(args.out, NAME, out)  # after every set: a run cut short keeps what it measured
+        out = save()
     return out
 
 

@@ -131,6 +131,23 @@ def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray,
     return why
 
 
+def _plan(arm, scene, qs, qg, key, cfg, margin) -> jp.PlanResult:
+    """``plan_batch``, in parts of :func:`jaxplan.memory.max_batch` problems when the batch would not fit."""
+    fit = jp.memory.max_batch(arm, scene, cfg)
+    if fit >= len(qs):
+        return jp.plan_batch(arm, scene, qs, qg, key=key, config=cfg, margin=margin, on_invalid="status")
+    if fit == 0:
+        jp.memory.check_batch(arm, scene, 1, cfg)  # raises the message that says why
+    batched = np.ndim(scene.ground_z) == 1
+    parts = []
+    for k, s in enumerate(range(0, len(qs), fit)):
+        sl = slice(s, s + fit)
+        sc = jax.tree.map(lambda x: x[sl], scene) if batched else scene
+        parts.append(jp.plan_batch(arm, sc, qs[sl], qg[sl], key=jax.random.fold_in(key, k), config=cfg, margin=margin,
+                                   on_invalid="status"))
+    return jax.tree.map(lambda *x: np.concatenate([np.asarray(v) for v in x]), *parts)
+
+
 def _native(arm, scene, path, nw, q_start, q_goal, resolution) -> np.ndarray:
     return jp.validate(arm, scene, path, nw, q_start=q_start, q_goal=q_goal, backend="native", resolution=resolution,
                        goal_tol=ENDPOINT_TOL)
@@ -241,6 +258,8 @@ def chunk_problems(c: int, chunk: int, seed: int, sources: list[str]):
     for attempt in range(8):  # a tree whose targets are all blocked has no problems: take the next tree (deterministic)
         scene, info = jp.scenes.orchard(seed=seed * 100003 + c + 7919 * attempt, obstacle_ratio=float(ratio), fruit=fruit,
                                         n_targets=6, return_info=True)
+        cap = {k: _round_up(scene.capacity(k), 32) for k in KINDS}  # few distinct shapes: chunks share compiled programs
+        scene = jp.scenes.pad(scene, {**cap, "target": _round_up(int(scene.target.shape[-2]), 8)})
         try:
             pr = jp.problems.orchard_problems(arm, scene, chunk, key=key, approach=-info["approach"])
         except jp.UnreachableError:
@@ -294,8 +313,7 @@ def main(argv: list[str] | None = None) -> dict:
             scene = jp.scenes.stack([jp.scenes.pad(m[2], cap) for m in made for _ in range(args.chunk)])
         qs, qg = np.concatenate([m[3] for m in made]), np.concatenate([m[4] for m in made])
         t = time.perf_counter()
-        res = jp.plan_batch(arm, scene, qs, qg, key=jax.random.fold_in(jax.random.PRNGKey(args.seed + 1), group[0]), config=cfg,
-                            margin=args.margin, on_invalid="status")
+        res = _plan(arm, scene, qs, qg, jax.random.fold_in(jax.random.PRNGKey(args.seed + 1), group[0]), cfg, args.margin)
         t_plan = time.perf_counter() - t
         why = audit(arm, scene, res, qs, qg, args.margin, pool=pool)
         rows = [{"id": f"{c}:{i}", "chunk": c, "source": made[g][0], "status": Status(int(res.status[j])).name,

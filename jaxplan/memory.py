@@ -134,6 +134,25 @@ def _gib(b: float) -> str:
     return f"{b / 2**30:.1f} GiB"
 
 
+def max_batch(arm: Any, scene: Any, config: Any, *, available: int | None = None) -> int:
+    """The largest batch (a power of two) of such problems that :func:`check_batch` accepts; 0 if none.
+
+    For splitting a long run into calls that fit: ``plan_batch`` on at most this many problems at a
+    time. Unbounded memory (unknown free memory) reads as ``2**30``.
+    """
+    est = estimate(arm, scene, 1, config)
+    if available is None:
+        available, _ = available_bytes()
+    if available <= 0:
+        return 1 << 30
+    usable = USABLE_FRACTION * available
+    if est.stages.get("astar", 0) > usable:  # the B-independent A* stage alone does not fit
+        return 0
+    per_problem = max((b for k, b in est.stages.items() if k != "astar"), default=0)  # bytes at B = 1
+    fits = int(usable // max(per_problem, 1))
+    return min(1 << (fits.bit_length() - 1), 1 << 30) if fits >= 1 else 0
+
+
 def check_batch(arm: Any, scene: Any, batch_size: int, config: Any, *, available: int | None = None) -> MemoryEstimate:
     """Raises :class:`~jaxplan.errors.BatchTooLargeError` when a ``plan_batch`` call would not fit in memory.
 
@@ -162,8 +181,7 @@ def check_batch(arm: Any, scene: Any, batch_size: int, config: Any, *, available
             f"the {est.stage} stage needs ~{_gib(est.bytes)} whatever the batch size, more than {_gib(usable)} "
             f"({USABLE_FRACTION:.0%} of {_gib(available)} {where}); lower config.astar.chunk"
         )
-    fits = int(usable // est.per_problem)
-    fits = 1 << (fits.bit_length() - 1) if fits >= 1 else 0  # batches pad to powers of two
+    fits = max_batch(arm, scene, config, available=available)  # batches pad to powers of two
     hint = (f"at most {fits} problems fit per call: split the batch into chunks of {fits}" if fits
             else "not even one problem fits: use a scene with fewer obstacles or a smaller config.capacity")
     raise BatchTooLargeError(

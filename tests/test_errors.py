@@ -224,3 +224,5 @@ def test_memory_check_says_what_fits():
     memory.check_batch(arm, scene, fits, cfg, available=4 * 2**30)
     with pytest.raises(jp.BatchTooLargeError):
         memory.check_batch(arm, scene, 2 * fits, cfg, available=4 * 2**30)
+    assert memory.max_batch(arm, scene, cfg, available=4 * 2**30) == fits  # the same number, for splitting a run
+    assert memory.max_batch(arm, scene, cfg, available=2**20) == 0
