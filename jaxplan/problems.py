@@ -40,6 +40,11 @@ class Problems(NamedTuple):
     target: np.ndarray
 
 
+# Arm and scene are arguments, not closed-over constants: a closure made XLA constant-fold the distance
+# reduction of masked-out padded slots (8 s per call) and compiled anew for every scene.
+_clearance = jax.jit(clearance)
+
+
 def random_starts(
     arm: Arm, scene: Scene, n: int, key: Any, *, center: np.ndarray = READY, spread: float = 0.6, margin: float = 0.03
 ) -> np.ndarray:
@@ -51,7 +56,7 @@ def random_starts(
     lo = np.maximum(np.asarray(arm.lower), center - spread)
     hi = np.minimum(np.asarray(arm.upper), center + spread)
     q = np.asarray(jax.random.uniform(jnp.asarray(key), (64 * n, arm.n_joints), minval=lo, maxval=hi))
-    ok = np.asarray(jax.jit(lambda x: clearance(arm, scene, x))(jnp.asarray(q, jnp.float32))) > margin
+    ok = np.asarray(_clearance(arm, scene, jnp.asarray(q, jnp.float32))) > margin
     if ok.sum() < n:
         raise InputError(f"only {int(ok.sum())} of {64 * n} start samples around {center.tolist()} are free; need {n}")
     return q[ok][:n]
