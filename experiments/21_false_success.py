@@ -303,7 +303,19 @@ def main(argv: list[str] | None = None) -> dict:
     pool = _validation_pool(args.workers)
     todo = [c for c in range(n_chunks) if not all(f"{c}:{i}" in log.done for i in range(args.chunk))]
     for group in _groups(todo, sources, args.group):
-        made = [chunk_problems(c, args.chunk, args.seed, sources) for c in group]
+        made, kept = [], []
+        for c in group:
+            try:
+                made.append(chunk_problems(c, args.chunk, args.seed, sources))
+                kept.append(c)
+            except jp.UnreachableError as e:  # e.g. dense lychee trees: every target blocked; logged, not retried
+                log.append([{"id": f"{c}:{i}", "chunk": c, "source": sources[c % len(sources)], "status": "NO_PROBLEM",
+                             "success": False, "false_success": False, "why": "", "skipped": str(e), "n_waypoints": 0,
+                             "plan_time_s": 0.0} for i in range(args.chunk)])
+                print(f"[{NAME}] chunk {c + 1}/{n_chunks} skipped: {e}", flush=True)
+        group = kept
+        if not group:
+            continue
         arm = made[0][1]
         if len(group) == 1:
             scene = made[0][2]
@@ -328,7 +340,8 @@ def main(argv: list[str] | None = None) -> dict:
               f"{fs} false successes (plan {t_plan:.0f} s, {time.perf_counter() - t0:.0f} s in all)", flush=True)
     if pool is not None:
         pool.shutdown()
-    all_rows = log.rows()
+    all_rows = [r for r in log.rows() if r["status"] != "NO_PROBLEM"]
+    skipped_chunks = sorted({r["chunk"] for r in log.rows() if r["status"] == "NO_PROBLEM"})
     by_src: dict[str, dict] = {}
     for r in all_rows:
         s = by_src.setdefault(r["source"], {"source": r["source"], "problems": 0, "successes": 0, "false_successes": 0})
@@ -347,6 +360,7 @@ def main(argv: list[str] | None = None) -> dict:
         "check_resolution_rad": {"ur5": check_resolution(arm0, args.margin), "orchard_ur5": check_resolution(jp.problems.orchard_arm(), args.margin)},
         "planner_resolution_rad": cfg.resolution,
         "resumed_from_rows": resumed,
+        "skipped_chunks": skipped_chunks,  # no tree of the source had a reachable target (counted nowhere else)
         "wall_time_s_this_run": time.perf_counter() - t0,
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "backend": jax.default_backend()},
         "rows": sorted(by_src.values(), key=lambda s: s["source"]),
