@@ -96,9 +96,17 @@ def for_method(method: str, **kw) -> PlannerConfig:
     return cfg
 
 
+#: Batches of more than ``2 · BUCKET_STEP`` problems pad to a multiple of ``BUCKET_STEP`` rather than to
+#: the next power of two: 192 problems run as 192 rows, not 256 (every padded row costs a real one).
+BUCKET_STEP = 64
+
+
 def bucket(n: int) -> int:
-    """Padded batch size: the next power of two (at least 1)."""
-    return 1 << max(0, int(n - 1).bit_length())
+    """Padded batch size: the next power of two up to ``2 · BUCKET_STEP``, then the next multiple of ``BUCKET_STEP``."""
+    n = max(1, int(n))
+    if n <= 2 * BUCKET_STEP:
+        return 1 << (n - 1).bit_length()
+    return -(-n // BUCKET_STEP) * BUCKET_STEP
 
 
 #: Smallest padded size of a later stage's subset (the stuck problems, an escape round's few): a

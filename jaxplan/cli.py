@@ -381,7 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxplan", description="Batched obstacle-avoiding motion planning for fruit-picking arms (APF + A* + IRRT).")
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="plan hundreds of picks in the built-in orchard; write a summary, results.json and figures")
-    d.add_argument("--n", type=int, default=200, help="number of picking problems (default 200)")
+    d.add_argument("--n", type=int, default=192, help="number of picking problems (default 192)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--ratio", type=float, default=0.25, help="orchard obstacle ratio (default 0.25)")
     d.add_argument("--fruit", default="apple", help="fruit family: apple, peach, apricot, banana, lychee")

@@ -5,7 +5,7 @@ distance of every arm sphere (S) to every obstacle slot of the scene (N, padding
 counted) at a number of configurations Q. XLA keeps about two float32 values per (configuration,
 sphere, obstacle) triple live (the distance and the penetration/mask term), so a stage needs
 
-    bytes ≈ P · Q · S · N · 8,    P = bucket(B) (next power of two)
+    bytes ≈ P · Q · S · N · 8,    P = bucket(B) (the planner's padded batch size)
 
 with Q per stage:
 
@@ -57,7 +57,9 @@ class MemoryEstimate(NamedTuple):
 
 
 def _bucket(n: int) -> int:
-    return 1 << max(0, int(n - 1).bit_length())
+    from .batch import bucket  # the planner's padding (imported late: batch imports this module's users)
+
+    return bucket(n)
 
 
 def _obstacle_slots(scene: Any) -> int:
@@ -181,7 +183,7 @@ def check_batch(arm: Any, scene: Any, batch_size: int, config: Any, *, available
             f"the {est.stage} stage needs ~{_gib(est.bytes)} whatever the batch size, more than {_gib(usable)} "
             f"({USABLE_FRACTION:.0%} of {_gib(available)} {where}); lower config.astar.chunk"
         )
-    fits = max_batch(arm, scene, config, available=available)  # batches pad to powers of two
+    fits = max_batch(arm, scene, config, available=available)  # a power of two: a batch that size runs unpadded
     hint = (f"at most {fits} problems fit per call: split the batch into chunks of {fits}" if fits
             else "not even one problem fits: use a scene with fewer obstacles or a smaller config.capacity")
     raise BatchTooLargeError(
