@@ -156,7 +156,7 @@ def _native(arm, scene, path, nw, q_start, q_goal, resolution) -> np.ndarray:
 def _native_free(arm, scene, idx, path, nw, q_start, q_goal, resolution, pool) -> np.ndarray:
     """Native MuJoCo validity of the problems ``idx`` (in parts over ``pool``'s processes when given)."""
     batched = np.ndim(scene.ground_z) == 1
-    parts = np.array_split(idx, pool._max_workers if pool is not None else 1)
+    parts = np.array_split(idx, (os.cpu_count() or 1) if pool is not None else 1)  # the pool queues what it cannot run at once
     parts = [q for q in parts if len(q)]
 
     def args(q):
