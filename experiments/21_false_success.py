@@ -304,6 +304,7 @@ def main(argv: list[str] | None = None) -> dict:
     todo = [c for c in range(n_chunks) if not all(f"{c}:{i}" in log.done for i in range(args.chunk))]
     for group in _groups(todo, sources, args.group):
         made, kept = [], []
+        t_make = time.perf_counter()
         for c in group:
             try:
                 made.append(chunk_problems(c, args.chunk, args.seed, sources))
@@ -325,9 +326,13 @@ def main(argv: list[str] | None = None) -> dict:
             scene = jp.scenes.stack([jp.scenes.pad(m[2], cap) for m in made for _ in range(args.chunk)])
         qs, qg = np.concatenate([m[3] for m in made]), np.concatenate([m[4] for m in made])
         t = time.perf_counter()
+        print(f"[{NAME}] chunks {group[0] + 1}-{group[-1] + 1}/{n_chunks}: {len(qs)} problems made in {t - t_make:.0f} s, planning",
+              flush=True)
         res = _plan(arm, scene, qs, qg, jax.random.fold_in(jax.random.PRNGKey(args.seed + 1), group[0]), cfg, args.margin)
         t_plan = time.perf_counter() - t
+        t = time.perf_counter()
         why = audit(arm, scene, res, qs, qg, args.margin, pool=pool)
+        t_audit = time.perf_counter() - t
         rows = [{"id": f"{c}:{i}", "chunk": c, "source": made[g][0], "status": Status(int(res.status[j])).name,
                  "success": bool(res.success[j]), "false_success": bool(res.success[j]) and bool(why[j]), "why": why[j],
                  "n_waypoints": int(res.n_waypoints[j]), "plan_time_s": t_plan / len(qs)}
@@ -337,7 +342,7 @@ def main(argv: list[str] | None = None) -> dict:
         fs = sum(r["false_success"] for r in log.rows())
         print(f"[{NAME}] chunks {group[0] + 1}-{group[-1] + 1}/{n_chunks} {made[0][0] if len(group) == 1 else ('random' if made[0][0] == 'random' else 'orchards')}: "
               f"{int(np.sum(res.success))}/{len(qs)} solved, {sum(r['false_success'] for r in rows)} false; total {done} problems, "
-              f"{fs} false successes (plan {t_plan:.0f} s, {time.perf_counter() - t0:.0f} s in all)", flush=True)
+              f"{fs} false successes (plan {t_plan:.0f} s, audit {t_audit:.0f} s, {time.perf_counter() - t0:.0f} s in all)", flush=True)
     if pool is not None:
         pool.shutdown()
     all_rows = [r for r in log.rows() if r["status"] != "NO_PROBLEM"]
