@@ -249,10 +249,15 @@ def chunk_problems(c: int, chunk: int, seed: int, sources: list[str]):
     src = sources[c % len(sources)]
     key = jax.random.fold_in(jax.random.PRNGKey(seed), c)
     if src == "random":
-        rng = np.random.default_rng([seed, c])
         arm = jp.arms.ur5()
-        scene = random_scene(rng)
-        return src, arm, scene, random_free(arm, scene, chunk, rng), random_free(arm, scene, chunk, rng)
+        for attempt in range(8):  # a scene that leaves no free configuration (base inside a box): draw the next one
+            rng = np.random.default_rng([seed, c] if attempt == 0 else [seed, c, attempt])
+            scene = random_scene(rng)
+            try:
+                return src, arm, scene, random_free(arm, scene, chunk, rng), random_free(arm, scene, chunk, rng)
+            except jp.InputError:
+                continue
+        raise jp.UnreachableError(f"chunk {c}: 8 random scenes in a row have too few free configurations")
     ratio, fruit = src[len("orchard"):].split("_")
     arm = jp.problems.orchard_arm()
     for attempt in range(8):  # a tree whose targets are all blocked has no problems: take the next tree (deterministic)
@@ -335,7 +340,7 @@ def main(argv: list[str] | None = None) -> dict:
         t_audit = time.perf_counter() - t
         rows = [{"id": f"{c}:{i}", "chunk": c, "source": made[g][0], "status": Status(int(res.status[j])).name,
                  "success": bool(res.success[j]), "false_success": bool(res.success[j]) and bool(why[j]), "why": why[j],
-                 "n_waypoints": int(res.n_waypoints[j]), "plan_time_s": t_plan / len(qs)}
+                 "n_waypoints": int(res.n_waypoints[j]), "plan_time_s": t_plan / len(qs), "backend": jax.default_backend()}
                 for g, c in enumerate(group) for i in range(args.chunk) for j in [g * args.chunk + i]]
         log.append(rows)
         done = len(log)

@@ -289,8 +289,13 @@ def stack(scenes: Sequence[Scene]) -> Scene:
         raise SceneError("stack needs at least one scene, got 0")
     cap = {k: max(s.capacity(k) for s in scenes) for k in KINDS}
     cap["target"] = max(int(s.target.shape[-2]) for s in scenes)
-    padded = [pad(s, cap) for s in scenes]
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *padded)
+    padded: dict[int, Scene] = {}  # a scene repeated (one per problem) is padded once; one at capacity not at all
+    for s in scenes:
+        if id(s) not in padded:
+            full = all(s.capacity(k) == cap[k] for k in KINDS) and int(s.target.shape[-2]) == cap["target"]
+            padded[id(s)] = s if full else pad(s, cap)
+    # Stacked on the host: jnp.stack would compile anew for every count of scenes.
+    return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *[padded[id(s)] for s in scenes])
 
 
 # ---------------------------------------------------------------------------------------------
