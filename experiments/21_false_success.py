@@ -131,9 +131,11 @@ def audit(arm: jp.Arm, scene: jp.Scene, res: jp.PlanResult, q_start: np.ndarray,
     return why
 
 
-def _plan(arm, scene, qs, qg, key, cfg, margin) -> jp.PlanResult:
-    """``plan_batch``, in parts of :func:`jaxplan.memory.max_batch` problems when the batch would not fit."""
+def _plan(arm, scene, qs, qg, key, cfg, margin, part: int | None = None) -> jp.PlanResult:
+    """``plan_batch``, in parts of :func:`jaxplan.memory.max_batch` problems (at most ``part``) when the batch would not fit."""
     fit = jp.memory.max_batch(arm, scene, cfg)
+    if part:
+        fit = min(fit, part)
     if fit >= len(qs):
         return jp.plan_batch(arm, scene, qs, qg, key=key, config=cfg, margin=margin, on_invalid="status")
     if fit == 0:
@@ -286,6 +288,12 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--group", type=int, default=1,
                     help="chunks of one arm planned in one plan_batch call (a scene per problem; e.g. 16 on a GPU)")
     ap.add_argument("--workers", type=int, default=1, help="processes for the native MuJoCo audit (e.g. the CPU count)")
+    ap.add_argument("--part", type=int, default=None,
+                    help="at most this many problems per plan_batch call (a 2-core CPU plans 64 at a time faster than 256)")
+    ap.add_argument("--chunks", default=None, metavar="A:B",
+                    help="plan only chunks A..B-1 (0-based; a part of the run, e.g. for another process or machine)")
+    ap.add_argument("--merge", nargs="*", default=[], metavar="LOG",
+                    help="row logs of other parts of the same run (same meta) to merge into this one first")
     ap.add_argument("--cache", default=None, help="persistent XLA compilation cache folder (speeds up a resumed run)")
     args = ap.parse_args(argv)
     if args.small:
@@ -306,7 +314,15 @@ def main(argv: list[str] | None = None) -> dict:
     t0 = time.perf_counter()
     resumed = len(log)
     pool = _validation_pool(args.workers)
-    todo = [c for c in range(n_chunks) if not all(f"{c}:{i}" in log.done for i in range(args.chunk))]
+    for other in args.merge:
+        print(f"[{NAME}] merged {log.merge(other)} rows of {other}", flush=True)
+    try:
+        lo, hi = (int(v) for v in args.chunks.split(":")) if args.chunks else (0, n_chunks)
+    except ValueError:
+        ap.error(f"--chunks must be A:B with integers 0 <= A < B, got {args.chunks!r}")
+    if not 0 <= lo < hi:
+        ap.error(f"--chunks must be A:B with integers 0 <= A < B, got {args.chunks!r}")
+    todo = [c for c in range(lo, min(hi, n_chunks)) if not all(f"{c}:{i}" in log.done for i in range(args.chunk))]
     for group in _groups(todo, sources, args.group):
         made, kept = [], []
         t_make = time.perf_counter()
@@ -333,7 +349,7 @@ def main(argv: list[str] | None = None) -> dict:
         t = time.perf_counter()
         print(f"[{NAME}] chunks {group[0] + 1}-{group[-1] + 1}/{n_chunks}: {len(qs)} problems made in {t - t_make:.0f} s, planning",
               flush=True)
-        res = _plan(arm, scene, qs, qg, jax.random.fold_in(jax.random.PRNGKey(args.seed + 1), group[0]), cfg, args.margin)
+        res = _plan(arm, scene, qs, qg, jax.random.fold_in(jax.random.PRNGKey(args.seed + 1), group[0]), cfg, args.margin, args.part)
         t_plan = time.perf_counter() - t
         t = time.perf_counter()
         why = audit(arm, scene, res, qs, qg, args.margin, pool=pool)
@@ -373,6 +389,9 @@ def main(argv: list[str] | None = None) -> dict:
         "skipped_chunks": skipped_chunks,  # no tree of the source had a reachable target (counted nowhere else)
         "wall_time_s_this_run": time.perf_counter() - t0,
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "backend": jax.default_backend()},
+        # A resumed run may have planned its chunks on several machines; rows name the backend (since it was recorded).
+        "problems_by_backend": {b: sum(r.get("backend", "not recorded") == b for r in all_rows)
+                                for b in sorted({r.get("backend", "not recorded") for r in all_rows})},
         "rows": sorted(by_src.values(), key=lambda s: s["source"]),
     }
     atomic_write_text(os.path.join(args.out, f"{NAME}.json"), json.dumps(out, indent=1))

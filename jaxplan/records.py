@@ -176,6 +176,38 @@ class RowLog:
         self._rows.extend(new_rows)
         self.done.update(new_keys)
 
+    def merge(self, path: str | os.PathLike) -> int:
+        """Adds the rows of another row log of the same run (e.g. a part planned on another machine).
+
+        Rows whose key is already here are left out when they are equal to the row here; the rest are
+        appended atomically, in the other file's order.
+
+        Args:
+          path: an existing row log written with the same ``meta`` and key.
+
+        Returns:
+          The number of rows added.
+
+        Raises:
+          InputError: ``path`` does not exist or is not a row log, or one of its rows has a key that is
+            here with different contents (the two runs disagree: nothing is written then).
+          ConfigError: its ``meta`` differs from this log's.
+        """
+        if not os.path.exists(path):
+            raise InputError(f"{os.fspath(path)}: no such row log to merge")
+        other = RowLog(path, self.meta, key=self.key)
+        mine = {_hashable_key(r[self.key], self.key, self.path): r for r in self._rows}
+        new = []
+        for row in other._rows:
+            k = _hashable_key(row[self.key], self.key, other.path)
+            if k not in mine:
+                new.append(row)
+            elif mine[k] != row:
+                raise InputError(f"{other.path}: row {self.key}={row[self.key]!r} differs from the one in {self.path}; "
+                                 "refusing to merge two runs that disagree")
+        self.append(new)
+        return len(new)
+
     def rows(self) -> list[dict]:
         """All rows on disk, in the order they were appended (copies; editing them changes nothing)."""
         return copy.deepcopy(self._rows)

@@ -62,6 +62,33 @@ def test_duplicate_key_raises_and_writes_nothing(tmp_path):
     assert p.read_bytes() == before
 
 
+def test_merge_parts_of_one_run(tmp_path):
+    """Two parts of a run planned apart merge into one log: every row once, equal overlaps dropped."""
+    a, b = RowLog(tmp_path / "a.jsonl", META), RowLog(tmp_path / "b.jsonl", META)
+    a.append([{"id": i, "x": i} for i in range(3)])
+    b.append([{"id": i, "x": i} for i in (2, 3, 4)])  # row 2 planned by both, identically
+    assert a.merge(b.path) == 2
+    again = RowLog(a.path, META)
+    assert sorted(again.done) == [0, 1, 2, 3, 4] and len(again) == 5
+    assert again.rows()[-2:] == [{"id": 3, "x": 3}, {"id": 4, "x": 4}]
+    assert a.merge(b.path) == 0  # merging again adds nothing
+
+
+def test_merge_refuses_disagreeing_or_foreign_logs(tmp_path):
+    a, b = RowLog(tmp_path / "a.jsonl", META), RowLog(tmp_path / "b.jsonl", META)
+    a.append([{"id": 0, "x": 0}])
+    b.append([{"id": 1, "x": 1}, {"id": 0, "x": 9}])
+    before = open(a.path).read()
+    with pytest.raises(InputError, match=r"id=0.*differs"):
+        a.merge(b.path)
+    assert open(a.path).read() == before and len(a) == 1  # nothing half-merged
+    RowLog(tmp_path / "c.jsonl", {**META, "seed": 4})
+    with pytest.raises(ConfigError, match="seed"):
+        a.merge(tmp_path / "c.jsonl")
+    with pytest.raises(InputError, match="no such row log"):
+        a.merge(tmp_path / "missing.jsonl")
+
+
 def test_list_keys_and_custom_key(tmp_path):
     log = RowLog(tmp_path / "r.jsonl", META, key="cell")
     log.append([{"cell": [0.1, 2], "v": 1}])
@@ -188,3 +215,30 @@ def test_experiment_killed_midway_resumes_without_loss(tmp_path):
     summary = json.loads((killed / "21_false_success.json").read_text())
     assert summary["problems"] == 16 and summary["resumed_from_rows"] == len(partial)
     assert summary["false_successes"] == 0
+
+
+def _e21():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("e21", os.path.join(os.path.dirname(__file__), "..", "experiments", "21_false_success.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_experiment_parts_merge_into_one_run(tmp_path, capsys):
+    """A long run split by --chunks over two processes and merged with --merge equals the run in one piece."""
+    e21 = _e21()
+    a, b, whole = tmp_path / "a", tmp_path / "b", tmp_path / "whole"
+    e21.main(["--small", "--chunks", "0:1", "--out", str(a)])
+    e21.main(["--small", "--chunks", "1:2", "--out", str(b)])
+    merged = e21.main(["--small", "--merge", str(b / "21_false_success.rows.jsonl"), "--out", str(a)])
+    ref = e21.main(["--small", "--out", str(whole)])
+    assert merged["problems"] == ref["problems"] == 8 and merged["false_successes"] == 0
+    meta = merged["meta"]
+    drop = lambda r: {k: v for k, v in r.items() if k != "plan_time_s"}
+    rows = lambda d: sorted(map(drop, RowLog(d / "21_false_success.rows.jsonl", meta).rows()), key=lambda r: r["id"])
+    assert rows(a) == rows(whole)
+    with pytest.raises(SystemExit):
+        e21.main(["--small", "--chunks", "2:1", "--out", str(tmp_path / "bad")])
+    assert "--chunks must be A:B" in capsys.readouterr().err
