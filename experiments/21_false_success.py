@@ -344,7 +344,8 @@ def main(argv: list[str] | None = None) -> dict:
         else:  # one batched scene, a scene per problem, capacities rounded up so groups share programs
             cap = {k: _round_up(max(m[2].capacity(k) for m in made), 32) for k in KINDS}
             cap["target"] = _round_up(max(int(m[2].target.shape[-2]) for m in made), 8)
-            scene = jp.scenes.stack([jp.scenes.pad(m[2], cap) for m in made for _ in range(args.chunk)])
+            padded = [jp.scenes.pad(m[2], cap) for m in made]  # once per chunk: stack copies a repeated scene once
+            scene = jp.scenes.stack([p for p in padded for _ in range(args.chunk)])
         qs, qg = np.concatenate([m[3] for m in made]), np.concatenate([m[4] for m in made])
         t = time.perf_counter()
         print(f"[{NAME}] chunks {group[0] + 1}-{group[-1] + 1}/{n_chunks}: {len(qs)} problems made in {t - t_make:.0f} s, planning",

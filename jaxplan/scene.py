@@ -289,13 +289,14 @@ def stack(scenes: Sequence[Scene]) -> Scene:
         raise SceneError("stack needs at least one scene, got 0")
     cap = {k: max(s.capacity(k) for s in scenes) for k in KINDS}
     cap["target"] = max(int(s.target.shape[-2]) for s in scenes)
-    padded: dict[int, Scene] = {}  # a scene repeated (one per problem) is padded once; one at capacity not at all
-    for s in scenes:
-        if id(s) not in padded:
-            full = all(s.capacity(k) == cap[k] for k in KINDS) and int(s.target.shape[-2]) == cap["target"]
-            padded[id(s)] = s if full else pad(s, cap)
+    # A scene repeated (one per problem) is padded and copied to the host once; one at capacity is not padded.
     # Stacked on the host: jnp.stack would compile anew for every count of scenes.
-    return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *[padded[id(s)] for s in scenes])
+    host: dict[int, Scene] = {}
+    for s in scenes:
+        if id(s) not in host:
+            full = all(s.capacity(k) == cap[k] for k in KINDS) and int(s.target.shape[-2]) == cap["target"]
+            host[id(s)] = jax.tree.map(np.asarray, s if full else pad(s, cap))
+    return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *[host[id(s)] for s in scenes])
 
 
 # ---------------------------------------------------------------------------------------------
