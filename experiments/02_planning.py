@@ -129,6 +129,25 @@ def main(argv=None) -> dict:
         ps = problem_set(name, n, args.seed, args, orchards)
         sets[name] = {"describe": ps["describe"], "distinct_problems": ps["distinct"], "setup_s": time.perf_counter() - t0}
         arm = ps["arm"]
+        # Single-problem latency first (a run cut short in the big batches keeps it): plan() per problem,
+        # warm (one call first compiles the B = 1 bucket).
+        times, ok, qlen = [], [], []
+        one = lambda i: jp.plan(arm, _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
+                                key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status")
+        one(0)
+        for i in range(args.latency_n):
+            t0 = time.perf_counter()
+            r = one(i)
+            times.append(time.perf_counter() - t0)
+            ok.append(bool(r.success))
+            qlen.append(float(r.stats["joint_path_length"]) if bool(r.success) else np.nan)
+        st = _bench.stats(times)
+        lat = {"set": name, "n": args.latency_n, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
+               "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"],
+               "times_s": times}
+        latency.append(lat)
+        print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
+        save()
         for B in sorted(args.batches):
             qs, qg = ps["q_start"][:B], ps["q_goal"][:B]
             sc = _take(ps["scene"], np.arange(B), ps["batched"])
@@ -149,23 +168,6 @@ def main(argv=None) -> dict:
             print(f"{name:>12} {B:>6} {first:>8.2f} {med:>9.3f} {B / med:>9.2f} {row['success']:>8.2f} "
                   f"{ql if ql is not None else float('nan'):>7.3f} {el if el is not None else float('nan'):>7.3f}")
             save()  # after every batch size: a run cut short keeps what it measured
-        # Single-problem latency: plan() per problem, warm (one call first compiles the B = 1 bucket).
-        times, ok, qlen = [], [], []
-        one = lambda i: jp.plan(arm, _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
-                                key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status")
-        one(0)
-        for i in range(args.latency_n):
-            t0 = time.perf_counter()
-            r = one(i)
-            times.append(time.perf_counter() - t0)
-            ok.append(bool(r.success))
-            qlen.append(float(r.stats["joint_path_length"]) if bool(r.success) else np.nan)
-        st = _bench.stats(times)
-        lat = {"set": name, "n": args.latency_n, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
-               "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"],
-               "times_s": times}
-        latency.append(lat)
-        print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
         out = save()
     return out
 

@@ -50,11 +50,17 @@ def main(argv=None) -> dict:
         _bench.write_json(args.out, NAME, out)
         return out
     arm = benchmark.mbm_arm(os.path.dirname(path))
-    r = benchmark.mbm_benchmark(path, arm, limit=args.limit, batch=args.batch, seed=args.seed, validate=args.validate)
+
+    def save(r: dict) -> dict:  # after every batch: a run cut short keeps the problems it planned
+        out.update({k: v for k, v in r.items() if k not in ("families",)}, rows=r["families"], limit=args.limit)
+        _bench.write_json(args.out, NAME, out)
+        print(f"{r['n_planned']}/{r['n_problems']} planned, {r['overall']['solved']} solved", flush=True)
+        return out
+
+    r = benchmark.mbm_benchmark(path, arm, limit=args.limit, batch=args.batch, seed=args.seed, validate=args.validate,
+                                on_batch=save)
     print(benchmark.format_mbm_table(r))
-    out.update({k: v for k, v in r.items() if k not in ("families",)}, rows=r["families"], limit=args.limit)
-    _bench.write_json(args.out, NAME, out)
-    return out
+    return save(r)
 
 
 if __name__ == "__main__":

@@ -99,6 +99,7 @@ def mbm_benchmark(
     seed: int = 0,
     validate: str = "native",
     progress: Callable[[str, int, int], None] | None = None,
+    on_batch: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Plans the MotionBenchMaker problems under ``path`` and summarises them per family (module docstring).
 
@@ -111,9 +112,12 @@ def mbm_benchmark(
       seed: PRNG seed (problem i uses ``fold_in(key, i)`` within its batch).
       validate: ``"native"`` (successes re-checked in MuJoCo), ``"mjx"`` or ``"none"``.
       progress: optional ``progress(stage, done, total)``.
+      on_batch: optional; called after every batch with the result so far (the same dict as the
+        return value, over the problems planned so far), so a caller can save a run cut short.
 
     Returns:
-      ``{"families": [row per family], "overall": row, "problems": [per problem], "compile_s", ...}``.
+      ``{"families": [row per family], "overall": row, "problems": [per problem], "compile_s", ...}``;
+      ``n_planned`` of ``n_problems`` were planned (all, unless ``on_batch`` raised).
     """
     from .batch import PlannerConfig, plan_batch
     from .scene import stack
@@ -134,9 +138,15 @@ def mbm_benchmark(
     success = np.zeros(n, bool)
     length = np.full(n, np.nan)
     per_time = np.full(n, np.nan)
+    done = np.zeros(n, bool)
     batch_times = []
-    tick("mbm", 0, n)
     compile_s = None
+
+    def summary() -> dict[str, Any]:
+        return _mbm_summary(probs, done, status, success, length, per_time, path=path, arm=arm, batch=batch,
+                            validate=validate, load_s=load_s, compile_s=compile_s, batch_times=batch_times)
+
+    tick("mbm", 0, n)
     for b0 in range(0, n, batch):
         idx = np.arange(b0, min(n, b0 + batch))
         sc = jax.tree.map(lambda x: x[idx], scenes)
@@ -157,40 +167,49 @@ def mbm_benchmark(
         success[idx] = np.asarray(res.success)
         length[idx] = np.asarray(res.stats["joint_path_length"])
         per_time[idx] = dt / len(idx)
+        done[idx] = True
         tick("mbm", int(idx[-1]) + 1, n)
-    valid = ~np.isin(status, [int(s) for s in _INVALID])
+        if on_batch is not None:
+            on_batch(summary())
+    return summary()
+
+
+def _mbm_summary(probs, done, status, success, length, per_time, **meta) -> dict[str, Any]:
+    """:func:`mbm_benchmark`'s result over the problems planned so far (``done``)."""
+    valid = done & ~np.isin(status, [int(s) for s in _INVALID])
     fams = np.array([p[0] for p in probs])
 
     def row(mask: np.ndarray, name: str) -> dict[str, Any]:
         v, ok = mask & valid, mask & success
         return {
             "family": name,
-            "problems": int(mask.sum()),
+            "problems": int((mask & done).sum()),
             "valid": int(v.sum()),
             "solved": int(ok.sum()),
             "success": float(ok.sum() / v.sum()) if v.any() else None,
             "median_time_s": float(np.median(per_time[v])) if v.any() else None,
             "median_joint_path_length_rad": float(np.median(length[ok])) if ok.any() else None,
-            "invalid": {s.name: int(np.sum(mask & (status == s))) for s in _INVALID if np.any(mask & (status == s))},
+            "invalid": {s.name: int(np.sum(mask & done & (status == s))) for s in _INVALID if np.any(mask & done & (status == s))},
             "failures": {Status(int(s)).name: int(c) for s, c in zip(*np.unique(status[mask & valid & ~success], return_counts=True))},
         }
 
     rows = [row(fams == f, str(f)) for f in sorted(set(fams.tolist()))]
     return {
-        "path": os.fspath(path),
-        "arm": arm.name,
-        "n_problems": n,
-        "batch": batch,
-        "validate": validate,
-        "load_s": load_s,
-        "compile_s": compile_s,
-        "batches_s": batch_times,
+        "path": os.fspath(meta["path"]),
+        "arm": meta["arm"].name,
+        "n_problems": len(probs),
+        "n_planned": int(done.sum()),
+        "batch": meta["batch"],
+        "validate": meta["validate"],
+        "load_s": meta["load_s"],
+        "compile_s": meta["compile_s"],
+        "batches_s": list(meta["batch_times"]),
         "families": rows,
-        "overall": row(np.ones(n, bool), "all"),
+        "overall": row(np.ones(len(probs), bool), "all"),
         "problems": [
             {"family": p[0], "index": int(p[1]), "status": Status(int(status[i])).name, "success": bool(success[i]),
              "time_s": float(per_time[i]), "joint_path_length_rad": None if np.isnan(length[i]) else float(length[i])}
-            for i, p in enumerate(probs)
+            for i, p in enumerate(probs) if done[i]
         ],
     }
 

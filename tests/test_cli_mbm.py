@@ -44,3 +44,23 @@ def test_mbm_limit_2(tmp_path, capsys):
     for fam in r["families"]:
         assert fam["family"] in text and fam["valid"] <= fam["problems"] == 1
     assert all(p["time_s"] > 0 for p in r["problems"])
+
+
+def test_partial_summary_counts_only_planned_problems():
+    """A run cut short (``on_batch`` saves after every batch) reports the problems planned so far, no others."""
+    probs = [("box", 1), ("box", 2), ("cage", 1), ("cage", 2)]
+    status = np.array([0, 9, 5, 0])  # SUCCESS, RRT_FAILED, START_IN_COLLISION, (not planned yet)
+    success = status == 0
+    length = np.array([2.0, np.nan, np.nan, 3.0])
+    per_time = np.array([0.5, 0.5, 0.5, np.nan])
+    meta = dict(path="p", arm=jp.arms.ur5(), batch=3, validate="none", load_s=0.0, compile_s=1.0, batch_times=[1.5])
+    done = np.array([True, True, True, False])
+    r = benchmark._mbm_summary(probs, done, status, success & done, length, per_time, **meta)
+    assert (r["n_planned"], r["n_problems"]) == (3, 4) and len(r["problems"]) == 3
+    box, cage = r["families"]
+    assert (box["problems"], box["valid"], box["solved"], box["success"]) == (2, 2, 1, 0.5)
+    assert box["failures"] == {"RRT_FAILED": 1} and box["median_joint_path_length_rad"] == 2.0
+    assert (cage["problems"], cage["valid"], cage["solved"], cage["success"]) == (1, 0, 0, None)
+    assert cage["invalid"] == {"START_IN_COLLISION": 1}
+    full = benchmark._mbm_summary(probs, np.ones(4, bool), status, success, length, per_time, **meta)
+    assert full["families"][1]["solved"] == 1 and full["overall"]["solved"] == 2 and full["n_planned"] == 4
