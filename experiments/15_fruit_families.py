@@ -1,12 +1,14 @@
 """Table 3 of the paper: success rate of IRRT, IAPF, classic APF and the research method per fruit family.
 
-For each of the five families (peach, banana, apricot, apple, lychee) ``--scenes`` orchard scenes
+For each of the five families (peach, banana, apricot, apple, lychee) orchard scenes
 (``jp.scenes.orchard(fruit=...)``, obstacle ratio ``--ratio``) with ``--per-scene`` picking problems
 each, ``--problems`` per family (random start near the ready pose, IK goal at a pick target): every planner plans every problem
 (``jp.plan_batch`` with ``jp.batch.for_method``), and a success counts only if MuJoCo (native
 ``mj_collision``, dense) finds the path collision-free. The paper's "picking accuracy" is read as
 the planning success rate. Families are planned in rounds of ``--round`` scenes and the JSON is
 rewritten after each, so a run cut short keeps every family at about the same size (``n_problems``).
+A scene with no reachable target is skipped (listed in ``skipped_scenes``); a family that runs out
+of scenes before ``--problems`` gets more (up to 8× the first count), so every family reaches its size.
 
   python experiments/15_fruit_families.py                 # 5 families x 200 problems x 4 planners
   python experiments/15_fruit_families.py --small         # smoke test
@@ -65,10 +67,22 @@ def main(argv=None) -> dict:
     n_scenes = -(-args.problems // args.per_scene)
     # Each family pads its scenes to one capacity (its own: lychee foliage is ~1000 spheres, apple's
     # ~130 ellipsoids), so every planner compiles once per family and batch size.
-    made = {f: C.make_scenes([(args.seed + 1000 * k + s, args.ratio, f) for s in range(C.spare(n_scenes))], n_targets=5)
-            for k, f in enumerate(args.families)}
+    fam_k = {f: k for k, f in enumerate(args.families)}
+
+    def make(f: str, first: int, count: int) -> list:  # scene seeds of family f: seed + 1000·k + [0, 1000)
+        return C.make_scenes([(args.seed + 1000 * fam_k[f] + s, args.ratio, f) for s in range(first, min(first + count, 1000))],
+                             n_targets=5)
+
+    made = {f: make(f, 0, C.spare(n_scenes)) for f in args.families}
     cap = {f: C.common_capacity([s for s, _ in made[f]]) for f in args.families}
     nxt = {f: 0 for f in args.families}  # next unused scene of each family
+
+    def extend(f: str) -> None:
+        """More scenes for a family whose targets are often out of reach (banana bunches hang high)."""
+        if nxt[f] >= len(made[f]) and len(infos[f]) < n_scenes and len(made[f]) < min(1000, 8 * C.spare(n_scenes)):
+            made[f] += make(f, len(made[f]), C.spare(n_scenes - len(infos[f])))
+            grown = C.common_capacity([s for s, _ in made[f]])
+            cap[f] = {k: max(cap[f][k], grown[k]) for k in grown}  # larger only if a new scene needs it
     acc = {f: {} for f in args.families}
     infos = {f: [] for f in args.families}
     skipped = {f: [] for f in args.families}
@@ -77,8 +91,9 @@ def main(argv=None) -> dict:
            "validate": "native", "capacity": cap, "rows": []}
     rnd = 0
     # Rounds over all families, so a run cut short still has every family at (nearly) the same size.
-    while any(len(infos[f]) < n_scenes and nxt[f] < len(made[f]) for f in args.families):
+    while any(len(infos[f]) < n_scenes and (extend(f) or nxt[f] < len(made[f])) for f in args.families):
         for f in args.families:
+            extend(f)
             want = min(args.round, n_scenes - len(infos[f]))
             if want <= 0 or nxt[f] >= len(made[f]):
                 continue

@@ -27,60 +27,89 @@ Array = jax.Array
 FAR = 1.0e3
 
 
-def safe_norm(x: Array, axis: int = -1) -> Array:
-    """Euclidean norm with a zero (not NaN) gradient at the origin."""
-    sq = jnp.sum(x * x, axis=axis)
+# Points travel through the kernels as their three coordinate arrays ``(x, y, z)`` (a structure of
+# arrays): a batch of spheres against N obstacles then builds [..., S, N] intermediates, never
+# [..., S, N, 3] ones whose minor axis of 3 wastes vector lanes and memory traffic (4.2x faster on a
+# 2-core CPU for the 40-sphere UR5 against 20 spheres, same compile time: BENCHMARKS.md's log).
+Vec = tuple[Array, Array, Array]
+
+
+def _xyz(p: Array) -> Vec:
+    return p[..., 0], p[..., 1], p[..., 2]
+
+
+def _sub(p: Vec, c: Array) -> Vec:
+    """``p − c`` with ``c`` [..., 3] an array."""
+    return p[0] - c[..., 0], p[1] - c[..., 1], p[2] - c[..., 2]
+
+
+def _sqrt0(sq: Array) -> Array:
+    """``sqrt`` with a zero (not NaN) gradient at 0."""
     pos = sq > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
 
 
+def _norm(v: Vec) -> Array:
+    return _sqrt0(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def safe_norm(x: Array, axis: int = -1) -> Array:
+    """Euclidean norm with a zero (not NaN) gradient at the origin."""
+    return _sqrt0(jnp.sum(x * x, axis=axis))
+
+
 def point_sphere(p: Array, center: Array, radius: Array) -> Array:
     """p [..., 3]; center [..., 3]; radius [...] -> [...] signed distance, m."""
-    return safe_norm(p - center) - radius
+    return _norm(_sub(_xyz(p), center)) - radius
 
 
-def _capsule_local(l: Array, half_length: Array, radius: Array) -> Array:
+def _capsule_local(l: Vec, half_length: Array, radius: Array) -> Array:
     """Capsule along local z from −half_length to +half_length."""
-    axis_pt = jnp.clip(l[..., 2], -half_length, half_length)
-    return safe_norm(l - jnp.stack([jnp.zeros_like(axis_pt), jnp.zeros_like(axis_pt), axis_pt], -1)) - radius
+    return _norm((l[0], l[1], l[2] - jnp.clip(l[2], -half_length, half_length))) - radius
 
 
-def _box_local(l: Array, half: Array) -> Array:
-    d = jnp.abs(l) - half
-    return safe_norm(jnp.maximum(d, 0.0)) + jnp.minimum(jnp.max(d, -1), 0.0)
+def _outside_inside(d: tuple[Array, ...]) -> Array:
+    """Signed distance of a convex box-like shape from its per-axis excesses ``d`` (> 0 outside)."""
+    out = _sqrt0(sum(jnp.square(jnp.maximum(di, 0.0)) for di in d))
+    return out + jnp.minimum(functools.reduce(jnp.maximum, d), 0.0)
 
 
-def _cylinder_local(l: Array, radius: Array, half_length: Array) -> Array:
-    d = jnp.stack([safe_norm(l[..., :2]) - radius, jnp.abs(l[..., 2]) - half_length], -1)
-    return safe_norm(jnp.maximum(d, 0.0)) + jnp.minimum(jnp.max(d, -1), 0.0)
+def _box_local(l: Vec, half: Array) -> Array:
+    return _outside_inside(tuple(jnp.abs(l[k]) - half[..., k] for k in range(3)))
 
 
-def _ellipsoid_local(l: Array, radii: Array) -> Array:
-    s = safe_norm(l / radii)
+def _cylinder_local(l: Vec, radius: Array, half_length: Array) -> Array:
+    return _outside_inside((_sqrt0(l[0] * l[0] + l[1] * l[1]) - radius, jnp.abs(l[2]) - half_length))
+
+
+def _ellipsoid_local(l: Vec, radii: Array) -> Array:
+    s = _norm(tuple(l[k] / radii[..., k] for k in range(3)))
     return jnp.where(s >= 1.0, (s - 1.0) * jnp.min(radii, -1), (s - 1.0) * jnp.max(radii, -1))
 
 
 def point_capsule(p: Array, a: Array, b: Array, radius: Array) -> Array:
     """Signed distance to the capsule of segment a–b and ``radius``. Shapes broadcast, [..., 3]."""
     ab = b - a
-    t = jnp.sum((p - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12)
+    pa = _sub(_xyz(p), a)
+    t = (pa[0] * ab[..., 0] + pa[1] * ab[..., 1] + pa[2] * ab[..., 2]) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12)
     t = jnp.clip(t, 0.0, 1.0)
-    return safe_norm(p - (a + t[..., None] * ab)) - radius
+    return _norm(tuple(pa[k] - t * ab[..., k] for k in range(3))) - radius
 
 
-def _to_local(p: Array, center: Array, rot: Array) -> Array:
-    """World point(s) into a primitive's frame: ``Rᵀ (p − c)`` (elementwise: no batched tiny matmul)."""
-    return jnp.sum(rot * (p - center)[..., :, None], axis=-2)
+def _to_local(p: Vec, center: Array, rot: Array) -> Vec:
+    """World point(s) into a primitive's frame: ``Rᵀ (p − c)``, coordinate by coordinate."""
+    d = _sub(p, center)
+    return tuple(rot[..., 0, k] * d[0] + rot[..., 1, k] * d[1] + rot[..., 2, k] * d[2] for k in range(3))
 
 
 def point_box(p: Array, center: Array, rot: Array, half: Array) -> Array:
     """Signed distance to an oriented box (``rot`` [..., 3, 3] box→world, ``half`` [..., 3])."""
-    return _box_local(_to_local(p, center, rot), half)
+    return _box_local(_to_local(_xyz(p), center, rot), half)
 
 
 def point_cylinder(p: Array, center: Array, rot: Array, radius: Array, half_length: Array) -> Array:
     """Signed distance to a solid cylinder with axis = local z, ``radius``, ``half_length``."""
-    return _cylinder_local(_to_local(p, center, rot), radius, half_length)
+    return _cylinder_local(_to_local(_xyz(p), center, rot), radius, half_length)
 
 
 def point_ellipsoid(p: Array, center: Array, rot: Array, radii: Array) -> Array:
@@ -90,7 +119,7 @@ def point_ellipsoid(p: Array, center: Array, rot: Array, radii: Array) -> Array:
     ``1/a_max`` and ``1/a_min``, so ``(s − 1)·a_min ≤ d`` outside and ``(s − 1)·a_max ≤ d`` inside.
     Exact for spheres; conservative (never larger than the true distance) otherwise.
     """
-    return _ellipsoid_local(_to_local(p, center, rot), radii)
+    return _ellipsoid_local(_to_local(_xyz(p), center, rot), radii)
 
 
 def point_ground(p: Array, ground_z: Array) -> Array:
@@ -165,9 +194,10 @@ def self_distances(arm: Arm, centers: Array) -> Array:
     if arm.self_pair.shape[0] == 0:
         return jnp.full(centers.shape[:-2] + (1,), FAR, centers.dtype)
     i, j = arm.self_pair[:, 0], arm.self_pair[:, 1]
-    ci, cj = jnp.take(centers, i, axis=-2), jnp.take(centers, j, axis=-2)
+    x, y, z = _xyz(centers)  # [..., S] each: the pairs' [..., P] gathers stay free of a minor axis of 3
+    d = _norm((x[..., i] - x[..., j], y[..., i] - y[..., j], z[..., i] - z[..., j]))
     r = arm.sphere_radius[i] + arm.sphere_radius[j]
-    return safe_norm(ci - cj) - r.reshape((1,) * (ci.ndim - 2) + r.shape)
+    return d - r.reshape((1,) * (d.ndim - 1) + r.shape)
 
 
 def sphere_clearance(arm: Arm, scene: Scene, q: Array) -> Array:
@@ -288,12 +318,12 @@ def obstacle_table(scene: Scene) -> ObstacleTable:
 
 def table_distance(p: Array, t: ObstacleTable) -> Array:
     """Signed distance from points ``p [..., 3]`` to table rows broadcasting with them (same kernels)."""
-    l = _to_local(p, t.center, t.rot)
+    l = _to_local(_xyz(p), t.center, t.rot)
     size = t.size
     d = jnp.select(
         [t.kind == 0, t.kind == 1, t.kind == 2, t.kind == 3],
         [
-            safe_norm(l) - size[..., 0],
+            _norm(l) - size[..., 0],
             _capsule_local(l, size[..., 1], size[..., 0]),
             _box_local(l, size),
             _cylinder_local(l, size[..., 0], size[..., 1]),
