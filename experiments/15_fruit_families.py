@@ -49,6 +49,34 @@ def _row(f: str, acc: dict, infos: list, skipped: list) -> dict:
     return row
 
 
+def _average(rows: list) -> dict:
+    """Table 3's last row: each planner's success rate averaged over the families."""
+    return {name: float(np.mean([r["planners"][name]["success_rate"] for r in rows])) for name in C.PLANNERS}
+
+
+def _merge(out_dir: str, paths: list) -> dict:
+    """One table from runs of disjoint families (same settings): rows in Table 3's order, average and figure anew."""
+    import json
+
+    runs = [json.load(open(p)) for p in paths]
+    keys = ("ratio", "per_scene", "standoff", "problems_requested", "planners")
+    for p, r in zip(paths[1:], runs[1:]):
+        if any(r.get(k) != runs[0].get(k) for k in keys):
+            raise SystemExit(f"{p}: settings differ from {paths[0]} ({', '.join(k for k in keys if r.get(k) != runs[0].get(k))})")
+    rows = [row for r in runs for row in r["rows"]]
+    fams = [row["family"] for row in rows]
+    if len(set(fams)) < len(fams):
+        raise SystemExit(f"the runs share families {sorted({f for f in fams if fams.count(f) > 1})}; merge only disjoint ones")
+    out = dict(runs[0], command=" ; ".join(r["command"] for r in runs), rows=sorted(rows, key=lambda row: FAMILIES.index(row["family"])),
+               total_s=max(r.get("total_s", 0.0) for r in runs), merged_from=list(paths))
+    out["average"] = _average(out["rows"])
+    fig = os.path.join(out_dir, f"{NAME}.png")
+    _figure(out, fig)
+    out["figures"] = [fig]
+    C.write_json(out_dir, NAME, out)
+    return out
+
+
 def main(argv=None) -> dict:
     p = C.parser(__doc__)
     p.add_argument("--families", nargs="+", default=list(FAMILIES), choices=FAMILIES)
@@ -56,10 +84,17 @@ def main(argv=None) -> dict:
     p.add_argument("--per-scene", type=int, default=8, help="problems per scene")
     p.add_argument("--round", type=int, default=2, help="scenes per family per round (the JSON is rewritten after each)")
     p.add_argument("--ratio", type=float, default=0.25, help="obstacle ratio of every scene")
+    p.add_argument("--standoff", type=float, default=0.03,
+                   help="m: goal tool point short of the fruit centre along the approach (a pre-grasp pose; at 0 the "
+                        "gripper's spheres overlap the neighbours of a tight lychee cluster or banana hand)")
+    p.add_argument("--merge", nargs="+", metavar="JSON", default=None,
+                   help="only merge runs of disjoint families (e.g. run in two processes) into <out>/15_fruit_families.json")
     p.add_argument("--replot", action="store_true", help="only redraw the figure from <out>/15_fruit_families.json (e.g. of a run cut short)")
     args = p.parse_args(argv)
     if args.replot:
         return C.replot(args.out, NAME, _figure)
+    if args.merge:
+        return _merge(args.out, args.merge)
     if args.small:
         args.families, args.problems, args.per_scene, args.round = ["apple"], 2, 2, 1
     arm = jp.problems.orchard_arm()
@@ -67,7 +102,7 @@ def main(argv=None) -> dict:
     n_scenes = -(-args.problems // args.per_scene)
     # Each family pads its scenes to one capacity (its own: lychee foliage is ~1000 spheres, apple's
     # ~130 ellipsoids), so every planner compiles once per family and batch size.
-    fam_k = {f: k for k, f in enumerate(args.families)}
+    fam_k = {f: FAMILIES.index(f) for f in args.families}  # a family's scenes do not depend on which others run
 
     def make(f: str, first: int, count: int) -> list:  # scene seeds of family f: seed + 1000·k + [0, 1000)
         return C.make_scenes([(args.seed + 1000 * fam_k[f] + s, args.ratio, f) for s in range(first, min(first + count, 1000))],
@@ -88,6 +123,7 @@ def main(argv=None) -> dict:
     skipped = {f: [] for f in args.families}
     out = {"experiment": NAME, "command": C.command(NAME, argv), "machine": C.machine(), "paper": PAPER,
            "planners": C.PLANNERS, "ratio": args.ratio, "problems_requested": args.problems, "per_scene": args.per_scene,
+           "standoff": args.standoff,
            "validate": "native", "capacity": cap, "rows": []}
     rnd = 0
     # Rounds over all families, so a run cut short still has every family at (nearly) the same size.
@@ -103,7 +139,7 @@ def main(argv=None) -> dict:
                 nxt[f] += 1
             try:
                 scenes, inf, qs, qg, scene_of = C.orchard_set(chunk_made, n_per_scene=args.per_scene, key_base=args.seed,
-                                                              capacity=cap[f])
+                                                              capacity=cap[f], standoff=args.standoff)
             except jp.UnreachableError:
                 skipped[f] += [i["seed"] for _, i in chunk_made]
                 continue
@@ -117,11 +153,12 @@ def main(argv=None) -> dict:
                     a[k] += np.asarray(r[k]).tolist()
                 a["batch_s"].append(r["batch_s"])
             out["rows"] = [_row(g, acc[g], infos[g], skipped[g]) for g in args.families if acc[g]]
-            out["average"] = {name: float(np.mean([r["planners"][name]["success_rate"] for r in out["rows"]])) for name in C.PLANNERS}
+            out["average"] = _average(out["rows"])
             out["total_s"] = time.perf_counter() - t_start
             C.write_json(args.out, NAME, out)  # after every family and round: a cut-short run keeps what it finished
-            print(f"round {rnd} {f:>8}: " + "  ".join(f"{n} {100 * v['success_rate']:.0f}%" for n, v in out["rows"][-1]["planners"].items())
-                  + f"  (n={out['rows'][-1]['n_problems']}, {out['total_s']:.0f} s)", flush=True)
+            row = next(r for r in out["rows"] if r["family"] == f)
+            print(f"round {rnd} {f:>8}: " + "  ".join(f"{n} {100 * v['success_rate']:.0f}%" for n, v in row["planners"].items())
+                  + f"  (n={row['n_problems']}, {out['total_s']:.0f} s)", flush=True)
         rnd += 1
     fig = os.path.join(args.out, f"{NAME}.png")
     _figure(out, fig)

@@ -116,10 +116,12 @@ def spare(n: int) -> int:
 
 
 def orchard_set(made: list, n_per_scene: int = 1, key_base: int = 0, capacity: dict[str, int] | None = None,
-                n_scenes: int | None = None):
+                n_scenes: int | None = None, standoff: float = 0.0):
     """One problem set: for each ``(scene, info)`` of ``made`` (:func:`make_scenes`), ``n_per_scene`` problems in it.
 
     With ``n_scenes``, stops after that many usable scenes (``made`` may hold spares for the skipped ones).
+    ``standoff`` (m): goals put the tool point that far short of the fruit centre along the approach
+    (a pre-grasp pose; :func:`jaxplan.problems.orchard_problems`).
 
     All scenes are padded to one capacity (``capacity``, default :func:`common_capacity` of the set)
     before the problems are drawn, so IK and the planner compile once for the whole set.
@@ -138,7 +140,7 @@ def orchard_set(made: list, n_per_scene: int = 1, key_base: int = 0, capacity: d
         scene = jp.scenes.pad(scene, cap)
         try:
             pr = jp.problems.orchard_problems(arm, scene, n_per_scene, key=jax.random.PRNGKey(key_base + info["seed"]),
-                                              approach=-info["approach"])
+                                              approach=-info["approach"], standoff=standoff)
         except jp.UnreachableError:
             skipped.append(info["seed"])
             continue

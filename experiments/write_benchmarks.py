@@ -178,7 +178,9 @@ def section_04(r: dict[str, Any]) -> str:
     rows = [[x["family"], x["problems"], x["valid"], x["solved"], pct(x["success"]), num(x["median_time_s"]), num(x["median_joint_path_length_rad"]),
              ", ".join(f"{k} {v}" for k, v in (x.get("failures") or {}).items()) or "-"] for x in fam]
     return head(r) + "\n".join([
-        f"{r['n_problems']} problems (limit {r.get('limit')}), arm `{r['arm']}`, batches of {r['batch']} (one scene per problem); "
+        f"{r['n_problems']} problems (limit {r.get('limit')})"
+        + (f", **{r['n_planned']} planned before the run was cut short**" if r.get("n_planned", r["n_problems"]) < r["n_problems"] else "")
+        + f", arm `{r['arm']}`, batches of {r['batch']} (one scene per problem); "
         f"time per problem = warm batch wall / batch size; first call (compilation included, the first batch then re-timed warm) {num(r.get('compile_s'))} s; "
         f"successes validated: {r.get('validate')}. Valid = start and goal within limits and collision-free in jaxplan's model; "
         "success is among the valid ones.", "",

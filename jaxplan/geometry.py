@@ -194,10 +194,11 @@ def self_distances(arm: Arm, centers: Array) -> Array:
     if arm.self_pair.shape[0] == 0:
         return jnp.full(centers.shape[:-2] + (1,), FAR, centers.dtype)
     i, j = arm.self_pair[:, 0], arm.self_pair[:, 1]
-    x, y, z = _xyz(centers)  # [..., S] each: the pairs' [..., P] gathers stay free of a minor axis of 3
-    d = _norm((x[..., i] - x[..., j], y[..., i] - y[..., j], z[..., i] - z[..., j]))
+    # Gathered as [..., P, 3] rows: per-coordinate [..., P] gathers from [..., S] ran 3.5x slower on an
+    # H200 at 2^20 configurations (XLA laid them out pair-major), though 1.2x faster on the 2-core CPU.
+    ci, cj = jnp.take(centers, i, axis=-2), jnp.take(centers, j, axis=-2)
     r = arm.sphere_radius[i] + arm.sphere_radius[j]
-    return d - r.reshape((1,) * (d.ndim - 1) + r.shape)
+    return safe_norm(ci - cj) - r.reshape((1,) * (ci.ndim - 2) + r.shape)
 
 
 def sphere_clearance(arm: Arm, scene: Scene, q: Array) -> Array:

@@ -42,3 +42,27 @@ def test_experiment_small(name, tmp_path):
     assert out["rows"]
     with open(tmp_path / f"{name}.json") as f:
         assert json.load(f)["experiment"] == name
+
+
+def test_fruit_families_merge_runs_of_disjoint_families(tmp_path):
+    """Table 3 planned in two processes (families split) merges into one table: Table 3's row order, the
+    average over all families; overlapping families or different settings are refused."""
+    mod = _load("15_fruit_families")
+
+    def run(path, fams, rate, standoff=0.03):
+        rows = [{"family": f, "n_problems": 8, "n_scenes": 1, "skipped_scenes": [], "obstacle_ratio": 0.25,
+                 "planners": {n: {"success_rate": rate, "n_success": int(8 * rate)} for n in mod.C.PLANNERS}} for f in fams]
+        out = {"experiment": mod.NAME, "command": f"run {path}", "ratio": 0.25, "per_scene": 8, "standoff": standoff,
+               "problems_requested": 8, "planners": mod.C.PLANNERS, "paper": mod.PAPER, "rows": rows, "total_s": 1.0}
+        (tmp_path / path).write_text(json.dumps(out))
+        return str(tmp_path / path)
+
+    a, b = run("a.json", ["apple", "peach"], 1.0), run("b.json", ["lychee"], 0.25)
+    out = mod.main(["--merge", a, b, "--out", str(tmp_path)])
+    assert [r["family"] for r in out["rows"]] == ["peach", "apple", "lychee"]
+    assert out["average"]["research"] == pytest.approx(0.75)
+    assert json.loads((tmp_path / (mod.NAME + ".json")).read_text())["average"] == out["average"]
+    with pytest.raises(SystemExit, match="share families"):
+        mod.main(["--merge", a, a, "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="standoff"):
+        mod.main(["--merge", a, run("c.json", ["banana"], 1.0, standoff=0.0), "--out", str(tmp_path)])
