@@ -277,7 +277,8 @@ def sec_15(d: dict) -> tuple[str, str, str]:
          f"Our families differ from the paper's orchards in geometry only (the generator's fruit size, clusters and "
          f"foliage), so the per-family spread is ours, not the paper's.")
     size = (", ".join(f"{r['n_problems']} {r['family']}" for r in d["rows"]) + f" problems (requested {n_req} per family), "
-            f"obstacle ratio {d['ratio']}")
+            f"obstacle ratio {d['ratio']}"
+            + (f", goals {100 * d['standoff']:.0f} cm short of the fruit centre along the approach (pre-grasp)" if d.get("standoff") else ""))
     if n_req and (len(n_run) < len(fams) or min(n_run, default=0) < n_req):
         size += " — the run was cut short by the time budget; the table holds the rounds that finished"
     return size, t, s
