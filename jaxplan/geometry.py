@@ -29,8 +29,9 @@ FAR = 1.0e3
 
 # Points travel through the kernels as their three coordinate arrays ``(x, y, z)`` (a structure of
 # arrays): a batch of spheres against N obstacles then builds [..., S, N] intermediates, never
-# [..., S, N, 3] ones whose minor axis of 3 wastes vector lanes and memory traffic (4.2x faster on a
-# 2-core CPU for the 40-sphere UR5 against 20 spheres, same compile time: BENCHMARKS.md's log).
+# [..., S, N, 3] ones whose minor axis of 3 wastes vector lanes and memory traffic (the 40-sphere UR5
+# against 20 spheres: 2–2.7x faster on a 2-core CPU, 1.8x on an H100 at 2^16 configurations, same
+# compile time; the optimisation log in BENCHMARKS.md).
 Vec = tuple[Array, Array, Array]
 
 
