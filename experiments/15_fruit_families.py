@@ -112,12 +112,13 @@ def main(argv=None) -> dict:
     cap = {f: C.common_capacity([s for s, _ in made[f]]) for f in args.families}
     nxt = {f: 0 for f in args.families}  # next unused scene of each family
 
-    def extend(f: str) -> None:
-        """More scenes for a family whose targets are often out of reach (banana bunches hang high)."""
+    def has_more(f: str) -> bool:
+        """Whether family f still needs scenes and has one; makes more for a family whose targets are
+        often out of reach (banana bunches hang high)."""
         if nxt[f] >= len(made[f]) and len(infos[f]) < n_scenes and len(made[f]) < min(1000, 8 * C.spare(n_scenes)):
             made[f] += make(f, len(made[f]), C.spare(n_scenes - len(infos[f])))
-            grown = C.common_capacity([s for s, _ in made[f]])
-            cap[f] = {k: max(cap[f][k], grown[k]) for k in grown}  # larger only if a new scene needs it
+            cap[f] = C.common_capacity([s for s, _ in made[f]])  # over all made so far: larger only if a new scene needs it
+        return len(infos[f]) < n_scenes and nxt[f] < len(made[f])
     acc = {f: {} for f in args.families}
     infos = {f: [] for f in args.families}
     skipped = {f: [] for f in args.families}
@@ -127,12 +128,11 @@ def main(argv=None) -> dict:
            "validate": "native", "capacity": cap, "rows": []}
     rnd = 0
     # Rounds over all families, so a run cut short still has every family at (nearly) the same size.
-    while any(len(infos[f]) < n_scenes and (extend(f) or nxt[f] < len(made[f])) for f in args.families):
+    while any(has_more(f) for f in args.families):
         for f in args.families:
-            extend(f)
-            want = min(args.round, n_scenes - len(infos[f]))
-            if want <= 0 or nxt[f] >= len(made[f]):
+            if not has_more(f):
                 continue
+            want = min(args.round, n_scenes - len(infos[f]))
             chunk_made = []
             while len(chunk_made) < want and nxt[f] < len(made[f]):
                 chunk_made.append(made[f][nxt[f]])
