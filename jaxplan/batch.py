@@ -381,7 +381,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     params = _check_apf_params(APFParams() if params is None else params, B)
     if rrt_params is None:
         rrt_params = plain_rrt_params() if method == "rrt" else RRTParams()
-    rrt_params = _check_rrt_params(rrt_params, B)
+    rrt_params = _check_rrt_params(rrt_params, B, config.rrt)
     batched = _scene_batched(scene)
     shared_scene = None if batched else _sh.put(scene, mesh, batched=False)
     ax = 0 if batched else None

@@ -119,7 +119,10 @@ class RRTConfig:
       max_path: waypoint capacity W of the returned path.
       max_step: largest ``step`` the edge buffer is sized for, rad.
       connect_range: largest ∞-norm distance to the goal at which a straight connection is tried, rad.
-      min_resolution: smallest ``resolution`` the buffers are sized for, rad.
+      min_resolution: smallest ``resolution`` the buffers are sized for, rad (the host wrappers reject
+        a finer one). Every buffer entry is checked under ``vmap`` whether it is needed or not, so
+        the default matches :class:`RRTParams`' default ``resolution``: 10 edge + 30 connection
+        samples per pass instead of 20 + 60 (same trees, half the collision work).
       attraction: ``"joint"`` (``q_goal − q``) or ``"workspace"`` (−∇ eq. 6).
       repulsive: one of :data:`jaxplan.potentials.REPULSIVE_FORMS` (eq. 11 continuous / as printed, eq. 7).
     """
@@ -129,7 +132,7 @@ class RRTConfig:
     max_path: int = 256
     max_step: float = 0.5
     connect_range: float = 1.5
-    min_resolution: float = 0.025
+    min_resolution: float = 0.05
     attraction: str = "joint"
     repulsive: str = "improved"
 
@@ -407,8 +410,9 @@ def _check(arm: Any, scene: Any, config: Any, key: Any, scene_ndim: int) -> Arra
     raise InputError(f"key must be one jax.random.key or PRNGKey, got dtype {key.dtype} shape {key.shape}")
 
 
-def _check_params(params: Any, batch: int | None) -> RRTParams:
-    """Validates ranges; returns default-float leaves of shape () (or [B] broadcast when batch is set)."""
+def _check_params(params: Any, batch: int | None, config: RRTConfig | None = None) -> RRTParams:
+    """Validates ranges (and, with ``config``, ``resolution >= config.min_resolution``); returns
+    default-float leaves of shape () (or [B] broadcast when batch is set)."""
     if not isinstance(params, RRTParams):
         raise InputError(f"params must be an RRTParams, got {type(params).__name__}")
     out = {}
@@ -420,6 +424,9 @@ def _check_params(params: Any, batch: int | None) -> RRTParams:
         if np.any(bad):
             allowed = f"{'>' if strict else '>='} {lo}" + (f" and <= {hi}" if hi is not None else "")
             raise InputError(f"params.{name} must be {allowed}, got {np.ravel(a)[np.ravel(bad)][0]}")
+        if name == "resolution" and config is not None and np.any(a < config.min_resolution - 1e-12):
+            raise InputError(f"params.resolution = {np.min(a)} rad is finer than RRTConfig.min_resolution = {config.min_resolution} "
+                             "rad, which sizes the sample buffers; pass an RRTConfig with min_resolution <= resolution")
         out[name] = jnp.asarray(a if batch is None else np.broadcast_to(a, (batch,)), jnp.result_type(float))
     return RRTParams(**out)
 
@@ -457,7 +464,7 @@ def rrt(
     key = _check(arm, scene, config, key, 0)
     n = arm.n_joints
     qs, qg = _check_q(q_start, "q_start", (n,)), _check_q(q_goal, "q_goal", (n,))
-    return _rrt_jit(arm, scene, qs, qg, key, _check_params(params, None), config=config)
+    return _rrt_jit(arm, scene, qs, qg, key, _check_params(params, None, config), config=config)
 
 
 def rrt_batch(
@@ -490,4 +497,4 @@ def rrt_batch(
     batched = scene.ground_z.ndim == 1
     if batched and any(x.shape[:1] != (B,) for x in jax.tree.leaves(scene)):
         raise InputError(f"a batched scene needs leading axis B = {B} on every field, got {scene.ground_z.shape[0]}")
-    return _rrt_batch_jit(arm, scene, qs, qg, key, _check_params(params, B), config=config, scene_batched=batched)
+    return _rrt_batch_jit(arm, scene, qs, qg, key, _check_params(params, B, config), config=config, scene_batched=batched)

@@ -5,6 +5,7 @@ compiles ``rrt`` once and ``rrt_batch`` twice (shared and batched scene); capaci
 keep CPU time low.
 """
 
+import dataclasses
 import time
 
 import jax
@@ -271,6 +272,30 @@ def test_batch_validation_and_config_errors(arm, empty):
     with pytest.raises(jp.ConfigError):
         R.RRTConfig(attraction="cartesian")
     assert R.RRTConfig(max_step=0.3, min_resolution=0.05).edge_samples == 6
+
+
+def test_resolution_finer_than_the_buffers_is_rejected(arm, empty):
+    fine = PARAMS.replace(resolution=0.03)  # CONFIG sizes its buffers for 0.05 rad
+    with pytest.raises(jp.InputError, match=r"params.resolution = 0.03.*min_resolution = 0.05"):
+        R.rrt(arm, empty, np.zeros(6), np.ones(6), jax.random.key(0), fine, config=CONFIG)
+    with pytest.raises(jp.InputError, match="min_resolution"):
+        R.rrt_batch(arm, empty, np.zeros((B, 6)), np.ones((B, 6)), jax.random.key(0), fine, config=CONFIG)
+    with pytest.raises(jp.InputError, match="min_resolution"):
+        jp.plan_batch(arm, empty, np.zeros((1, 6)), np.ones((1, 6)), key=jax.random.PRNGKey(0),
+                      rrt_params=R.RRTParams(resolution=0.03))  # PlannerConfig's default RRTConfig: 0.05
+
+
+def test_buffers_sized_finer_grow_the_same_tree(arm, clutter, problems):
+    """Extra buffer entries only repeat the segment's end: a config sized for 0.025 rad (twice the
+    samples) grows exactly the tree of one sized for the 0.05 rad actually used."""
+    qs, qg = problems
+    fine = dataclasses.replace(CONFIG, min_resolution=0.025)
+    assert fine.edge_samples == 2 * CONFIG.edge_samples and fine.connect_samples == 2 * CONFIG.connect_samples
+    a = R.rrt(arm, clutter, qs[0], qg[0], jax.random.key(5), PARAMS, config=CONFIG)
+    b = R.rrt(arm, clutter, qs[0], qg[0], jax.random.key(5), PARAMS, config=fine)
+    assert int(a.iterations) > 1  # the tree grew (the straight segment was not free)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 def test_plain_params_zero_every_bias():
