@@ -320,10 +320,10 @@ def astar_batch(
             n_rows[0] += len(q)
             return n_rows[0] - len(q)
 
-        plans = {}  # s.b -> (start row, goal checks [(key, r0, r1)], candidates [(key, g, parent, r_node, r0, r1)])
+        plans = {}  # s.b -> (start row, goal checks [(key, r0, r1)], neighbour groups of the popped nodes)
         for s in active:
             start_row = add(np.stack([s.q0, s.target]), s.b) if first else -1
-            goals, cands = [], []
+            goals, groups = [], []
             budget = min(E, cfg.max_nodes - s.expanded)
             while budget > 0 and s.heap:
                 _, _, _, key = heapq.heappop(s.heap)
@@ -337,17 +337,24 @@ def astar_batch(
                     t = np.arange(1, m)[:, None] / max(m, 1)
                     r0 = add(q + t * (s.target - q), s.b) if m > 1 else n_rows[0]
                     goals.append((key, r0, n_rows[0]))
+                # All neighbours of the node at once; only the membership tests run per neighbour.
                 nk = k + offs
                 nq = s.q0 + cfg.step * nk
-                ok = np.all((nq >= lower) & (nq <= upper), axis=1)
-                for i in np.flatnonzero(ok):
-                    nkey, gn = tuple(nk[i].tolist()), g + step_len[i]
-                    if nkey in s.closed or nkey in s.bad or gn >= s.best_g.get(nkey, math.inf) - 1e-12:
-                        continue
-                    r_node = -1 if nkey in s.good else add(nq[i][None], s.b)
-                    r0 = add(q + t_edge * (nq[i] - q), s.b) if cfg.edge_samples else n_rows[0]
-                    cands.append((nkey, gn, key, r_node, r0, n_rows[0]))
-            plans[s.b] = (start_row, goals, cands)
+                inside = np.flatnonzero(np.all((nq >= lower) & (nq <= upper), axis=1))
+                gn_all = g + step_len[inside]
+                pick = [(j, nkey) for j, nkey in enumerate(map(tuple, nk[inside].tolist()))
+                        if nkey not in s.closed and nkey not in s.bad and gn_all[j] < s.best_g.get(nkey, math.inf) - 1e-12]
+                if not pick:
+                    continue
+                sel = inside[[j for j, _ in pick]]
+                keys = [nkey for _, nkey in pick]
+                unknown = np.array([nkey not in s.good for nkey in keys])  # nodes not yet known free get a row
+                r_node = np.full(len(keys), -1)
+                if unknown.any():
+                    r_node[unknown] = add(nq[sel[unknown]], s.b) + np.arange(int(unknown.sum()))
+                r_edge = add((q + t_edge[None] * (nq[sel] - q)[:, None, :]).reshape(-1, n), s.b) if cfg.edge_samples else -1
+                groups.append((key, keys, gn_all[[j for j, _ in pick]], r_node, r_edge, nq[sel]))
+            plans[s.b] = (start_row, goals, groups)
 
         # One batched device call for every row of every active problem, padded to a bucket.
         R = n_rows[0]
@@ -364,7 +371,7 @@ def astar_batch(
 
         now = time.perf_counter()
         for s in active:
-            start_row, goals, cands = plans[s.b]
+            start_row, goals, groups = plans[s.b]
             if first and not free[start_row : start_row + 2].all():
                 bad_start = not free[start_row]
                 s.status = int(Status.START_IN_COLLISION if bad_start else Status.GOAL_IN_COLLISION)
@@ -376,17 +383,21 @@ def astar_batch(
             if s.done:
                 s.finish_time = now - t0
                 continue
-            for nkey, gn, pkey, r_node, r0, r1 in cands:
-                if r_node >= 0:
-                    if not free[r_node]:
-                        s.bad.add(nkey)
+            for pkey, keys, gn, r_node, r_edge, nq in groups:
+                node_ok = np.where(r_node >= 0, free[np.maximum(r_node, 0)], True)
+                edge_ok = free[r_edge : r_edge + len(keys) * cfg.edge_samples].reshape(len(keys), -1).all(1) if cfg.edge_samples else np.ones(len(keys), bool)
+                d = nq - s.target
+                h = np.sqrt(np.sum(d * d, axis=1))
+                for j, nkey in enumerate(keys):
+                    if r_node[j] >= 0:
+                        if not node_ok[j]:
+                            s.bad.add(nkey)
+                            continue
+                        s.good.add(nkey)
+                    if not edge_ok[j] or nkey in s.closed or gn[j] >= s.best_g.get(nkey, math.inf) - 1e-12:
                         continue
-                    s.good.add(nkey)
-                if not free[r0:r1].all() or nkey in s.closed or gn >= s.best_g.get(nkey, math.inf) - 1e-12:
-                    continue
-                s.best_g[nkey], s.parent[nkey] = gn, pkey
-                h = float(np.linalg.norm(s.q0 + cfg.step * np.array(nkey) - s.target))
-                heapq.heappush(s.heap, (gn + h, h, next(tie), nkey))
+                    s.best_g[nkey], s.parent[nkey] = float(gn[j]), pkey
+                    heapq.heappush(s.heap, (float(gn[j] + h[j]), float(h[j]), next(tie), nkey))
             while s.heap and s.heap[0][3] in s.closed:
                 heapq.heappop(s.heap)
             if not s.heap:
