@@ -9,6 +9,9 @@ list of rows, each with the index of its problem's scene, padded to a power-of-t
 compiles for a handful of shapes. The arm, the scene(s) and the margins are arguments of that
 function, never closed-over constants, so a new scene or margin of the same capacity does not
 recompile, and no knob of :class:`AStarConfig` reaches the traced code except the bucket sizes.
+The host side of a round is array code over the popped nodes of *all* problems at once (neighbour
+lattice keys, limits, edge samples, ``g`` and ``h``); only the Open/Closed/known-bad membership tests
+and the heap pushes run per neighbour in Python.
 
 Choices where the paper is vague (DESIGN §1):
 
@@ -311,6 +314,7 @@ def astar_batch(
 
     n_calls, first = 0, True
     active = [s for s in searches if not s.done]
+    O, Es = len(offs), cfg.edge_samples
     while active:
         rows, row_b = [], []  # blocks of [k, n] configurations and their problem index
         n_rows = [0]
@@ -320,41 +324,56 @@ def astar_batch(
             n_rows[0] += len(q)
             return n_rows[0] - len(q)
 
-        plans = {}  # s.b -> (start row, goal checks [(key, r0, r1)], neighbour groups of the popped nodes)
+        # Pop: every active problem takes its best E open nodes (per-problem heaps, host).
+        start_row, goals, popped = {}, {}, []  # popped: (search, key) in problem then pop order
         for s in active:
-            start_row = add(np.stack([s.q0, s.target]), s.b) if first else -1
-            goals, groups = [], []
+            start_row[s.b] = add(np.stack([s.q0, s.target]), s.b) if first else -1
             budget = min(E, cfg.max_nodes - s.expanded)
             while budget > 0 and s.heap:
                 _, _, _, key = heapq.heappop(s.heap)
                 if key in s.closed:
                     continue
                 s.closed[key], budget, s.expanded = s.parent[key], budget - 1, s.expanded + 1
-                k, g = np.array(key, np.int64), s.best_g[key]
-                q = s.q0 + cfg.step * k
-                if np.max(np.abs(q - s.target)) <= cfg.radius:
-                    m = math.ceil(np.linalg.norm(q - s.target) / cfg.resolution)
-                    t = np.arange(1, m)[:, None] / max(m, 1)
-                    r0 = add(q + t * (s.target - q), s.b) if m > 1 else n_rows[0]
-                    goals.append((key, r0, n_rows[0]))
-                # All neighbours of the node at once; only the membership tests run per neighbour.
-                nk = k + offs
-                nq = s.q0 + cfg.step * nk
-                inside = np.flatnonzero(np.all((nq >= lower) & (nq <= upper), axis=1))
-                gn_all = g + step_len[inside]
-                pick = [(j, nkey) for j, nkey in enumerate(map(tuple, nk[inside].tolist()))
-                        if nkey not in s.closed and nkey not in s.bad and gn_all[j] < s.best_g.get(nkey, math.inf) - 1e-12]
-                if not pick:
-                    continue
-                sel = inside[[j for j, _ in pick]]
-                keys = [nkey for _, nkey in pick]
-                unknown = np.array([nkey not in s.good for nkey in keys])  # nodes not yet known free get a row
-                r_node = np.full(len(keys), -1)
-                if unknown.any():
-                    r_node[unknown] = add(nq[sel[unknown]], s.b) + np.arange(int(unknown.sum()))
-                r_edge = add((q + t_edge[None] * (nq[sel] - q)[:, None, :]).reshape(-1, n), s.b) if cfg.edge_samples else -1
-                groups.append((key, keys, gn_all[[j for j, _ in pick]], r_node, r_edge, nq[sel]))
-            plans[s.b] = (start_row, goals, groups)
+                popped.append((s, key))
+        # Expand: the neighbours of every popped node of every problem as [M, O, n] arrays.
+        M = len(popped)
+        K = np.array([key for _, key in popped], np.int64).reshape(M, n)
+        q0 = np.array([s.q0 for s, _ in popped]).reshape(M, n)
+        tg = np.array([s.target for s, _ in popped]).reshape(M, n)
+        g = np.array([s.best_g[key] for s, key in popped])
+        q = q0 + cfg.step * K
+        nk = K[:, None, :] + offs[None]
+        nq = q0[:, None, :] + cfg.step * nk
+        inside = np.all((nq >= lower) & (nq <= upper), axis=2).tolist()
+        gn = (g[:, None] + step_len[None]).tolist()
+        for m in np.flatnonzero(np.max(np.abs(q - tg), axis=1) <= cfg.radius):  # near the target: goal segment
+            s, key = popped[m]
+            c = math.ceil(np.linalg.norm(q[m] - tg[m]) / cfg.resolution)
+            t = np.arange(1, c)[:, None] / max(c, 1)
+            r0 = add(q[m] + t * (tg[m] - q[m]), s.b) if c > 1 else n_rows[0]
+            goals.setdefault(s.b, []).append((key, r0, n_rows[0]))
+        cand = []  # (m, o, key): neighbours not closed, not known bad, and improving g (membership tests only)
+        for m, row in enumerate(nk.tolist()):
+            s = popped[m][0]
+            for o in range(O):
+                if inside[m][o]:
+                    nkey = tuple(row[o])
+                    if nkey not in s.closed and nkey not in s.bad and gn[m][o] < s.best_g.get(nkey, math.inf) - 1e-12:
+                        cand.append((m, o, nkey))
+        cm = np.array([c[0] for c in cand], np.int64)
+        co = np.array([c[1] for c in cand], np.int64)
+        cb = np.array([popped[m][0].b for m in cm], np.int32)
+        unknown = np.array([c[2] not in popped[c[0]][0].good for c in cand], bool)  # nodes not yet known free get a row
+        r_node = np.full(len(cand), -1)
+        if unknown.any():
+            r_node[unknown] = n_rows[0] + np.arange(int(unknown.sum()))
+            rows.append(nq[cm[unknown], co[unknown]]), row_b.append(cb[unknown])
+            n_rows[0] += int(unknown.sum())
+        r_edge = n_rows[0]
+        if Es and len(cand):
+            qm = q[cm][:, None, :]
+            rows.append((qm + t_edge[None] * (nq[cm, co][:, None, :] - qm)).reshape(-1, n)), row_b.append(np.repeat(cb, Es))
+            n_rows[0] += len(cand) * Es
 
         # One batched device call for every row of every active problem, padded to a bucket.
         R = n_rows[0]
@@ -369,35 +388,37 @@ def astar_batch(
         )
         n_calls += 1
 
+        # Update: start/goal checks, then every candidate in pop order (Closed, Open, known free/bad).
+        node_ok = np.where(r_node >= 0, free[np.maximum(r_node, 0)], True).tolist()
+        edge_ok = (free[r_edge : r_edge + len(cand) * Es].reshape(len(cand), Es).all(1) if Es else np.ones(len(cand), bool)).tolist()
+        d = nq[cm, co] - tg[cm]
+        h = np.sqrt(np.sum(d * d, axis=1)).tolist()
         now = time.perf_counter()
         for s in active:
-            start_row, goals, groups = plans[s.b]
-            if first and not free[start_row : start_row + 2].all():
-                bad_start = not free[start_row]
+            if first and not free[start_row[s.b] : start_row[s.b] + 2].all():
+                bad_start = not free[start_row[s.b]]
                 s.status = int(Status.START_IN_COLLISION if bad_start else Status.GOAL_IN_COLLISION)
                 s.done, s.expanded = True, 0
-            for key, r0, r1 in ([] if s.done else goals):  # in pop order: the best popped goal wins
+            for key, r0, r1 in ([] if s.done else goals.get(s.b, [])):  # in pop order: the best popped goal wins
                 if free[r0:r1].all():
                     s.status, s.done, s.goal_key = int(Status.SUCCESS), True, key
                     break
             if s.done:
                 s.finish_time = now - t0
+        for j, (m, o, nkey) in enumerate(cand):
+            s, pkey = popped[m]
+            if s.done:
                 continue
-            for pkey, keys, gn, r_node, r_edge, nq in groups:
-                node_ok = np.where(r_node >= 0, free[np.maximum(r_node, 0)], True)
-                edge_ok = free[r_edge : r_edge + len(keys) * cfg.edge_samples].reshape(len(keys), -1).all(1) if cfg.edge_samples else np.ones(len(keys), bool)
-                d = nq - s.target
-                h = np.sqrt(np.sum(d * d, axis=1))
-                for j, nkey in enumerate(keys):
-                    if r_node[j] >= 0:
-                        if not node_ok[j]:
-                            s.bad.add(nkey)
-                            continue
-                        s.good.add(nkey)
-                    if not edge_ok[j] or nkey in s.closed or gn[j] >= s.best_g.get(nkey, math.inf) - 1e-12:
-                        continue
-                    s.best_g[nkey], s.parent[nkey] = float(gn[j]), pkey
-                    heapq.heappush(s.heap, (float(gn[j] + h[j]), float(h[j]), next(tie), nkey))
+            if r_node[j] >= 0:
+                if not node_ok[j]:
+                    s.bad.add(nkey)
+                    continue
+                s.good.add(nkey)
+            if not edge_ok[j] or nkey in s.closed or gn[m][o] >= s.best_g.get(nkey, math.inf) - 1e-12:
+                continue
+            s.best_g[nkey], s.parent[nkey] = gn[m][o], pkey
+            heapq.heappush(s.heap, (gn[m][o] + h[j], h[j], next(tie), nkey))
+        for s in (s for s in active if not s.done):
             while s.heap and s.heap[0][3] in s.closed:
                 heapq.heappop(s.heap)
             if not s.heap:
