@@ -11,12 +11,16 @@ Problem sets (``--sets``):
 
 For each set and batch size B (``--batches``; problems are tiled when B exceeds the distinct ones):
 the first call (compile included), the median of ``--repeats`` warm calls, plans per second,
-success rate and median joint-space / end-effector path length of the solved problems. Then the
-single-problem latency: ``plan`` on ``--latency-n`` distinct problems one at a time, warm, median
-and 95th percentile, with their success and path length. Writes ``<out>/02_planning.json``.
+success rate and median joint-space / end-effector path length of the solved problems, and where
+the last warm call spent its time (``stage_s``: APF, escape rounds, IRRT, smoothing). Before the
+batches, the single-problem latency: ``plan`` on ``--latency-n`` distinct problems one at a time,
+warm, median and 95th percentile, with their success and path length. Writes
+``<out>/02_planning.json``; ``--append`` keeps the rows of an earlier run on the same device that
+this one does not re-measure (a long GPU sweep split over several device calls).
 
   python experiments/02_planning.py --batches 1 16 64 256        # CPU
   python experiments/02_planning.py --batches 1 256 4096 16384   # GPU
+  python experiments/02_planning.py --batches 4096 --latency-n 0 --append   # one more row
   python experiments/02_planning.py --small                      # smoke test
 """
 
@@ -93,18 +97,38 @@ def _summary(res) -> dict:
                        "irrt": int((res.stats["stage"] == 2).sum()), "failed": int((~ok).sum())}}
 
 
+class StageClock:
+    """``plan_batch``'s progress callback that books the wall time between two ticks to the stage
+    of the later tick (``apf``, ``escape`` rounds with their A* and APF re-run, ``irrt`` — its 0 tick
+    books the dense re-check before it —, ``smooth``), so a row says where its time went."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+        self._last = None
+
+    def start(self) -> None:
+        self.seconds, self._last = {}, time.perf_counter()
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        now = time.perf_counter()
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + now - self._last
+        self._last = now
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64, 256])
     p.add_argument("--sets", nargs="+", default=list(SETS), choices=SETS)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--latency-n", type=int, default=10, help="distinct problems for the single-problem latency")
+    p.add_argument("--latency-n", type=int, default=10, help="distinct problems for the single-problem latency (0: skip)")
     p.add_argument("--tabletop-scenes", type=int, default=8)
     p.add_argument("--tabletop-distinct", type=int, default=256, help="distinct table-top problems (tiled past it)")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto", help="table-top arm")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
+    p.add_argument("--append", action="store_true",
+                   help="keep the rows and latencies of <out>/02_planning.json (same device) that this run does not measure")
     args = p.parse_args(argv)
     if args.small:
         _bench.smoke_cache()
@@ -113,13 +137,14 @@ def main(argv=None) -> dict:
         args.tabletop_scenes, args.tabletop_distinct = 1, 1
     dev = _bench.device_info()
     rows, latency, sets = [], [], {}
+    kept = _kept(args.out, dev) if args.append else {"rows": [], "latency": [], "sets": {}}
     print(f"{dev['device']}")
     print(f"{'set':>12} {'B':>6} {'first s':>8} {'median s':>9} {'plans/s':>9} {'success':>8} {'q len':>7} {'ee len':>7}")
     orchards = orchard_scenes(args.sets, args.seed)
 
     def save() -> dict:
-        out = {"experiment": NAME, "command": _bench.command_line(), "method": "research", "sets": sets,
-               "batches": sorted(args.batches), "repeats": args.repeats, **dev, "rows": rows, "latency": latency}
+        out = combined(kept, rows, latency, sets)
+        out.update({"experiment": NAME, "method": "research", "repeats": args.repeats, **dev})
         _bench.write_json(args.out, NAME, out)
         return out
 
@@ -129,32 +154,19 @@ def main(argv=None) -> dict:
         ps = problem_set(name, n, args.seed, args, orchards)
         sets[name] = {"describe": ps["describe"], "distinct_problems": ps["distinct"], "setup_s": time.perf_counter() - t0}
         arm = ps["arm"]
-        # Single-problem latency first (a run cut short in the big batches keeps it): plan() per problem,
-        # warm (one call first compiles the B = 1 bucket).
-        times, ok, qlen = [], [], []
-        one = lambda i: jp.plan(arm, _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
-                                key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status")
-        one(0)
-        for i in range(args.latency_n):
-            t0 = time.perf_counter()
-            r = one(i)
-            times.append(time.perf_counter() - t0)
-            ok.append(bool(r.success))
-            qlen.append(float(r.stats["joint_path_length"]) if bool(r.success) else np.nan)
-        st = _bench.stats(times)
-        lat = {"set": name, "n": args.latency_n, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
-               "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"],
-               "times_s": times}
-        latency.append(lat)
-        print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
-        save()
+        if args.latency_n:
+            latency.append(single_latency(ps, name, args))
+            save()
         for B in sorted(args.batches):
             qs, qg = ps["q_start"][:B], ps["q_goal"][:B]
             sc = _take(ps["scene"], np.arange(B), ps["batched"])
             key = jax.random.PRNGKey(args.seed + 1)
 
+            clock = StageClock()
+
             def call():
-                return jp.plan_batch(arm, sc, qs, qg, key=key, on_invalid="status")
+                clock.start()
+                return jp.plan_batch(arm, sc, qs, qg, key=key, on_invalid="status", progress=clock)
 
             t0 = time.perf_counter()
             call()
@@ -162,14 +174,59 @@ def main(argv=None) -> dict:
             res, times = _bench.timed(call, args.repeats)
             med = float(np.median(times))
             row = {"set": name, "B": B, "first_s": first, "median_s": med, "min_s": float(min(times)),
-                   "plans_per_s": B / med, **_summary(res)}
+                   "repeats": args.repeats, "plans_per_s": B / med, "stage_s": clock.seconds,  # stage_s: the last warm call
+                   **_summary(res)}
             rows.append(row)
             ql, el = row["median_joint_path_length_rad"], row["median_ee_path_length_m"]
             print(f"{name:>12} {B:>6} {first:>8.2f} {med:>9.3f} {B / med:>9.2f} {row['success']:>8.2f} "
-                  f"{ql if ql is not None else float('nan'):>7.3f} {el if el is not None else float('nan'):>7.3f}")
+                  f"{ql if ql is not None else float('nan'):>7.3f} {el if el is not None else float('nan'):>7.3f}  "
+                  + " ".join(f"{k} {v:.2f}s" for k, v in clock.seconds.items()))
             save()  # after every batch size: a run cut short keeps what it measured
         out = save()
     return out
+
+
+def single_latency(ps: dict, name: str, args) -> dict:
+    """Single-problem latency: ``plan()`` on ``args.latency_n`` distinct problems one at a time, warm
+    (one call first compiles the B = 1 bucket); run before the big batches, so a run cut short keeps it."""
+    times, ok, qlen = [], [], []
+    one = lambda i: jp.plan(ps["arm"], _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
+                            key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status")
+    one(0)
+    for i in range(args.latency_n):
+        t0 = time.perf_counter()
+        r = one(i)
+        times.append(time.perf_counter() - t0)
+        ok.append(bool(r.success))
+        qlen.append(float(r.stats["joint_path_length"]) if bool(r.success) else np.nan)
+    st = _bench.stats(times)
+    print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
+    return {"set": name, "n": args.latency_n, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
+            "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"], "times_s": times}
+
+
+def combined(kept: dict, rows: list, latency: list, sets: dict) -> dict:
+    """This run's rows, latencies and sets over those of an earlier run (``--append``): a (set, B) row
+    or a set's latency measured now replaces the earlier one; rows sorted by set and B."""
+    new = {(r["set"], r["B"]) for r in rows}
+    all_rows = sorted([r for r in kept["rows"] if (r["set"], r["B"]) not in new] + rows, key=lambda r: (r["set"], r["B"]))
+    measured = {x["set"] for x in latency}
+    return {"command": " ; ".join(filter(None, [kept.get("command"), _bench.command_line()])),
+            "sets": {**kept["sets"], **sets}, "batches": sorted({r["B"] for r in all_rows}), "rows": all_rows,
+            "latency": [r for r in kept["latency"] if r["set"] not in measured] + latency}
+
+
+def _kept(out_dir: str, dev: dict) -> dict:
+    """The earlier run of ``--append``: ``<out>/02_planning.json`` if it was measured on this device kind."""
+    import json
+
+    path = os.path.join(out_dir, NAME + ".json")
+    if not os.path.exists(path):
+        return {"rows": [], "latency": [], "sets": {}}
+    old = json.load(open(path))
+    if old.get("device") != dev["device"]:
+        raise SystemExit(f"--append: {path} was measured on {old.get('device')!r}, this run is on {dev['device']!r}")
+    return old
 
 
 if __name__ == "__main__":

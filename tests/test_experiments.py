@@ -66,3 +66,22 @@ def test_fruit_families_merge_runs_of_disjoint_families(tmp_path):
         mod.main(["--merge", a, a, "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="standoff"):
         mod.main(["--merge", a, run("c.json", ["banana"], 1.0, standoff=0.0), "--out", str(tmp_path)])
+
+
+def test_planning_append_keeps_the_rows_it_does_not_remeasure(tmp_path):
+    """A GPU sweep split over device calls: ``--append`` keeps the earlier run's other batch sizes and
+    its latency, replaces a re-measured row, and refuses a file measured on another device."""
+    mod = _load("02_planning")
+    kept = {"command": "python a", "sets": {"tabletop20": {"describe": "x"}},
+            "rows": [{"set": "tabletop20", "B": 256, "median_s": 7.0}, {"set": "tabletop20", "B": 1024, "median_s": 30.0}],
+            "latency": [{"set": "tabletop20", "median_s": 0.3}]}
+    out = mod.combined(kept, [{"set": "tabletop20", "B": 4096, "median_s": 60.0}, {"set": "tabletop20", "B": 1024, "median_s": 20.0}],
+                       [], {"tabletop20": {"describe": "x"}})
+    assert [(r["B"], r["median_s"]) for r in out["rows"]] == [(256, 7.0), (1024, 20.0), (4096, 60.0)]
+    assert out["batches"] == [256, 1024, 4096] and out["latency"] == kept["latency"]
+    assert out["command"].startswith("python a ; ")
+    assert mod.combined(kept, [], [{"set": "tabletop20", "median_s": 0.2}], {})["latency"] == [{"set": "tabletop20", "median_s": 0.2}]
+    (tmp_path / "02_planning.json").write_text(json.dumps({**kept, "device": "gpu:NVIDIA H200"}))
+    assert mod._kept(str(tmp_path), {"device": "gpu:NVIDIA H200"})["rows"] == kept["rows"]
+    with pytest.raises(SystemExit, match="measured on"):
+        mod._kept(str(tmp_path), {"device": "cpu:cpu"})
