@@ -493,7 +493,6 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                     if escaped[j]:
                         segments[i].append(np.asarray(a.path)[j, 1 : int(a.n_waypoints[j])])
             status[stuck[~escaped]] = Status.NO_ESCAPE
-            tick("escape", int(escaped.sum()), len(stuck))
             go = stuck[escaped]
             at_goal = np.array([np.all(np.abs(segments[i][-1][-1] - qg[i]) <= 1e-6) if len(segments[i][-1]) else False for i in go], bool)
             status[go[at_goal]] = Status.REACHED
@@ -504,6 +503,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 for j, i in enumerate(go):
                     segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
                 status[go] = r.status
+            tick("escape", int(escaped.sum()), len(stuck))  # after the round's APF from the escape points
         status[(status == Status.REACHED) & np.any(np.abs(np.stack([np.concatenate(g)[-1] for g in segments]) - qg) > 1e-6, axis=1)] = Status.LOCAL_MINIMUM
         stats["stage"][status == Status.REACHED] = np.where(stats["escapes"][status == Status.REACHED] > 0, 1, 0)
     elif method == "astar":
