@@ -119,7 +119,7 @@ def main(argv=None) -> dict:
             rows.append(r)
             pct = f"{100 * r['roofline_fraction']:.2f}" if peak else "-"
             print(f"{n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {fl:>9} {pct:>7}")
-        _write(args, arm, arm_label, peak, dev, rows)  # after every scene: a run cut short keeps what it measured
+            _write(args, arm, arm_label, peak, dev, rows)  # after every batch: a run cut short keeps what it measured
     return _write(args, arm, arm_label, peak, dev, rows)
 
 
