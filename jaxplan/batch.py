@@ -138,22 +138,22 @@ def _apf_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_a
     def one(arm, s, a, b, p, m):
         return apf(arm, s, a, b, p, m, config=config)
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, None), mesh)(arm, scene, qs, qg, params, margin)
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, params, margin)
 
 
 @functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
 def _temp_batch(arm, scene, q, qg, params, margin, *, scene_axis, mesh=None):
-    return _sh.batch_map(temporary_target, (None, scene_axis, 0, 0, 0, None), mesh)(arm, scene, q, qg, params, margin)
+    return _sh.batch_map(temporary_target, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, q, qg, params, margin)
 
 
 @functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
 def _segment_batch(arm, scene, qa, qb, resolution, margin, *, scene_axis, mesh=None):
-    return _sh.batch_map(smoothing.segment_free, (None, scene_axis, 0, 0, None, None), mesh)(arm, scene, qa, qb, resolution, margin)
+    return _sh.batch_map(smoothing.segment_free, (None, scene_axis, 0, 0, None, 0), mesh)(arm, scene, qa, qb, resolution, margin)
 
 
 @functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
 def _path_free_batch(arm, scene, path, n, resolution, margin, *, scene_axis, mesh=None):
-    return _sh.batch_map(smoothing.path_free, (None, scene_axis, 0, 0, None, None), mesh)(arm, scene, path, n, resolution, margin)
+    return _sh.batch_map(smoothing.path_free, (None, scene_axis, 0, 0, None, 0), mesh)(arm, scene, path, n, resolution, margin)
 
 
 @functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
@@ -206,7 +206,7 @@ def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, 
             execution_time=duration,
         )
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, None, None), mesh)(arm, scene, path, n, keys, resolution, margin)
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, None, 0), mesh)(arm, scene, path, n, keys, resolution, margin)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -230,12 +230,14 @@ def _clearance_batch(arm, scene, q, *, scene_axis):
     return jax.vmap(lambda s, x: clearance(arm, s, x), in_axes=(scene_axis, 0))(scene, q)
 
 
-def _input_status(arm, scene, qs, qg, margin, scene_axis, on_invalid: str) -> np.ndarray:
-    """Status per problem from start/goal limits and collisions; raises when ``on_invalid='raise'``."""
+def _input_status(arm, scene, qs, qg, scene_axis, on_invalid: str) -> tuple[np.ndarray, np.ndarray]:
+    """Status per problem from start/goal limits and collisions, and the [B] smaller clearance of each
+    problem's start and goal (m); raises when ``on_invalid='raise'``."""
     lim = np.asarray(within_limits(arm, jnp.asarray(np.concatenate([qs, qg]), jnp.float32)))
     B = len(qs)
-    free_s = np.asarray(_clearance_batch(arm, scene, jnp.asarray(qs, jnp.float32), scene_axis=scene_axis)) > 0
-    free_g = np.asarray(_clearance_batch(arm, scene, jnp.asarray(qg, jnp.float32), scene_axis=scene_axis)) > 0
+    c_s = np.asarray(_clearance_batch(arm, scene, jnp.asarray(qs, jnp.float32), scene_axis=scene_axis))
+    c_g = np.asarray(_clearance_batch(arm, scene, jnp.asarray(qg, jnp.float32), scene_axis=scene_axis))
+    free_s, free_g = c_s > 0, c_g > 0
     status = np.full(B, Status.NOT_RUN, np.int32)
     status[~free_g] = Status.GOAL_IN_COLLISION
     status[~free_s] = Status.START_IN_COLLISION
@@ -252,7 +254,16 @@ def _input_status(arm, scene, qs, qg, margin, scene_axis, on_invalid: str) -> np
                 f"problem {i}: {which} joint {arm.joint_names[j]} = {q[j]:.4f} rad is outside its limits [{lo[j]:.4f}, {hi[j]:.4f}]"
             )
         raise CollisionError(f"problem {i}: {which} configuration {np.round(q, 4).tolist()} is in collision{_contact_text(arm, scene, q, i)}")
-    return status
+    return status, np.minimum(c_s, c_g)
+
+
+def endpoint_margin(margin: Any, c_end: np.ndarray) -> np.ndarray:
+    """[B] margin each problem plans with: ``margin``, or half its endpoints' clearance ``c_end`` where a
+    start or goal is closer than ``margin`` to an obstacle without touching it (MotionBenchMaker's
+    grasp poses are), so that problem can still leave its start and reach its goal, with positive
+    clearance all along. Problems whose endpoints keep the margin plan exactly as before."""
+    m = np.broadcast_to(np.asarray(margin, np.float32), np.shape(c_end))
+    return np.where(c_end > m, m, 0.5 * np.maximum(c_end, 0.0)).astype(np.float32)
 
 
 def _contact_text(arm: Arm, scene: Scene, q: np.ndarray, i: int) -> str:
@@ -346,7 +357,9 @@ def plan_batch(
       params: APF gains (traced; default :class:`APFParams`); each leaf a scalar (shared) or a [B]
         array (one value per problem). rrt_params: IRRT gains, likewise.
       config: static pipeline configuration.
-      margin: obstacle clearance every configuration of a path keeps, m.
+      margin: obstacle clearance every configuration of a path keeps, m. A problem whose start or
+        goal is closer than that to an obstacle (without touching it) plans with half its endpoints'
+        clearance instead (:func:`endpoint_margin`; ``stats["margin"]`` holds each problem's).
       on_invalid: ``"raise"`` (default: a start/goal out of limits or in collision raises
         :class:`~jaxplan.errors.InputError` / :class:`~jaxplan.errors.CollisionError`) or
         ``"status"`` (mark those problems with a :class:`Status` and plan the rest).
@@ -387,13 +400,15 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     ax = 0 if batched else None
     tick = progress or (lambda *_: None)
 
-    status = _input_status(arm, scene, qs, qg, margin, ax, on_invalid)
+    status, c_end = _input_status(arm, scene, qs, qg, ax, on_invalid)
     valid = status == Status.NOT_RUN
+    m_b = endpoint_margin(margin, c_end)  # [B]: margin, lowered only for endpoints closer than it
+    rrt_params = dataclasses.replace(rrt_params, margin=jnp.asarray(endpoint_margin(np.asarray(rrt_params.margin), c_end),
+                                                                   jnp.result_type(float)))
     stats = {k: np.zeros(B, np.int64) for k in ("apf_steps", "escapes", "astar_nodes", "rrt_iterations")}
     stats["stage"] = np.full(B, -1, np.int64)
     t_done = np.full(B, np.nan)
     segments: list[list[np.ndarray]] = [[qs[i : i + 1]] for i in range(B)]
-    margin_j = jnp.float32(margin)
 
     def sub(idx: np.ndarray):
         """Scene of the problems ``idx`` and their row indices, padded to a bucket (a multiple of the devices)."""
@@ -413,7 +428,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     def run_apf(idx: np.ndarray, q_from: np.ndarray, q_to: np.ndarray):
         s, pidx = sub(idx)
         P = len(pidx)
-        r = _apf_batch(arm, s, rows(q_from, P), rows(q_to, P), take(params, pidx), margin_j, config=config.apf, scene_axis=ax, mesh=mesh)
+        r = _apf_batch(arm, s, rows(q_from, P), rows(q_to, P), take(params, pidx), rows(m_b[idx], P), config=config.apf, scene_axis=ax, mesh=mesh)
         return jax.tree.map(lambda x: x[: len(idx)], _sh.host(r))
 
     def run_rrt(idx: np.ndarray):
@@ -464,7 +479,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 s, pidx = sub(short)
                 P = len(pidx)
                 free = _sh.host(_segment_batch(arm, s, rows(last[short], P), rows(qg[short], P),
-                                                 jnp.float32(config.resolution), margin_j, scene_axis=ax, mesh=mesh))[: len(short)]
+                                                 jnp.float32(config.resolution), rows(m_b[short], P), scene_axis=ax, mesh=mesh))[: len(short)]
                 for i in short[free]:
                     segments[i].append(qg[i : i + 1])
                 status[short[~free]] = Status.LOCAL_MINIMUM
@@ -475,7 +490,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             q_here = last[stuck]
             s, pidx = sub(stuck)
             P = len(pidx)
-            q_temp, _, _ = _temp_batch(arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx), margin_j, scene_axis=ax, mesh=mesh)
+            q_temp, _, _ = _temp_batch(arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx), rows(m_b[stuck], P), scene_axis=ax, mesh=mesh)
             q_temp = np.where(to_goal[stuck, None], qg[stuck], _sh.host(q_temp)[: len(stuck)])
             to_goal[stuck] = False
             stats["escapes"][stuck] += 1
@@ -486,7 +501,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                     segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
                 stats["apf_steps"][stuck] += r.steps
             else:
-                a = astar_batch(arm, _take(scene, stuck) if batched else scene, q_here, q_temp, config=config.astar, margin=margin)
+                a = astar_batch(arm, _take(scene, stuck) if batched else scene, q_here, q_temp, config=config.astar, margin=m_b[stuck])
                 escaped = np.asarray(a.success)
                 stats["astar_nodes"][stuck] += np.asarray(a.nodes_expanded)
                 for j, i in enumerate(stuck):
@@ -510,7 +525,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         idx = np.where(valid)[0]
         tick("astar", 0, len(idx))
         if len(idx):
-            a = astar_batch(arm, _take(scene, idx) if batched else scene, qs[idx], qg[idx], config=config.astar, margin=margin)
+            a = astar_batch(arm, _take(scene, idx) if batched else scene, qs[idx], qg[idx], config=config.astar, margin=m_b[idx])
             stats["astar_nodes"][idx] = np.asarray(a.nodes_expanded)
             ok = np.asarray(a.success)
             for j, i in enumerate(idx):
@@ -530,7 +545,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         s, pidx = sub(reached)
         P = len(pidx)
         free = _sh.host(_path_free_batch(arm, s, rows(path[reached], P), rows(count[reached], P, np.int32), jnp.float32(config.resolution),
-                                         margin_j, scene_axis=ax, mesh=mesh))[: len(reached)]
+                                         rows(m_b[reached], P), scene_axis=ax, mesh=mesh))[: len(reached)]
         status[reached[~free]] = Status.PATH_IN_COLLISION
         reached = reached[free]
     t_done[reached] = time.perf_counter() - t_begin
@@ -548,7 +563,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     s_all, pidx = sub(np.arange(B))
     P = len(pidx)
     fin = _finish_batch(arm, s_all, rows(path, P), rows(count, P, np.int32), take(keys, pidx),
-                        jnp.float32(config.resolution), margin_j, scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
+                        jnp.float32(config.resolution), rows(m_b, P), scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
     fin = jax.tree.map(lambda x: x[:B], _sh.host(fin))
     tick("smooth", B, B)
     solved = status == Status.REACHED
@@ -582,6 +597,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         batch_time=np.full(B, total),
         q_start=qs,
         q_goal=qg,
+        margin=m_b,
     )
     stats["stage"][~solved] = -1
     return PlanResult(path=out_path, n_waypoints=out_n, success=solved, status=status, stats=stats)

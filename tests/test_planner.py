@@ -57,6 +57,26 @@ def test_plan_batch_equals_loop_of_plan_and_is_deterministic(ur5):
     assert np.all(np.isfinite(res.stats["ee_path_length"])) and np.all(res.stats["execution_time"] > 0)
 
 
+def test_endpoints_closer_than_the_margin_plan_with_a_lower_margin(ur5):
+    """MotionBenchMaker-style endpoints (closer to an obstacle than the margin, not touching it) used to
+    fail every stage; they now plan with half their clearance as margin, collision-free in MuJoCo."""
+    scene, qs, qg = _small_problems()
+    c_end = np.minimum(np.asarray(jp.clearance(ur5, scene, qs)), np.asarray(jp.clearance(ur5, scene, qg)))
+    margin = float(c_end.max()) + 0.01  # every endpoint is closer than this
+    res = jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), margin=margin)
+    np.testing.assert_allclose(res.stats["margin"], 0.5 * c_end, rtol=1e-6)
+    assert res.success.all(), [Status(int(s)).name for s in res.status]
+    assert jp.validate(ur5, scene, res.path, res.n_waypoints, q_start=qs, q_goal=qg, backend="native").all()
+    for i in range(len(qs)):  # the path keeps the lowered margin (dense JAX re-check at 0.01 rad)
+        p = res.path[i, : res.n_waypoints[i]]
+        k = np.linspace(0, 1, 51)[:, None, None]
+        dense = (p[:-1][None] + k * (p[1:] - p[:-1])[None]).reshape(-1, 6)
+        assert float(np.min(np.asarray(jp.clearance(ur5, scene, dense)))) > res.stats["margin"][i] - 1e-4
+    default = jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3))  # endpoints keep 0.01 m: unchanged
+    np.testing.assert_array_equal(default.stats["margin"], np.float32(0.01))
+    np.testing.assert_array_equal(batch.endpoint_margin(0.02, np.array([0.05, 0.01, 0.0])), np.float32([0.02, 0.005, 0.0]))
+
+
 def test_new_gain_does_not_recompile(ur5):
     scene, qs, qg = _small_problems()
     key = jax.random.PRNGKey(0)
