@@ -38,7 +38,7 @@ from ._checks import as_float_array, check_plan_call
 from .apf import APFConfig, apf, temporary_target
 from .astar import AStarConfig, astar_batch
 from .errors import CollisionError, ConfigError, InputError
-from .geometry import clearance, within_limits
+from .geometry import clearance, sphere_clearance, within_limits
 from .kinematics import Arm
 from .potentials import APFParams
 from .rrt import RRTConfig, RRTParams, plain_rrt_params, rrt_grow, rrt_init, rrt_result, rrt_running
@@ -226,17 +226,19 @@ def _check_problems(arm: Arm, scene: Scene, q_starts: Any, q_goals: Any) -> tupl
 
 @functools.partial(jax.jit, static_argnames=("scene_axis",))
 def _clearance_batch(arm, scene, q, *, scene_axis):
-    """[B] clearance of B configurations (scene shared or one per row)."""
-    return jax.vmap(lambda s, x: clearance(arm, s, x), in_axes=(scene_axis, 0))(scene, q)
+    """[B] clearance (obstacles and self) and [B] obstacle clearance (the one a margin applies to,
+    :func:`jaxplan.geometry.is_free`) of B configurations (scene shared or one per row)."""
+    both = lambda s, x: (clearance(arm, s, x), jnp.min(sphere_clearance(arm, s, x), axis=-1))
+    return jax.vmap(both, in_axes=(scene_axis, 0))(scene, q)
 
 
 def _input_status(arm, scene, qs, qg, scene_axis, on_invalid: str) -> tuple[np.ndarray, np.ndarray]:
-    """Status per problem from start/goal limits and collisions, and the [B] smaller clearance of each
-    problem's start and goal (m); raises when ``on_invalid='raise'``."""
+    """Status per problem from start/goal limits and collisions, and the [B] smaller obstacle clearance
+    of each problem's start and goal (m); raises when ``on_invalid='raise'``."""
     lim = np.asarray(within_limits(arm, jnp.asarray(np.concatenate([qs, qg]), jnp.float32)))
     B = len(qs)
-    c_s = np.asarray(_clearance_batch(arm, scene, jnp.asarray(qs, jnp.float32), scene_axis=scene_axis))
-    c_g = np.asarray(_clearance_batch(arm, scene, jnp.asarray(qg, jnp.float32), scene_axis=scene_axis))
+    (c_s, o_s), (c_g, o_g) = (jax.tree.map(np.asarray, _clearance_batch(arm, scene, jnp.asarray(q, jnp.float32), scene_axis=scene_axis))
+                              for q in (qs, qg))
     free_s, free_g = c_s > 0, c_g > 0
     status = np.full(B, Status.NOT_RUN, np.int32)
     status[~free_g] = Status.GOAL_IN_COLLISION
@@ -254,12 +256,12 @@ def _input_status(arm, scene, qs, qg, scene_axis, on_invalid: str) -> tuple[np.n
                 f"problem {i}: {which} joint {arm.joint_names[j]} = {q[j]:.4f} rad is outside its limits [{lo[j]:.4f}, {hi[j]:.4f}]"
             )
         raise CollisionError(f"problem {i}: {which} configuration {np.round(q, 4).tolist()} is in collision{_contact_text(arm, scene, q, i)}")
-    return status, np.minimum(c_s, c_g)
+    return status, np.minimum(o_s, o_g)
 
 
 def endpoint_margin(margin: Any, c_end: np.ndarray) -> np.ndarray:
-    """[B] margin each problem plans with: ``margin``, or half its endpoints' clearance ``c_end`` where a
-    start or goal is closer than ``margin`` to an obstacle without touching it (MotionBenchMaker's
+    """[B] margin each problem plans with: ``margin``, or half its endpoints' obstacle clearance ``c_end``
+    where a start or goal is closer than ``margin`` to an obstacle without touching it (MotionBenchMaker's
     grasp poses are), so that problem can still leave its start and reach its goal, with positive
     clearance all along. Problems whose endpoints keep the margin plan exactly as before."""
     m = np.broadcast_to(np.asarray(margin, np.float32), np.shape(c_end))

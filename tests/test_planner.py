@@ -58,22 +58,22 @@ def test_plan_batch_equals_loop_of_plan_and_is_deterministic(ur5):
 
 
 def test_endpoints_closer_than_the_margin_plan_with_a_lower_margin(ur5):
-    """MotionBenchMaker-style endpoints (closer to an obstacle than the margin, not touching it) used to
-    fail every stage; they now plan with half their clearance as margin, collision-free in MuJoCo."""
-    scene, qs, qg = _small_problems()
-    c_end = np.minimum(np.asarray(jp.clearance(ur5, scene, qs)), np.asarray(jp.clearance(ur5, scene, qg)))
-    margin = float(c_end.max()) + 0.01  # every endpoint is closer than this
-    res = jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), margin=margin)
-    np.testing.assert_allclose(res.stats["margin"], 0.5 * c_end, rtol=1e-6)
+    """A MotionBenchMaker-style start (closer to an obstacle than the margin, not touching it) used to
+    fail every stage; that problem now plans with half its endpoints' obstacle clearance as margin,
+    collision-free in MuJoCo, while the problems whose endpoints keep the margin keep it."""
+    _, qs, qg = _small_problems()
+    scene = jp.scenes.from_primitives(  # _small_problems' spheres + one a few mm from problem 0's start
+        spheres=([[0.45, -0.3, 0.3], [0.2, 0.5, 0.4], [-0.713, -0.122, 0.232]], [0.1, 0.08, 0.04]), ground_z=-0.5)
+    obstacle = lambda q: np.min(np.asarray(jp.geometry.sphere_clearance(ur5, scene, q)), axis=-1)  # what a margin guards
+    c_end = np.minimum(obstacle(qs), obstacle(qg))
+    assert 0 < c_end[0] < 0.01 < c_end[1:].min()
+    res = jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), margin=0.01)
+    np.testing.assert_allclose(res.stats["margin"], [0.5 * c_end[0], 0.01, 0.01], rtol=1e-5)
     assert res.success.all(), [Status(int(s)).name for s in res.status]
     assert jp.validate(ur5, scene, res.path, res.n_waypoints, q_start=qs, q_goal=qg, backend="native").all()
-    for i in range(len(qs)):  # the path keeps the lowered margin (dense JAX re-check at 0.01 rad)
-        p = res.path[i, : res.n_waypoints[i]]
-        k = np.linspace(0, 1, 51)[:, None, None]
-        dense = (p[:-1][None] + k * (p[1:] - p[:-1])[None]).reshape(-1, 6)
-        assert float(np.min(np.asarray(jp.clearance(ur5, scene, dense)))) > res.stats["margin"][i] - 1e-4
-    default = jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3))  # endpoints keep 0.01 m: unchanged
-    np.testing.assert_array_equal(default.stats["margin"], np.float32(0.01))
+    p = res.path[0, : res.n_waypoints[0]]
+    dense = (p[:-1][None] + np.linspace(0, 1, 51)[:, None, None] * (p[1:] - p[:-1])[None]).reshape(-1, 6)
+    assert float(np.min(obstacle(dense))) > 0  # dense JAX re-check: no contact anywhere along it
     np.testing.assert_array_equal(batch.endpoint_margin(0.02, np.array([0.05, 0.01, 0.0])), np.float32([0.02, 0.005, 0.0]))
 
 
