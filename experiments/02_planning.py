@@ -223,7 +223,8 @@ def _kept(out_dir: str, dev: dict) -> dict:
     path = os.path.join(out_dir, NAME + ".json")
     if not os.path.exists(path):
         return {"rows": [], "latency": [], "sets": {}}
-    old = json.load(open(path))
+    with open(path) as f:
+        old = json.load(f)
     if old.get("device") != dev["device"]:
         raise SystemExit(f"--append: {path} was measured on {old.get('device')!r}, this run is on {dev['device']!r}")
     return old

@@ -320,7 +320,8 @@ def astar_batch(
         n_rows = [0]
 
         def add(q, b):
-            rows.append(q), row_b.append(np.full(len(q), b, np.int32))
+            """Appends rows q [k, n] of problem(s) b (one index, or [k]); returns the first row's index."""
+            rows.append(q), row_b.append(np.broadcast_to(np.asarray(b, np.int32), (len(q),)))
             n_rows[0] += len(q)
             return n_rows[0] - len(q)
 
@@ -365,15 +366,9 @@ def astar_batch(
         cb = np.array([popped[m][0].b for m in cm], np.int32)
         unknown = np.array([c[2] not in popped[c[0]][0].good for c in cand], bool)  # nodes not yet known free get a row
         r_node = np.full(len(cand), -1)
-        if unknown.any():
-            r_node[unknown] = n_rows[0] + np.arange(int(unknown.sum()))
-            rows.append(nq[cm[unknown], co[unknown]]), row_b.append(cb[unknown])
-            n_rows[0] += int(unknown.sum())
-        r_edge = n_rows[0]
-        if Es and len(cand):
-            qm = q[cm][:, None, :]
-            rows.append((qm + t_edge[None] * (nq[cm, co][:, None, :] - qm)).reshape(-1, n)), row_b.append(np.repeat(cb, Es))
-            n_rows[0] += len(cand) * Es
+        r_node[unknown] = add(nq[cm[unknown], co[unknown]], cb[unknown]) + np.arange(int(unknown.sum()))
+        qm = q[cm][:, None, :]
+        r_edge = add((qm + t_edge[None] * (nq[cm, co][:, None, :] - qm)).reshape(-1, n), np.repeat(cb, Es))
 
         # One batched device call for every row of every active problem, padded to a bucket.
         R = n_rows[0]
@@ -392,7 +387,7 @@ def astar_batch(
         node_ok = np.where(r_node >= 0, free[np.maximum(r_node, 0)], True).tolist()
         edge_ok = (free[r_edge : r_edge + len(cand) * Es].reshape(len(cand), Es).all(1) if Es else np.ones(len(cand), bool)).tolist()
         d = nq[cm, co] - tg[cm]
-        h = np.sqrt(np.sum(d * d, axis=1)).tolist()
+        h = [math.sqrt(x.dot(x)) for x in d]  # as np.linalg.norm of one vector: the Open table's ties break as before
         now = time.perf_counter()
         for s in active:
             if first and not free[start_row[s.b] : start_row[s.b] + 2].all():
