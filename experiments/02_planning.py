@@ -27,6 +27,7 @@ this one does not re-measure (a long GPU sweep split over several device calls).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -124,6 +125,8 @@ def main(argv=None) -> dict:
     p.add_argument("--tabletop-scenes", type=int, default=8)
     p.add_argument("--tabletop-distinct", type=int, default=256, help="distinct table-top problems (tiled past it)")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto", help="table-top arm")
+    p.add_argument("--astar-backend", choices=["auto", "host", "device"], default="auto",
+                   help="where the A* escape runs (AStarConfig.backend; auto: device on a GPU, host on the CPU)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
@@ -166,14 +169,14 @@ def main(argv=None) -> dict:
 
             def call():
                 clock.start()
-                return jp.plan_batch(arm, sc, qs, qg, key=key, on_invalid="status", progress=clock)
+                return jp.plan_batch(arm, sc, qs, qg, key=key, on_invalid="status", progress=clock, config=config(args))
 
             t0 = time.perf_counter()
             call()
             first = time.perf_counter() - t0
             res, times = _bench.timed(call, args.repeats)
             med = float(np.median(times))
-            row = {"set": name, "B": B, "first_s": first, "median_s": med, "min_s": float(min(times)),
+            row = {"set": name, "B": B, "astar_backend": config(args).astar.resolved_backend(), "first_s": first, "median_s": med, "min_s": float(min(times)),
                    "repeats": args.repeats, "plans_per_s": B / med, "stage_s": clock.seconds,  # stage_s: the last warm call
                    **_summary(res)}
             rows.append(row)
@@ -186,12 +189,18 @@ def main(argv=None) -> dict:
     return out
 
 
+def config(args) -> jp.PlannerConfig:
+    """The research method's default configuration, with the A* escape on ``--astar-backend``."""
+    cfg = jp.PlannerConfig()
+    return dataclasses.replace(cfg, astar=dataclasses.replace(cfg.astar, backend=args.astar_backend))
+
+
 def single_latency(ps: dict, name: str, args) -> dict:
     """Single-problem latency: ``plan()`` on ``args.latency_n`` distinct problems one at a time, warm
     (one call first compiles the B = 1 bucket); run before the big batches, so a run cut short keeps it."""
     times, ok, qlen = [], [], []
     one = lambda i: jp.plan(ps["arm"], _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
-                            key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status")
+                            key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status", config=config(args))
     one(0)
     for i in range(args.latency_n):
         t0 = time.perf_counter()

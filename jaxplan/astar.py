@@ -1,17 +1,30 @@
 """A* escape over a joint-space lattice (paper §III.B, eq. 13, Fig. 6), batched across problems.
 
-The search runs on the host: one Open table (a ``heapq`` heap keyed on ``f = g + h``) and one Closed
-table (a dict of integer lattice coordinates) per problem. Each *round*, every unfinished problem pops
-its ``expansions_per_round`` best nodes, and every configuration that needs a collision test — the new
-neighbours, the interior points of their edges and the goal-segment samples of popped nodes near the
-target — across **all** problems goes to the device in **one** jitted call (:func:`_rows_free`): a flat
-list of rows, each with the index of its problem's scene, padded to a power-of-two bucket so the call
-compiles for a handful of shapes. The arm, the scene(s) and the margins are arguments of that
-function, never closed-over constants, so a new scene or margin of the same capacity does not
-recompile, and no knob of :class:`AStarConfig` reaches the traced code except the bucket sizes.
-The host side of a round is array code over the popped nodes of *all* problems at once (neighbour
-lattice keys, limits, edge samples, ``g`` and ``h``); only the Open/Closed/known-bad membership tests
-and the heap pushes run per neighbour in Python.
+Two backends run the same search (``AStarConfig.backend``):
+
+* ``"host"``: one Open table (a ``heapq`` heap keyed on ``f = g + h``) and one Closed table (a dict
+  of integer lattice coordinates) per problem. Each *round*, every unfinished problem pops its
+  ``expansions_per_round`` best nodes, and every configuration that needs a collision test — the new
+  neighbours, the interior points of their edges and the goal-segment samples of popped nodes near the
+  target — across **all** problems goes to the device in **one** jitted call (:func:`_rows_free`): a
+  flat list of rows, each with the index of its problem's scene, padded to a power-of-two bucket so
+  the call compiles for a handful of shapes. The arm, the scene(s) and the margins are arguments of
+  that function, never closed-over constants, so a new scene or margin of the same capacity does not
+  recompile. The host side of a round is array code over the popped nodes of *all* problems at once;
+  only the Open/Closed/known-bad membership tests and the heap pushes run per neighbour in Python.
+  It checks only the neighbours that pass those tests and remembers nodes known free, so it does the
+  least collision work: the right choice where collision arithmetic is the limit (the CPU).
+* ``"device"``: the Open and Closed tables of each problem are fixed-capacity arrays (``1 +
+  max_nodes · O`` slots: key, ``g``, ``h``, parent, push order, state) inside one jitted
+  ``lax.while_loop``, vmapped over the problems: a round pops the best open slots by (f, h, push
+  order) — the host heap's order —, tests every neighbour (node and edge samples) and pushes the new
+  or improved ones, for every problem at once. No host round trip, at the price of testing every
+  neighbour of every popped node and of running rounds in lockstep with the slowest problem: the
+  right choice on a GPU, where a host round costs far more than the device's share of it.
+  ``"auto"`` picks ``"device"`` on a GPU/TPU and ``"host"`` on the CPU.
+
+The backends return the same statuses, popped-node counts and paths except where equal ``f`` values
+tie differently in the device's float32 and the host's float64 (tested on recorded escapes).
 
 Choices where the paper is vague (DESIGN §1):
 
@@ -19,6 +32,8 @@ Choices where the paper is vague (DESIGN §1):
   ``2n`` axis moves (``"axes"``) or all ``3^n − 1`` sign combinations (``"full"``).
 * Eq. 13 writes ``h(n) = max[d(P_n, P_goal)]``; we use the Euclidean joint-space distance to the
   target, which is admissible and consistent for Euclidean step costs ``g``.
+* A popped node within ``radius`` (∞-norm, with 1e-5 rad for the rounding of a lattice node one step
+  from the target) may connect to the target.
 * Edges are checked at ``edge_samples`` equally spaced interior points, the final segment to the
   (off-lattice) target densely (samples ≤ ``resolution`` rad apart). Sparse edge checks are only
   conservative with a clearance ``margin``: a joint-space gap ``δ`` moves any arm point by at most
@@ -75,6 +90,10 @@ class AStarConfig:
       min_bucket: smallest padded row count of a device call (a power of two).
       chunk: rows evaluated at once inside a device call (a power of two); bigger buckets loop over
         chunks with ``lax.map`` so memory stays bounded.
+      backend: where the search runs. ``"host"``: per-problem heaps in Python, one batched collision
+        call per round. ``"device"``: per-problem Open/Closed arrays of ``1 + max_nodes · O`` slots
+        inside one jitted ``lax.while_loop`` (every problem advances one round per iteration; no host
+        round trip). ``"auto"``: ``"device"`` on a GPU/TPU, ``"host"`` on the CPU.
     """
 
     step: float = 0.1
@@ -87,6 +106,7 @@ class AStarConfig:
     expansions_per_round: int = 4
     min_bucket: int = 64
     chunk: int = 4096
+    backend: str = "auto"
 
     def __post_init__(self):
         def pos(name, integer=False, minimum=0.0):
@@ -101,6 +121,8 @@ class AStarConfig:
         pos("expansions_per_round", True, 1), pos("min_bucket", True, 1), pos("chunk", True, 1)
         if self.goal_radius is not None:
             pos("goal_radius")
+        if self.backend not in ("auto", "host", "device"):
+            raise ConfigError(f"AStarConfig.backend must be 'auto', 'host' or 'device', got {self.backend!r}")
         if self.neighbours not in ("axes", "full"):
             raise ConfigError(f"AStarConfig.neighbours must be 'axes' or 'full', got {self.neighbours!r}")
         for name in ("min_bucket", "chunk"):
@@ -112,6 +134,12 @@ class AStarConfig:
     def radius(self) -> float:
         """The effective goal radius (∞-norm), rad."""
         return self.step if self.goal_radius is None else float(self.goal_radius)
+
+    def resolved_backend(self) -> str:
+        """``backend`` with ``"auto"`` resolved for JAX's default device."""
+        if self.backend != "auto":
+            return self.backend
+        return "host" if jax.default_backend() == "cpu" else "device"
 
 
 class AStarResult(NamedTuple):
@@ -125,7 +153,7 @@ class AStarResult(NamedTuple):
       status: [B] int32 :class:`~jaxplan.types.Status`.
       nodes_expanded: [B] int32, nodes popped from the Open table.
       wall_time: [B] float32 s, from the call's start until that problem finished.
-      n_device_calls: int, batched validity calls made (one per round).
+      n_device_calls: int, device calls made: one per round on the host backend, 1 on the device backend.
     """
 
     path: Array
@@ -136,6 +164,11 @@ class AStarResult(NamedTuple):
     wall_time: Array
     n_device_calls: int
 
+
+#: Slack of the goal-radius test, rad: a node exactly ``step`` from a target on the lattice sits at
+#: 0.1 ± 1e-7 (float64) or ± 1e-6 (float32) and was missed by rounding (a test's wall escape popped 312
+#: nodes instead of 137). Escapes to off-lattice temporary targets are unchanged (114 recorded table-top escapes).
+_RADIUS_TOL = 1e-5
 
 _TRACES = [0]  # incremented at trace time of _rows_free; tests pin "no recompile" with it
 
@@ -231,19 +264,24 @@ def _offsets(n: int, kind: str) -> np.ndarray:
     return offs[np.any(offs != 0, axis=1)]
 
 
-def _lattice_path(s: _Search, cfg: AStarConfig) -> np.ndarray:
-    keys = [s.goal_key]
-    while s.closed[keys[-1]] is not None:
-        keys.append(s.closed[keys[-1]])
-    k = np.array(keys[::-1], np.int64)
+def _lattice_path(keys: np.ndarray, q0: np.ndarray, target: np.ndarray, cfg: AStarConfig) -> np.ndarray:
+    """Waypoints of the lattice path ``keys`` [L, n] (root to the goal node), plus the target."""
+    k = np.asarray(keys, np.int64)
     if len(k) + 1 > cfg.max_path and len(k) > 2:  # merge collinear lattice moves (same free point set)
         d = np.diff(k, axis=0)
         keep = np.concatenate([[True], np.any(d[1:] != d[:-1], axis=1), [True]])
         k = k[keep]
-    path = s.q0 + cfg.step * k
-    if np.any(path[-1] != s.target):
-        path = np.concatenate([path, s.target[None]])
+    path = q0 + cfg.step * k
+    if np.any(path[-1] != target):
+        path = np.concatenate([path, target[None]])
     return path
+
+
+def _host_keys(s: _Search) -> np.ndarray:
+    keys = [s.goal_key]
+    while s.closed[keys[-1]] is not None:
+        keys.append(s.closed[keys[-1]])
+    return np.array(keys[::-1], np.int64)
 
 
 def astar_batch(
@@ -288,16 +326,45 @@ def astar_batch(
     """
     t0 = time.perf_counter()
     q_from, q_target, margin = _validate(arm, scenes, q_from, q_target, margin)
+    B = q_from.shape[0]
+    if np.ndim(scenes.ground_z) == 1:  # pad the scene batch to a power of two so the call compiles for few batch sizes
+        Bp = _next_pow2(B)
+        scenes = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], Bp - B, 0)]), scenes)
+    search = _device_run if config.resolved_backend() == "device" else _host_run
+    status, keys, expanded, finish, n_calls = search(arm, scenes, q_from, q_target, margin, config, t0)
+
+    W = config.max_path
+    path = np.repeat(q_from[:, None, :], W, axis=1)
+    n_wp = np.ones(B, np.int32)
+    for b in np.flatnonzero(status == Status.SUCCESS):
+        p = _lattice_path(keys[b], q_from[b], q_target[b], config)
+        if len(p) > W:
+            status[b] = Status.MAX_STEPS
+            continue
+        path[b, : len(p)], path[b, len(p) :], n_wp[b] = p, p[-1], len(p)
+    return AStarResult(
+        path=jnp.asarray(path, jnp.float32),
+        n_waypoints=jnp.asarray(n_wp),
+        success=jnp.asarray(status == Status.SUCCESS),
+        status=jnp.asarray(status),
+        nodes_expanded=jnp.asarray(expanded, jnp.int32),
+        wall_time=jnp.asarray(finish, jnp.float32),
+        n_device_calls=n_calls,
+    )
+
+
+def _host_run(arm, scenes, q_from, q_target, margin, cfg: AStarConfig, t0: float):
+    """The host search: per-problem heaps and dicts, one batched :func:`_rows_free` call per round.
+
+    Returns (status [B] int32, lattice keys root→goal per problem (None unless SUCCESS), nodes
+    expanded [B], finish times [B] s, device calls).
+    """
     B, n = q_from.shape
-    cfg, W, E = config, config.max_path, config.expansions_per_round
+    E = cfg.expansions_per_round
     offs = _offsets(n, cfg.neighbours)
     step_len = cfg.step * np.linalg.norm(offs, axis=1)
     t_edge = np.arange(1, cfg.edge_samples + 1)[:, None] / (cfg.edge_samples + 1)  # [E_s, 1]
     lower, upper = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
-    batched = np.ndim(scenes.ground_z) == 1
-    if batched:  # pad the scene batch to a power of two so the call compiles for few batch sizes
-        Bp = _next_pow2(B)
-        scenes = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], Bp - B, 0)]), scenes)
     tie = itertools.count()
 
     searches = []
@@ -347,7 +414,7 @@ def astar_batch(
         nq = q0[:, None, :] + cfg.step * nk
         inside = np.all((nq >= lower) & (nq <= upper), axis=2).tolist()
         gn = (g[:, None] + step_len[None]).tolist()
-        for m in np.flatnonzero(np.max(np.abs(q - tg), axis=1) <= cfg.radius):  # near the target: goal segment
+        for m in np.flatnonzero(np.max(np.abs(q - tg), axis=1) <= cfg.radius + _RADIUS_TOL):  # near the target: goal segment
             s, key = popped[m]
             c = math.ceil(np.linalg.norm(q[m] - tg[m]) / cfg.resolution)
             t = np.arange(1, c)[:, None] / max(c, 1)
@@ -425,22 +492,186 @@ def astar_batch(
         first = False
         active = [s for s in active if not s.done]
 
-    path = np.repeat(q_from[:, None, :], W, axis=1)
-    n_wp = np.ones(B, np.int32)
-    for s in searches:
-        if s.status == Status.SUCCESS:
-            p = _lattice_path(s, cfg)
-            if len(p) > W:
-                s.status = int(Status.MAX_STEPS)
-                continue
-            path[s.b, : len(p)], path[s.b, len(p) :], n_wp[s.b] = p, p[-1], len(p)
     status = np.array([s.status for s in searches], np.int32)
-    return AStarResult(
-        path=jnp.asarray(path, jnp.float32),
-        n_waypoints=jnp.asarray(n_wp),
-        success=jnp.asarray(status == Status.SUCCESS),
-        status=jnp.asarray(status),
-        nodes_expanded=jnp.asarray([s.expanded for s in searches], jnp.int32),
-        wall_time=jnp.asarray([s.finish_time for s in searches], jnp.float32),
-        n_device_calls=n_calls,
+    keys = [_host_keys(s) if s.status == Status.SUCCESS else None for s in searches]
+    return status, keys, [s.expanded for s in searches], [s.finish_time for s in searches], n_calls
+
+
+def _device_run(arm, scenes, q_from, q_target, margin, cfg: AStarConfig, t0: float):
+    """The device search (:func:`_device_batch`) for B problems padded to a power of two; same returns
+    as :func:`_host_run` (every problem's finish time is the call's)."""
+    B, n = q_from.shape
+    Bp = _next_pow2(B)
+    pad = lambda x: np.concatenate([x, np.repeat(x[:1], Bp - B, 0)])
+    live = np.arange(Bp) < B
+    out = _device_batch(arm, scenes, jnp.asarray(pad(q_from), jnp.float32), jnp.asarray(pad(q_target), jnp.float32),
+                        jnp.asarray(pad(margin)), jnp.asarray(live), scene_batched=np.ndim(scenes.ground_z) == 1,
+                        cfg=dataclasses.replace(cfg, max_path=2, min_bucket=1, chunk=1, backend="device"))  # only the search's knobs compile
+    status, expanded, chain, on = (np.asarray(x)[:B] for x in out)
+    keys = [chain[b, : on[b].sum()][::-1] if status[b] == Status.SUCCESS else None for b in range(B)]
+    return status.astype(np.int32), keys, expanded, np.full(B, time.perf_counter() - t0), 1
+
+
+# ---------------------------------------------------------------------------------------------
+# The same search on the device: fixed-capacity tables per problem inside one ``lax.while_loop``.
+
+_EMPTY, _OPEN, _CLOSED, _BAD = 0, 1, 2, 3
+_DEVICE_TRACES = [0]  # incremented at trace time of _device_search; tests pin "no recompile" with it
+
+
+class _Tables(NamedTuple):
+    """Open and Closed tables of one problem as arrays of ``C = 1 + max_nodes · O`` slots (private).
+
+    A slot holds a lattice node (``key`` relative to the anchor), its ``g`` and ``h``, the slot of its
+    parent, its push order (Open's tie-break, as the host heap's counter) and its state: empty, open,
+    closed, or known in collision (a node's collision test is then never repeated).
+    """
+
+    key: Array  # [C, n] int32
+    g: Array  # [C] float32
+    h: Array  # [C]
+    parent: Array  # [C] int32, -1 at the root
+    order: Array  # [C] int32
+    state: Array  # [C] int32: _EMPTY, _OPEN, _CLOSED, _BAD
+    count: Array  # int32, slots used
+    pushes: Array  # int32, pushes so far (the next push order)
+    expanded: Array  # int32, nodes popped
+    status: Array  # int32 Status
+    done: Array  # bool
+    goal: Array  # int32, slot of the popped node that connected to the target (-1 until then)
+
+
+def _pop(t: _Tables, budget: Array, E: int) -> tuple[_Tables, Array, Array]:
+    """Closes the open table's E best nodes by (f, h, push order), as the host heap pops them."""
+    slots, valid = [], []
+    state = t.state
+    for e in range(E):
+        is_open = state == _OPEN
+        f = jnp.where(is_open, t.g + t.h, jnp.inf)
+        tie = is_open & (f == jnp.min(f))
+        tie &= t.h == jnp.min(jnp.where(tie, t.h, jnp.inf))
+        slot = jnp.argmin(jnp.where(tie, t.order, jnp.iinfo(jnp.int32).max)).astype(jnp.int32)
+        ok = jnp.any(is_open) & (e < budget)
+        state = state.at[slot].set(jnp.where(ok, _CLOSED, state[slot]))
+        slots.append(slot), valid.append(ok)
+    slots, valid = jnp.stack(slots), jnp.stack(valid)
+    return t._replace(state=state, expanded=t.expanded + valid.sum(dtype=jnp.int32)), slots, valid
+
+
+def device_rows(cfg: AStarConfig, n: int) -> tuple[int, int]:
+    """(configurations a device-backend round checks per problem, table slots per problem) for n joints."""
+    O = len(_offsets(n, cfg.neighbours))
+    E = cfg.expansions_per_round
+    return E * O * (1 + cfg.edge_samples) + E * (_goal_samples(cfg, n) - 1), 1 + cfg.max_nodes * O
+
+
+def _goal_samples(cfg: AStarConfig, n: int) -> int:
+    """Segments of the device backend's goal connection: as many as the farthest node within ``radius`` needs."""
+    return max(2, math.ceil((cfg.radius + _RADIUS_TOL) * math.sqrt(n) / cfg.resolution))
+
+
+def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Array, live: Array, *, cfg: AStarConfig):
+    """One problem's A* search (eq. 13) as a ``lax.while_loop`` of rounds; vmapped by :func:`_device_batch`.
+
+    Each round mirrors a host round: pop the ``expansions_per_round`` best open nodes, try the goal
+    segment of those near the target (the first free one wins), test every neighbour of every popped
+    node (node, edge samples) and push the ones that are new or improve ``g`` (among duplicates of the
+    round, the lowest ``g``, then the first). The goal segment uses a fixed number of samples, as many
+    as the farthest node within ``radius`` needs at ``resolution``, so it is at least as dense as the host's.
+    """
+    _DEVICE_TRACES[0] += 1
+    n = q0.shape[-1]
+    offs = _offsets(n, cfg.neighbours)
+    O, E, Es, N = len(offs), cfg.expansions_per_round, cfg.edge_samples, cfg.max_nodes
+    C = 1 + N * O
+    step_len = jnp.asarray(cfg.step * np.linalg.norm(offs, axis=1), jnp.float32)
+    offs = jnp.asarray(offs, jnp.int32)
+    t_edge = jnp.arange(1, Es + 1, dtype=jnp.float32)[:, None] / (Es + 1)  # [Es, 1]
+    c_goal = _goal_samples(cfg, n)
+    t_goal = jnp.arange(1, c_goal, dtype=jnp.float32)[:, None] / c_goal  # [c_goal - 1, 1]
+    eps = 1e-4 * cfg.step  # g ties: float32 sums of the same step lengths in other orders
+    step = jnp.float32(cfg.step)
+    at = lambda k: q0[None] + step * k.astype(jnp.float32)  # lattice keys [k, n] -> configurations
+
+    ends = geometry.is_free(arm, scene, jnp.stack([q0, target]), margin)
+    inside = geometry.within_limits(arm, jnp.stack([q0, target])).all()
+    status0 = jnp.where(~inside, Status.OUT_OF_LIMITS, jnp.where(~ends[0], Status.START_IN_COLLISION,
+                        jnp.where(~ends[1], Status.GOAL_IN_COLLISION, Status.NOT_RUN)))
+    done0 = ~live | (status0 != Status.NOT_RUN)
+    t = _Tables(
+        key=jnp.zeros((C, n), jnp.int32), g=jnp.zeros(C, jnp.float32),
+        h=jnp.zeros(C, jnp.float32).at[0].set(jnp.linalg.norm(q0 - target)),
+        parent=jnp.full(C, -1, jnp.int32), order=jnp.zeros(C, jnp.int32),
+        state=jnp.zeros(C, jnp.int32).at[0].set(_OPEN), count=jnp.int32(1), pushes=jnp.int32(1),
+        expanded=jnp.int32(0), status=jnp.where(live, status0, Status.NOT_RUN).astype(jnp.int32), done=done0,
+        goal=jnp.int32(-1),
     )
+
+    def round_(t: _Tables) -> _Tables:
+        t, slots, popped = _pop(t, N - t.expanded, E)
+        pk = t.key[slots]  # [E, n]
+        q = at(pk)
+        # Goal segments of the popped nodes near the target, in pop order.
+        near = popped & (jnp.max(jnp.abs(q - target[None]), axis=-1) <= cfg.radius + _RADIUS_TOL)
+        seg = q[:, None] + t_goal[None] * (target[None] - q)[:, None]  # [E, c_goal - 1, n]
+        reach = near & geometry.is_free(arm, scene, seg, margin).all(-1)
+        hit = jnp.any(reach)
+        # Neighbours of the popped nodes: [K = E·O] candidates in the host's (pop, offset) order.
+        nk = (pk[:, None] + offs[None]).reshape(E * O, n)
+        nq = at(nk)
+        gn = (t.g[slots][:, None] + step_len[None]).reshape(-1)
+        src = jnp.repeat(slots, O)
+        cand = jnp.repeat(popped, O) & geometry.within_limits(arm, nq)
+        match = jnp.all(t.key[None] == nk[:, None], axis=-1) & (t.state != _EMPTY)[None]  # [K, C]
+        found = jnp.any(match, axis=1)
+        fslot = jnp.argmax(match, axis=1).astype(jnp.int32)
+        fstate, fg = t.state[fslot], t.g[fslot]
+        cand &= ~(found & ((fstate == _CLOSED) | (fstate == _BAD)))
+        cand &= ~(found & (gn >= fg - eps))
+        qa = jnp.repeat(q, O, axis=0)
+        edge = qa[:, None] + t_edge[None] * (nq - qa)[:, None]  # [K, Es, n]
+        node_ok = geometry.is_free(arm, scene, nq, margin)
+        edge_ok = geometry.is_free(arm, scene, edge, margin).all(-1)
+        push = cand & node_ok & edge_ok
+        bad = cand & ~node_ok & ~found
+        same = jnp.all(nk[:, None] == nk[None], axis=-1)  # [K, K]
+        idx = jnp.arange(E * O)
+        earlier = idx[None] < idx[:, None]  # [i, j]: j comes before i
+        beaten = same & push[None] & ((gn[None] < gn[:, None] - eps) | ((jnp.abs(gn[None] - gn[:, None]) <= eps) & earlier))
+        push &= ~jnp.any(beaten, axis=1)
+        bad &= ~jnp.any(same & bad[None] & earlier, axis=1)
+        new = (push & ~found) | bad
+        slot = jnp.where(push & found, fslot, jnp.where(new, t.count + jnp.cumsum(new) - 1, C))
+        order = t.pushes + jnp.cumsum(push) - 1
+        keep = ~hit  # a round that reaches the target pushes nothing
+        slot = jnp.where(keep, slot, C)
+        put = lambda a, v: a.at[slot].set(v, mode="drop")
+        t = t._replace(
+            key=put(t.key, nk), g=put(t.g, gn), h=put(t.h, jnp.linalg.norm(nq - target[None], axis=-1)),
+            parent=put(t.parent, src), order=put(t.order, order),
+            state=put(t.state, jnp.where(push, _OPEN, _BAD)),
+            count=t.count + jnp.where(keep, new.sum(dtype=jnp.int32), 0),
+            pushes=t.pushes + jnp.where(keep, push.sum(dtype=jnp.int32), 0),
+        )
+        empty = ~jnp.any(t.state == _OPEN)
+        status = jnp.where(hit, Status.SUCCESS, jnp.where(empty, Status.NO_ESCAPE,
+                           jnp.where(t.expanded >= N, Status.MAX_STEPS, t.status)))
+        return t._replace(status=status.astype(jnp.int32), done=hit | empty | (t.expanded >= N),
+                          goal=jnp.where(hit, slots[jnp.argmax(reach)], -1))
+
+    t = jax.lax.while_loop(lambda t: ~t.done, round_, t)
+
+    def walk(cur, _):  # goal -> root through the parent slots
+        ok = cur >= 0
+        c = jnp.maximum(cur, 0)
+        return jnp.where(ok, t.parent[c], -1), (t.key[c], ok)
+
+    _, (chain, on) = jax.lax.scan(walk, t.goal, None, length=N + 1)
+    return t.status, t.expanded, chain, on
+
+
+@functools.partial(jax.jit, static_argnames=("cfg", "scene_batched"))
+def _device_batch(arm, scene, q0, target, margin, live, *, cfg: AStarConfig, scene_batched: bool):
+    """:func:`_device_search` vmapped over problems (and their scenes when ``scene_batched``)."""
+    one = functools.partial(_device_search, cfg=cfg)
+    return jax.vmap(one, in_axes=(None, 0 if scene_batched else None, 0, 0, 0, 0))(arm, scene, q0, target, margin, live)

@@ -15,7 +15,9 @@ stage       Q (configurations checked at once per problem)
 APF         candidates of the neighbourhood + the goal step (paper36: 37)
 IRRT        ``edge_samples + connect_samples`` of :class:`jaxplan.rrt.RRTConfig` (default 80)
 finish      dense samples of the re-check / smoothed curve: ``max(1024, 8 · capacity)``
-A*          ``chunk`` rows of :class:`jaxplan.astar.AStarConfig`, whatever B (host loop)
+A*          host backend: ``chunk`` rows of :class:`jaxplan.astar.AStarConfig`, whatever B;
+            device backend: a round's rows per problem (:func:`jaxplan.astar.device_rows`: 240
+            at the defaults) plus its Open/Closed table of ``1 + max_nodes · O`` slots
 ==========  ==========================================================================
 
 Calibration (XLA:CPU, jaxlib 0.10, orchard scene N = 154, UR5 S = 36, ``compiled.memory_analysis()``
@@ -95,11 +97,18 @@ def estimate(arm: Any, scene: Any, batch_size: int, config: Any) -> MemoryEstima
         q["irrt"] = int(config.rrt.edge_samples) + int(config.rrt.connect_samples)
     q["finish"] = max(1024, 8 * int(config.capacity))
     stages = {k: P * v * per for k, v in q.items()}
+    host_astar = False
     if method in ("research", "astar", "iapf") or getattr(config, "max_escapes", 0) > 0:
-        rows = int(getattr(config.astar, "chunk", 4096))
-        stages["astar"] = rows * per  # configurations per device call, bounded by the chunk whatever B
+        if config.astar.resolved_backend() == "device":  # every problem's round at once, plus its tables
+            from .astar import device_rows
+
+            rows, slots = device_rows(config.astar, arm.n_joints)
+            stages["astar"] = P * (rows * per + slots * (arm.n_joints + 6) * 4)
+        else:
+            stages["astar"] = int(config.astar.chunk) * per  # configurations per device call, bounded by the chunk whatever B
+            host_astar = True
     stage = max(stages, key=lambda k: stages[k])
-    per_problem = stages[stage] // P if stage != "astar" else 0
+    per_problem = stages[stage] // P if not (stage == "astar" and host_astar) else 0
     return MemoryEstimate(stage=stage, bytes=int(stages[stage]), per_problem=int(per_problem), padded=P, stages=stages)
 
 
@@ -142,16 +151,16 @@ def max_batch(arm: Any, scene: Any, config: Any, *, available: int | None = None
     For splitting a long run into calls that fit: ``plan_batch`` on at most this many problems at a
     time. Unbounded memory (unknown free memory) reads as ``2**30``.
     """
-    est = estimate(arm, scene, 1, config)
+    one, two = estimate(arm, scene, 1, config).stages, estimate(arm, scene, 2, config).stages  # stages are linear in P
     if available is None:
         available, _ = available_bytes()
     if available <= 0:
         return 1 << 30
     usable = USABLE_FRACTION * available
-    if est.stages.get("astar", 0) > usable:  # the B-independent A* stage alone does not fit
+    fixed = {k: 2 * one[k] - two[k] for k in one}  # the B-independent part (the host A* stage's chunk)
+    if any(v > usable for v in fixed.values()):  # a B-independent stage alone does not fit
         return 0
-    per_problem = max((b for k, b in est.stages.items() if k != "astar"), default=0)  # bytes at B = 1
-    fits = int(usable // max(per_problem, 1))
+    fits = min(int((usable - fixed[k]) // max(two[k] - one[k], 1)) for k in one)
     return min(1 << (fits.bit_length() - 1), 1 << 30) if fits >= 1 else 0
 
 

@@ -1,5 +1,6 @@
 """Tests of the batched joint-space A* escape (paper eq. 13, Fig. 6)."""
 
+import dataclasses
 import math
 import time
 
@@ -16,7 +17,8 @@ from jaxplan.types import Status
 
 HOME = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])  # UR5 arm stretched out along -x, free
 # One bucket of 1024 rows covers every round of these small tests: one compile per scene layout.
-CFG = AStarConfig(min_bucket=1024, max_nodes=400)
+CFG = AStarConfig(min_bucket=1024, max_nodes=400, backend="host")
+BACKENDS = pytest.mark.parametrize("backend", ["host", "device"])
 
 
 def _wall(theta=0.3, top=0.3, width=0.08):
@@ -60,11 +62,12 @@ def _dense(path, spacing):
     return np.concatenate(pts)
 
 
+@BACKENDS
 @pytest.mark.parametrize("expansions", [1, 4])
-def test_empty_scene_path_bounds(ur5, expansions):
+def test_empty_scene_path_bounds(ur5, expansions, backend):
     qa, qb = HOME, _pan(0.55, 0.2)
     res = astar_batch(ur5, jp.scene.from_primitives(), qa[None], qb[None], config=AStarConfig(
-        min_bucket=1024, expansions_per_round=expansions))
+        min_bucket=1024, expansions_per_round=expansions, backend=backend))
     assert bool(res.success[0]) and int(res.status[0]) == Status.SUCCESS
     p = _valid_path(res, 0)
     np.testing.assert_array_equal(p[0], qa.astype(np.float32))
@@ -82,12 +85,13 @@ def test_empty_scene_path_bounds(ur5, expansions):
     assert length <= math.sqrt(n) * np.linalg.norm(d) + (n + math.sqrt(n)) * step / 2
 
 
-def test_wall_is_escaped_and_path_is_free(ur5):
+@BACKENDS
+def test_wall_is_escaped_and_path_is_free(ur5, backend):
     scene, qa, qb = _wall(), HOME, _pan(0.6)
     free, _ = _check(ur5, scene, _dense(np.stack([qa, qb]), 0.002))
     assert free[0] and free[-1] and not free.all()  # the straight segment hits the wall
     # Edge checks as dense as the independent re-check (0.1 rad / 10), small margin for float32 rounding.
-    cfg = AStarConfig(min_bucket=1024, edge_samples=9, resolution=0.01, max_nodes=400)
+    cfg = AStarConfig(min_bucket=1024, edge_samples=9, resolution=0.01, max_nodes=400, backend=backend)
     res = astar_batch(ur5, scene, qa[None], qb[None], config=cfg, margin=0.001)
     assert int(res.status[0]) == Status.SUCCESS, Status(int(res.status[0]))
     p = _valid_path(res, 0)
@@ -120,13 +124,14 @@ def test_batch_equals_loop_and_one_call_per_round(ur5):
     assert np.all(np.asarray(res.wall_time) >= 0)
 
 
-def test_failure_statuses(ur5):
+@BACKENDS
+def test_failure_statuses(ur5, backend):
     scene = jp.scene.from_primitives(spheres=([[-0.45, 0.2, 0.3]], [0.1]))
     q_hit = _pan(-0.45)  # tool swings into the sphere
     assert _check(ur5, scene, np.stack([HOME, q_hit]))[0].tolist() == [True, False]
     qa = np.stack([HOME, q_hit, HOME, HOME])
     qb = np.stack([q_hit, HOME, _pan(2.5), _pan(0.2) + [0, 0, 0, 0, 0, 4.0]])
-    res = astar_batch(ur5, scene, qa, qb, config=AStarConfig(min_bucket=1024, max_nodes=6))
+    res = astar_batch(ur5, scene, qa, qb, config=AStarConfig(min_bucket=1024, max_nodes=6, backend=backend))
     want = [Status.GOAL_IN_COLLISION, Status.START_IN_COLLISION, Status.MAX_STEPS, Status.OUT_OF_LIMITS]
     assert [Status(int(s)) for s in res.status] == want
     assert not np.asarray(res.success).any()
@@ -134,24 +139,27 @@ def test_failure_statuses(ur5):
     np.testing.assert_array_equal(np.asarray(res.n_waypoints), 1)
 
 
-def test_no_escape_when_the_lattice_is_exhausted(ur5):
+@BACKENDS
+def test_no_escape_when_the_lattice_is_exhausted(ur5, backend):
     # Limits leave only joint 1 free over 5 lattice nodes; no node comes within 0.01 rad of the target.
     lo, hi = HOME - 0.05, HOME + 0.05
     lo[0], hi[0] = -0.25, 0.25
     arm = ur5.replace(lower=jnp.asarray(lo, jnp.float32), upper=jnp.asarray(hi, jnp.float32))
-    cfg = AStarConfig(min_bucket=1024, goal_radius=0.01)
+    cfg = AStarConfig(min_bucket=1024, goal_radius=0.01, backend=backend)
     res = astar_batch(arm, jp.scene.from_primitives(), HOME[None], _pan(0.05)[None], config=cfg)
     assert int(res.status[0]) == Status.NO_ESCAPE
     assert int(res.nodes_expanded[0]) == 5
 
 
-def test_batched_scenes_match_single_scenes(ur5):
+@BACKENDS
+def test_batched_scenes_match_single_scenes(ur5, backend):
     wall, empty = _wall(), jp.scene.from_primitives()
     scenes = jp.scene.stack([wall, empty])
     qa, qb = np.stack([HOME, HOME]), np.stack([_pan(0.6), _pan(0.6)])
-    res = astar_batch(ur5, scenes, qa, qb, config=CFG)
+    cfg = dataclasses.replace(CFG, backend=backend)
+    res = astar_batch(ur5, scenes, qa, qb, config=cfg)
     for i, sc in enumerate((wall, empty)):
-        r = astar_batch(ur5, sc, qa[i : i + 1], qb[i : i + 1], config=CFG)
+        r = astar_batch(ur5, sc, qa[i : i + 1], qb[i : i + 1], config=cfg)
         assert int(res.status[i]) == int(r.status[0]) == Status.SUCCESS
         assert int(res.nodes_expanded[i]) == int(r.nodes_expanded[0])
         np.testing.assert_array_equal(np.asarray(res.path[i]), np.asarray(r.path[0]))
@@ -166,6 +174,47 @@ def test_new_scene_or_margin_does_not_recompile(ur5):
     res = astar_batch(ur5, _wall(theta=0.15, top=0.25), qa, qb, config=CFG, margin=0.0005)
     assert astar._TRACES[0] == before
     assert bool(res.success[0]) and time.perf_counter() - t < 30
+
+
+def test_device_backend_equals_a_loop_of_single_problems_and_the_host_search(ur5):
+    """The device search (one vmapped while_loop) against two oracles: the same problems one at a time
+    (vmap), and the host search (heaps and dicts): the same statuses, nodes popped and paths."""
+    scene = _wall()
+    qa = np.stack([HOME, HOME, _pan(0.1), HOME, _pan(0.6)])
+    qb = np.stack([_pan(0.6), _pan(0.3, -0.2), _pan(-0.3), _pan(0.55, 0.2), HOME])
+    dev = dataclasses.replace(CFG, backend="device")
+    res = astar_batch(ur5, scene, qa, qb, config=dev)
+    host = astar_batch(ur5, scene, qa, qb, config=CFG)
+    assert res.n_device_calls == 1
+    np.testing.assert_array_equal(np.asarray(res.status), Status.SUCCESS)
+    np.testing.assert_array_equal(np.asarray(res.status), np.asarray(host.status))
+    np.testing.assert_array_equal(np.asarray(res.n_waypoints), np.asarray(host.n_waypoints))
+    np.testing.assert_allclose(np.asarray(res.path), np.asarray(host.path), atol=1e-6)
+    # Popped-node counts: equal f ties may break differently in float32 (device) and float64 (host).
+    np.testing.assert_allclose(np.asarray(res.nodes_expanded), np.asarray(host.nodes_expanded), rtol=0.2)
+    for i in (0, 3):
+        r = astar_batch(ur5, scene, qa[i : i + 1], qb[i : i + 1], config=dev)
+        assert int(r.status[0]) == int(res.status[i]) and int(r.nodes_expanded[0]) == int(res.nodes_expanded[i])
+        np.testing.assert_array_equal(np.asarray(r.path[0]), np.asarray(res.path[i]))
+        _, clear = _check(ur5, scene, _dense(_valid_path(r, 0), 0.01))
+        assert clear.min() > 0.0
+
+
+def test_device_backend_does_not_recompile_for_a_new_scene_or_margin(ur5):
+    cfg = dataclasses.replace(CFG, backend="device")
+    qa, qb = HOME[None], _pan(0.3)[None]
+    astar_batch(ur5, _wall(), qa, qb, config=cfg)
+    before = astar._DEVICE_TRACES[0]
+    res = astar_batch(ur5, _wall(theta=0.15, top=0.25), qa, qb, config=dataclasses.replace(cfg, max_path=64), margin=0.0005)
+    assert astar._DEVICE_TRACES[0] == before and bool(res.success[0])
+
+
+def test_auto_backend_follows_the_default_device():
+    assert AStarConfig().backend == "auto"
+    assert AStarConfig().resolved_backend() == ("host" if jax.default_backend() == "cpu" else "device")
+    assert AStarConfig(backend="device").resolved_backend() == "device"
+    with pytest.raises(ConfigError, match="backend"):
+        AStarConfig(backend="gpu")
 
 
 def test_input_errors(ur5):
