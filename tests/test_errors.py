@@ -226,3 +226,26 @@ def test_memory_check_says_what_fits():
         memory.check_batch(arm, scene, 2 * fits, cfg, available=4 * 2**30)
     assert memory.max_batch(arm, scene, cfg, available=4 * 2**30) == fits  # the same number, for splitting a run
     assert memory.max_batch(arm, scene, cfg, available=2**20) == 0
+
+
+def test_memory_estimate_counts_the_device_astar_per_problem():
+    """The host A* stage is B-independent (a chunk of rows); the device A* stage holds every problem's
+    round and Open/Closed table at once, so it grows with B and max_batch counts it."""
+    import dataclasses
+
+    arm = jp.arms.ur5()
+    scene = jp.scene.from_primitives(spheres=([[0.4, 0.0, 0.3]], [0.05]))
+    host = jp.PlannerConfig(astar=dataclasses.replace(jp.PlannerConfig().astar, backend="host"))
+    dev = jp.PlannerConfig(astar=dataclasses.replace(jp.PlannerConfig().astar, backend="device"))
+    h64, h512 = (memory.estimate(arm, scene, b, host).stages["astar"] for b in (64, 512))
+    d64, d512 = (memory.estimate(arm, scene, b, dev).stages["astar"] for b in (64, 512))
+    assert h64 == h512 and d512 == 8 * d64
+    rows, slots = jp.astar.device_rows(dev.astar, 6)
+    assert rows == 4 * 12 * 4 + 4 * 12 and slots == 1 + 200 * 12  # E·O·(1 + edge samples) + E·(goal samples − 1)
+    big = dataclasses.replace(dev, astar=dataclasses.replace(dev.astar, max_nodes=3000))  # the A* stage dominates
+    assert memory.estimate(arm, scene, 64, big).stage == "astar"
+    fits = memory.max_batch(arm, scene, big, available=2**30)
+    assert fits >= 1
+    memory.check_batch(arm, scene, fits, big, available=2**30)
+    with pytest.raises(jp.BatchTooLargeError, match="astar"):
+        memory.check_batch(arm, scene, 2 * fits, big, available=2**30)
