@@ -61,6 +61,9 @@ class PlannerConfig:
         ``"irrt"``.
       apf, astar, rrt: stage configurations.
       max_escapes: local-minimum escapes per problem.
+      rrt_retries: fresh IRRT trees for a problem whose IRRT path fails the final dense re-check (its
+        edges are checked at ``rrt_params.resolution``, coarser than ``resolution``; at the millimetre
+        margins of :func:`endpoint_margin` a gap between samples can hide a contact).
       capacity: waypoint capacity W of the returned paths.
       smooth: run shortcut + B-spline smoothing on solved paths.
       resolution: joint-space resolution of every dense JAX re-check, rad (∞-norm).
@@ -72,6 +75,7 @@ class PlannerConfig:
     astar: AStarConfig = AStarConfig(max_nodes=200, max_path=128)
     rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=1500, max_path=128)
     max_escapes: int = 3
+    rrt_retries: int = 2
     capacity: int = 128
     smooth: bool = True
     resolution: float = 0.02
@@ -82,6 +86,8 @@ class PlannerConfig:
             raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.validate not in ("none", "native", "mjx"):
             raise ConfigError(f"validate must be 'none', 'native' or 'mjx', got {self.validate!r}")
+        if not isinstance(self.rrt_retries, int) or self.rrt_retries < 0:
+            raise ConfigError(f"rrt_retries must be an int >= 0, got {self.rrt_retries!r}")
         if self.capacity < 2:
             raise ConfigError(f"capacity must be >= 2, got {self.capacity}")
 
@@ -433,19 +439,19 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         r = _apf_batch(arm, s, rows(q_from, P), rows(q_to, P), take(params, pidx), rows(m_b[idx], P), config=config.apf, scene_axis=ax, mesh=mesh)
         return jax.tree.map(lambda x: x[: len(idx)], _sh.host(r))
 
-    def run_rrt(idx: np.ndarray):
+    def run_rrt(idx: np.ndarray, tree_keys: Any):
         """IRRT for the problems ``idx`` in rounds (:data:`RRT_ROUNDS`): after each, the finished trees are
         read out and the rest regrouped into the smallest bucket that holds them (same trees as one call)."""
         s, pidx = sub(idx)
         P = len(pidx)
         a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(rrt_params, pidx)
-        st = _rrt_init_batch(arm, s, a, b, take(keys, pidx), p, config=config.rrt, scene_axis=ax, mesh=mesh)
+        st = _rrt_init_batch(arm, s, a, b, take(tree_keys, pidx), p, config=config.rrt, scene_axis=ax, mesh=mesh)
         live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
         for until in [u for u in RRT_ROUNDS if u < config.rrt.max_iters] + [config.rrt.max_iters]:
             st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, jnp.int32(until), config=config.rrt, scene_axis=ax, mesh=mesh)
             rr, running = _sh.host((rr, running))
             for i, j in zip(live[~running[pos]], pos[~running[pos]]):
-                stats["rrt_iterations"][i] = rr.iterations[j]
+                stats["rrt_iterations"][i] += rr.iterations[j]
                 if rr.success[j]:
                     path[i], count[i] = _to_capacity([rr.path[j, : rr.n_waypoints[j]]], W)
                     status[i], stats["stage"][i] = Status.REACHED, 2
@@ -557,17 +563,34 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         todo = np.where(valid & (status != Status.REACHED))[0]
         tick("irrt", 0, len(todo))
         if len(todo):
-            run_rrt(todo)
+            run_rrt(todo, keys)
         tick("irrt", len(todo), len(todo))
 
-    # Stage 4: dense re-check, smoothing, statistics.
+    # Stage 4: dense re-check, smoothing, statistics; an IRRT path the re-check rejects is re-planned
+    # with a fresh tree (config.rrt_retries times).
+    def finish(idx: np.ndarray) -> dict:
+        s, pidx = sub(idx)
+        P = len(pidx)
+        f = _finish_batch(arm, s, rows(path[idx], P), rows(count[idx], P, np.int32), take(keys, pidx),
+                          jnp.float32(config.resolution), rows(m_b[idx], P), scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
+        return jax.tree.map(lambda x: np.array(x[: len(idx)]), _sh.host(f))
+
     tick("smooth", 0, B)
-    s_all, pidx = sub(np.arange(B))
-    P = len(pidx)
-    fin = _finish_batch(arm, s_all, rows(path, P), rows(count, P, np.int32), take(keys, pidx),
-                        jnp.float32(config.resolution), rows(m_b, P), scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
-    fin = jax.tree.map(lambda x: x[:B], _sh.host(fin))
+    fin = finish(np.arange(B))
     tick("smooth", B, B)
+    retry = np.where((status == Status.REACHED) & ~fin["free"] & (stats["stage"] == 2))[0]
+    for attempt in range(1, config.rrt_retries + 1 if method in ("research", "rrt", "irrt") else 1):
+        if not len(retry):
+            break
+        tick("retry", 0, len(retry))
+        run_rrt(retry, jax.vmap(lambda k: jax.random.fold_in(k, attempt))(keys))  # noqa: B023
+        again = retry[status[retry] == Status.REACHED]
+        tick("retry", len(again), len(retry))
+        if len(again):
+            f = finish(again)
+            for k in fin:
+                fin[k][again] = f[k]
+        retry = again[~fin["free"][again]]
     solved = status == Status.REACHED
     collide = solved & ~fin["free"]
     status[collide] = Status.PATH_IN_COLLISION

@@ -157,3 +157,27 @@ def test_irrt_rounds_equal_one_long_run(trap, ur5, monkeypatch):
     for f in ("path", "n_waypoints", "status", "success"):
         np.testing.assert_array_equal(getattr(one, f), getattr(staged, f), err_msg=f)
     np.testing.assert_array_equal(one.stats["rrt_iterations"], staged.stats["rrt_iterations"])
+
+
+def test_irrt_path_rejected_by_the_dense_recheck_is_replanned(trap, ur5):
+    """IRRT edges checked at 0.3 rad (coarser than the final 0.02 rad re-check) give paths the re-check
+    rejects; rrt_retries grows fresh trees for exactly those problems, and the others keep their plans."""
+    from jaxplan.rrt import RRTConfig, RRTParams
+
+    scene, q0, q1 = trap
+    shift = np.linspace(-0.1, 0.1, 8)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 8, 0)
+    rrt = RRTConfig(capacity=1024, max_iters=1500, max_path=128, min_resolution=0.3, max_step=0.3)
+    coarse = RRTParams(resolution=0.3, step=0.3)
+    run = lambda retries: jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), rrt_params=coarse,
+                                        config=batch.for_method("irrt", rrt=rrt, rrt_retries=retries))
+    once, retried = run(0), run(3)
+    rejected = np.asarray(once.status) == Status.PATH_IN_COLLISION
+    assert rejected.any() and once.success[~rejected].all()
+    assert retried.success.all(), [Status(int(s)).name for s in retried.status]
+    np.testing.assert_array_equal(retried.path[~rejected], once.path[~rejected])
+    np.testing.assert_array_equal(retried.stats["rrt_iterations"][~rejected], once.stats["rrt_iterations"][~rejected])
+    assert np.all(retried.stats["rrt_iterations"][rejected] > once.stats["rrt_iterations"][rejected])  # both trees counted
+    assert jp.validate(ur5, scene, retried.path, retried.n_waypoints, q_start=qs, q_goal=qg, backend="native").all()
+    with pytest.raises(jp.ConfigError, match="rrt_retries"):
+        jp.PlannerConfig(rrt_retries=-1)
