@@ -570,6 +570,16 @@ def _goal_samples(cfg: AStarConfig, n: int) -> int:
     return max(2, math.ceil((cfg.radius + _RADIUS_TOL) * math.sqrt(n) / cfg.resolution))
 
 
+def _pack(k: Array, max_nodes: int) -> Array:
+    """Lattice keys [..., n] as [..., ⌈n/2⌉] int32 words of two 16-bit coordinates (half the words to
+    compare in the Open/Closed lookup). Exact: a key is at most ``max_nodes + 1`` steps from the anchor."""
+    if max_nodes + 1 >= 1 << 15:
+        return k
+    if k.shape[-1] % 2:
+        k = jnp.concatenate([k, jnp.zeros_like(k[..., :1])], axis=-1)
+    return (k[..., 0::2] & 0xFFFF) | (k[..., 1::2] << 16)
+
+
 def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Array, live: Array, *, cfg: AStarConfig):
     """One problem's A* search (eq. 13) as a ``lax.while_loop`` of rounds; vmapped by :func:`_device_batch`.
 
@@ -614,15 +624,13 @@ def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Arr
         # Goal segments of the popped nodes near the target, in pop order.
         near = popped & (jnp.max(jnp.abs(q - target[None]), axis=-1) <= cfg.radius + _RADIUS_TOL)
         seg = q[:, None] + t_goal[None] * (target[None] - q)[:, None]  # [E, c_goal - 1, n]
-        reach = near & geometry.is_free(arm, scene, seg, margin).all(-1)
-        hit = jnp.any(reach)
         # Neighbours of the popped nodes: [K = E·O] candidates in the host's (pop, offset) order.
         nk = (pk[:, None] + offs[None]).reshape(E * O, n)
         nq = at(nk)
         gn = (t.g[slots][:, None] + step_len[None]).reshape(-1)
         src = jnp.repeat(slots, O)
         cand = jnp.repeat(popped, O) & geometry.within_limits(arm, nq)
-        match = jnp.all(t.key[None] == nk[:, None], axis=-1) & (t.state != _EMPTY)[None]  # [K, C]
+        match = jnp.all(_pack(t.key, N)[None] == _pack(nk, N)[:, None], axis=-1) & (t.state != _EMPTY)[None]  # [K, C]
         found = jnp.any(match, axis=1)
         fslot = jnp.argmax(match, axis=1).astype(jnp.int32)
         fstate, fg = t.state[fslot], t.g[fslot]
@@ -630,8 +638,13 @@ def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Arr
         cand &= ~(found & (gn >= fg - eps))
         qa = jnp.repeat(q, O, axis=0)
         edge = qa[:, None] + t_edge[None] * (nq - qa)[:, None]  # [K, Es, n]
-        node_ok = geometry.is_free(arm, scene, nq, margin)
-        edge_ok = geometry.is_free(arm, scene, edge, margin).all(-1)
+        # One collision call for the round: goal segments, neighbour nodes, edge samples.
+        K, G = E * O, E * (c_goal - 1)
+        free = geometry.is_free(arm, scene, jnp.concatenate([seg.reshape(G, n), nq, edge.reshape(K * Es, n)]), margin)
+        reach = near & free[:G].reshape(E, c_goal - 1).all(-1)
+        hit = jnp.any(reach)
+        node_ok = free[G : G + K]
+        edge_ok = free[G + K :].reshape(K, Es).all(-1)
         push = cand & node_ok & edge_ok
         bad = cand & ~node_ok & ~found
         same = jnp.all(nk[:, None] == nk[None], axis=-1)  # [K, K]
