@@ -37,7 +37,7 @@ import jaxplan as jp
 from jaxplan import batch
 
 NAME = "06_sweep"
-STAGES = ("_apf_batch", "_temp_batch", "_segment_batch", "_rrt_init_batch", "_rrt_grow_batch", "_finish_batch")
+STAGES = ("_apf_advance_batch", "_temp_batch", "_segment_batch", "_rrt_init_batch", "_rrt_grow_batch", "_finish_batch")
 
 
 def compiled() -> int:

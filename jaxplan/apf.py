@@ -145,16 +145,43 @@ def apf(
     Example:
       >>> res = jax.jit(apf, static_argnames="config")(arm, scene, q0, q1, jp.APFParams())
     """
-    n = arm.n_joints
+    c = apf_init(arm, scene, q_start, q_goal, params, margin, config=config)
+    c = apf_advance(arm, scene, c, q_goal, params, margin, config.max_steps, config=config)
+    return apf_result(c)
+
+
+def apf_init(arm: Arm, scene: Scene, q_start: Array, q_goal: Array, params: APFParams, margin: Array | float = 0.0,
+             *, config: APFConfig = APFConfig()) -> _Carry:
+    """The state of an APF run before its first step (:func:`apf` = init, advance to ``max_steps``, result)."""
     dtype = jnp.result_type(float)
     q_start, q_goal = jnp.asarray(q_start, dtype), jnp.asarray(q_goal, dtype)
+    margin = jnp.asarray(margin, dtype)
+    start_ok = is_free(arm, scene, q_start, margin)
+    return _Carry(
+        q=q_start,
+        i=jnp.int32(0),
+        path=jnp.broadcast_to(q_start, (config.max_steps + 2, arm.n_joints)),
+        count=jnp.int32(1),
+        status=jnp.where(start_ok, jnp.int32(Status.NOT_RUN), jnp.int32(Status.START_IN_COLLISION)),
+        U=potential(arm, scene, q_start, q_goal, params, config.repulsive),
+    )
+
+
+def apf_running(c: _Carry, config: APFConfig = APFConfig()) -> Array:
+    """Whether the run has steps left to take (not finished, budget not spent)."""
+    return (c.status == Status.NOT_RUN) & (c.i < config.max_steps)
+
+
+def apf_advance(arm: Arm, scene: Scene, c: _Carry, q_goal: Array, params: APFParams, margin: Array | float,
+                until: Array | int, *, config: APFConfig = APFConfig()) -> _Carry:
+    """Steps the run until it finishes or has taken ``until`` steps in all (a traced int): a batch can
+    set its finished runs aside between calls and regroup the rest; the steps are the same as one call's."""
+    n = arm.n_joints
+    dtype = jnp.result_type(float)
+    q_goal = jnp.asarray(q_goal, dtype)
     offsets = jnp.asarray(neighbourhood_offsets(n, config.neighbourhood), dtype)
-    L = config.max_steps + 2
     margin = jnp.asarray(margin, dtype)
     C_goal = tool_point(arm, q_goal)
-
-    def U_of(q):
-        return potential(arm, scene, q, jnp.broadcast_to(q_goal, q.shape), params, config.repulsive)
 
     # [S] m: how far each sphere can move in one step. A candidate that turns one joint by ≤ δ moves
     # sphere s by ≤ δ max_j R_j; so does the goal step, whose joint changes sum to ≤ δ (ℓ1); "full"
@@ -162,19 +189,9 @@ def apf(
     R = lever_arms(arm)
     slack = params.step * (jnp.sum(R, -1) if config.neighbourhood == "full" else jnp.max(R, -1))
     reach = params.d0 + margin  # beyond d0 an obstacle neither repels nor (with the margin) collides
-    path0 = jnp.broadcast_to(q_start, (L, n))
-    start_ok = is_free(arm, scene, q_start, margin)
-    init = _Carry(
-        q=q_start,
-        i=jnp.int32(0),
-        path=path0,
-        count=jnp.int32(1),
-        status=jnp.where(start_ok, jnp.int32(Status.NOT_RUN), jnp.int32(Status.START_IN_COLLISION)),
-        U=U_of(q_start),
-    )
 
     def cond(c: _Carry) -> Array:
-        return (c.status == Status.NOT_RUN) & (c.i < config.max_steps)
+        return apf_running(c, config) & (c.i < until)
 
     def body(c: _Carry) -> _Carry:
         cands = c.q[None] + params.step * offsets
@@ -233,9 +250,13 @@ def apf(
             U=jnp.where(keep, c.U, U[best]),
         )
 
-    c = jax.lax.while_loop(cond, body, init)
+    return jax.lax.while_loop(cond, body, c)
+
+
+def apf_result(c: _Carry) -> APFResult:
+    """The :class:`APFResult` of a run (MAX_STEPS if it is still running)."""
     status = jnp.where(c.status == Status.NOT_RUN, jnp.int32(Status.MAX_STEPS), c.status)
-    idx = jnp.arange(L)
+    idx = jnp.arange(c.path.shape[-2])
     last = c.path[c.count - 1]
     path = jnp.where((idx < c.count)[:, None], c.path, last[None])
     q_prev = c.path[jnp.maximum(c.count - 2, 0)]

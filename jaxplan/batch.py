@@ -35,7 +35,7 @@ import numpy as np
 from . import sharding as _sh
 from . import smoothing
 from ._checks import as_float_array, check_plan_call
-from .apf import APFConfig, apf, temporary_target
+from .apf import APFConfig, apf_advance, apf_init, apf_result, apf_running, temporary_target
 from .astar import AStarConfig, astar_batch
 from .errors import CollisionError, ConfigError, InputError
 from .geometry import clearance, sphere_clearance, within_limits
@@ -140,11 +140,25 @@ def _take(scene: Scene, idx: np.ndarray) -> Scene:
 
 
 @functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
-def _apf_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_axis, mesh=None):
+def _apf_init_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_axis, mesh=None):
     def one(arm, s, a, b, p, m):
-        return apf(arm, s, a, b, p, m, config=config)
+        return apf_init(arm, s, a, b, p, m, config=config)
 
     return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, params, margin)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
+def _apf_advance_batch(arm, scene, state, qg, params, margin, until, *, config: APFConfig, scene_axis, mesh=None):
+    """Steps B APF runs up to step ``until`` (traced: every round reuses one program per bucket).
+
+    Returns the states, their :class:`~jaxplan.apf.APFResult` and [B] "still running".
+    """
+
+    def one(arm, s, c, b, p, m, until):
+        c = apf_advance(arm, s, c, b, p, m, until, config=config)
+        return c, apf_result(c), apf_running(c, config)
+
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, state, qg, params, margin, until)
 
 
 @functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
@@ -183,6 +197,11 @@ def _rrt_grow_batch(arm, scene, qs, qg, params, state, until, *, config: RRTConf
 
     return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, qs, qg, params, state, until)
 
+
+#: Steps after which the APF stage sets aside the finished runs and regroups the rest into a smaller
+#: bucket, instead of stepping every run in lockstep with the slowest (64 table-top runs: median 27
+#: steps, max 203).
+APF_ROUNDS = (16, 32, 64, 128, 256)
 
 #: Passes after which the IRRT stage sets aside the solved (or exhausted) trees and regroups the rest
 #: into a smaller bucket, instead of growing every tree in lockstep with the slowest (doubling, then
@@ -434,10 +453,32 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         return _sh.put(jax.tree.map(lambda x: x[pidx], tree), mesh)
 
     def run_apf(idx: np.ndarray, q_from: np.ndarray, q_to: np.ndarray):
+        """APF for the problems ``idx`` in rounds (:data:`APF_ROUNDS`), the finished runs set aside and the
+        rest regrouped into the smallest bucket after each (same runs as one call); returns the
+        :class:`~jaxplan.apf.APFResult` of each, [len(idx), ...] numpy arrays."""
         s, pidx = sub(idx)
         P = len(pidx)
-        r = _apf_batch(arm, s, rows(q_from, P), rows(q_to, P), take(params, pidx), rows(m_b[idx], P), config=config.apf, scene_axis=ax, mesh=mesh)
-        return jax.tree.map(lambda x: x[: len(idx)], _sh.host(r))
+        b, p, m = rows(q_to, P), take(params, pidx), rows(m_b[idx], P)
+        st = _apf_init_batch(arm, s, rows(q_from, P), b, p, m, config=config.apf, scene_axis=ax, mesh=mesh)
+        out, live, pos = None, np.arange(len(idx)), np.arange(len(idx))  # unfinished runs and their rows
+        for until in [u for u in APF_ROUNDS if u < config.apf.max_steps] + [config.apf.max_steps]:
+            st, r, running = _apf_advance_batch(arm, s, st, b, p, m, jnp.int32(until), config=config.apf, scene_axis=ax, mesh=mesh)
+            r, running = _sh.host((r, running))
+            if out is None:
+                out = jax.tree.map(lambda x: np.array(x[: len(idx)]), r)
+            done = ~running[pos]
+            for f, x in zip(out, r):
+                f[live[done]] = x[pos[done]]
+            live, pos = live[~done], pos[~done]
+            if not len(live):
+                break
+            P2 = _sh.padded_size(subset_bucket(len(live), B), mesh)
+            if P2 < P:  # regroup the unfinished runs into a smaller bucket
+                rows_kept = jnp.asarray(_pad_rows(pos, P2))
+                st, b, p, m = jax.tree.map(lambda x: _sh.put(x[rows_kept], mesh), (st, b, p, m))
+                s, _ = sub(idx[live])
+                P, pos = P2, np.arange(len(live))
+        return out
 
     def run_rrt(idx: np.ndarray, tree_keys: Any):
         """IRRT for the problems ``idx`` in rounds (:data:`RRT_ROUNDS`): after each, the finished trees are

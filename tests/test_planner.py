@@ -82,10 +82,10 @@ def test_new_gain_does_not_recompile(ur5):
     key = jax.random.PRNGKey(0)
     cfg = batch.PlannerConfig(method="apf", smooth=False)
     jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg, params=jp.APFParams(k_r=0.002))
-    n = batch._apf_batch._cache_size()
+    n = batch._apf_advance_batch._cache_size()
     for kr, d0 in ((0.01, 0.15), (0.05, 0.2)):
         jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg, params=jp.APFParams(k_r=kr, d0=d0))
-    assert batch._apf_batch._cache_size() == n
+    assert batch._apf_advance_batch._cache_size() == n
 
 
 def test_bad_problems_raise_or_are_marked(ur5):
@@ -181,3 +181,25 @@ def test_irrt_path_rejected_by_the_dense_recheck_is_replanned(trap, ur5):
     assert jp.validate(ur5, scene, retried.path, retried.n_waypoints, q_start=qs, q_goal=qg, backend="native").all()
     with pytest.raises(jp.ConfigError, match="rrt_retries"):
         jp.PlannerConfig(rrt_retries=-1)
+
+
+def test_apf_rounds_equal_one_long_run(ur5, monkeypatch):
+    """The APF stage steps runs in rounds and regroups the unfinished ones: the same plans as one run."""
+    scene, qs, qg = _small_problems()
+    shift = np.linspace(-0.15, 0.15, 12)[:, None] * np.array([1.0, 0.3, 0.0, 0.0, 0.5, 0.0])
+    qs, qg = np.concatenate([qs + s for s in shift]), np.concatenate([qg - s for s in shift[::-1]])  # 36 problems: buckets 64 … 16
+    cfg = batch.for_method("iapf", smooth=False)  # APF, then APF again from the escape points
+    key = jax.random.PRNGKey(3)
+    monkeypatch.setattr(batch, "APF_ROUNDS", ())
+    one = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg)
+    monkeypatch.setattr(batch, "APF_ROUNDS", (1, 2, 3, 5, 8, 13, 21, 34, 55))
+    sizes = []
+    advance = batch._apf_advance_batch
+    monkeypatch.setattr(batch, "_apf_advance_batch", lambda *a, **k: sizes.append(len(a[3])) or advance(*a, **k))
+    staged = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg)
+    assert len(set(one.stats["apf_steps"].tolist())) > 2, one.stats["apf_steps"]  # runs finish in different rounds
+    assert 64 in sizes and min(sizes) < 64, sizes  # the unfinished runs were regrouped into smaller buckets
+    for f in ("path", "n_waypoints", "status", "success"):
+        np.testing.assert_array_equal(getattr(one, f), getattr(staged, f), err_msg=f)
+    for k in ("apf_steps", "escapes"):
+        np.testing.assert_array_equal(one.stats[k], staged.stats[k], err_msg=k)

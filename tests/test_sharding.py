@@ -32,7 +32,7 @@ else:
     cfg = batch.PlannerConfig(method="apf", smooth=False, capacity=64, apf=dataclasses.replace(batch.PlannerConfig().apf, max_steps=60))
 params = jp.APFParams(step=np.array([0.03, 0.04, 0.05]))  # per-problem gains travel with their rows
 seen = {}
-for name in ("_apf_batch", "_finish_batch", "_rrt_grow_batch", "_temp_batch"):
+for name in ("_apf_advance_batch", "_finish_batch", "_rrt_grow_batch", "_temp_batch"):
     def spy(*a, _orig=getattr(batch, name), _name=name, **k):
         out = _orig(*a, **k)
         leaf = jax.tree.leaves(out)[0]
@@ -87,7 +87,7 @@ def _check_split(seen: dict, name: str, rows_per_device: int | None = None):
 def test_sharded_plan_batch_equals_one_device():
     out = _run("apf")
     assert all(out["same"].values()), out["same"]
-    for name in ("_apf_batch", "_finish_batch"):
+    for name in ("_apf_advance_batch", "_finish_batch"):
         _check_split(out["seen"], name, rows_per_device=1)  # 3 problems padded to 4 rows: one per device
 
 
@@ -109,7 +109,7 @@ def test_sharded_research_pipeline_equals_one_device():
     assert all(out["same"][k] for k in discrete), out["same"]
     assert all(v <= 1e-5 for v in out["diff"].values()), out["diff"]
     assert set(out["stage"]) - {0}, out["stage"]  # something needed an escape or IRRT
-    for name in ("_apf_batch", "_finish_batch"):
+    for name in ("_apf_advance_batch", "_finish_batch"):
         _check_split(out["seen"], name)
 
 

@@ -40,20 +40,20 @@ def _outcome(rows):
 @pytest.fixture(scope="module")
 def swept(ur5):
     scene, qs, qg = _problems()
-    before = batch._apf_batch._cache_size()
+    before = batch._apf_advance_batch._cache_size()
     calls = []
-    orig = batch._apf_batch
+    orig = batch._apf_init_batch
 
-    def spy(*a, **k):  # count the planner-core calls of the sweep
+    def spy(*a, **k):  # count the planner-core calls of the sweep (one APF init per chunk)
         calls.append(a[2].shape[0])
         return orig(*a, **k)
 
-    batch._apf_batch = spy
+    batch._apf_init_batch = spy
     try:
         res = jp.sweep(ur5, scene, qs, qg, GRID, key=KEY, config=CFG, chunk=CHUNK)
     finally:
-        batch._apf_batch = orig
-    return res, batch._apf_batch._cache_size() - before, calls
+        batch._apf_init_batch = orig
+    return res, batch._apf_advance_batch._cache_size() - before, calls
 
 
 def test_rows_equal_separate_plan_batch_calls(swept, ur5):
@@ -79,10 +79,10 @@ def test_gains_are_traced_so_the_core_compiles_once_per_bucket(swept, ur5):
     assert calls == [CHUNK] * 9  # 36 rows in 9 chunks, one planner-core call each
     assert new_entries <= 1  # one compile (none if an earlier test compiled this bucket)
     scene, qs, qg = _problems()
-    n = batch._apf_batch._cache_size()
+    n = batch._apf_advance_batch._cache_size()
     other = {"k_r": [0.0005, 0.01], "d0": [0.05, 0.15], "step": [0.02, 0.035, 0.06]}
     jp.sweep(ur5, scene, qs, qg, other, key=KEY, config=CFG, chunk=CHUNK)
-    assert batch._apf_batch._cache_size() == n
+    assert batch._apf_advance_batch._cache_size() == n
 
 
 def test_interrupted_sweep_resumes_without_loss_or_duplicates(swept, ur5, tmp_path):
@@ -158,27 +158,29 @@ def test_bad_sweep_input_raises(ur5):
 
 @pytest.mark.slow
 def test_3x3x3_gains_over_64_problems_trace_the_core_once(ur5):
-    """The issue's check at full size: 27 settings x 64 problems in one chunk, one trace of the APF core."""
+    """The issue's check at full size: 27 settings x 64 problems in one chunk; the APF core traces once
+    per bucket its rounds regroup into (never per setting): a second sweep of other gains traces nothing."""
     scene, qs, qg = _problems()
     rng = np.random.default_rng(0)
     qs64 = np.tile(qs, (22, 1))[:64] + rng.uniform(-0.02, 0.02, (64, 6))
     qg64 = np.tile(qg, (22, 1))[:64] + rng.uniform(-0.02, 0.02, (64, 6))
     traces = []
-    orig = batch.apf
+    orig = batch.apf_advance
 
     def counting(*a, **k):
-        traces.append(1)  # runs once per trace of _apf_batch, never per call
+        traces.append(1)  # runs once per trace of _apf_advance_batch, never per call
         return orig(*a, **k)
 
-    batch._apf_batch.clear_cache()
-    batch.apf = counting
+    batch._apf_advance_batch.clear_cache()
+    batch.apf_advance = counting
     try:
         res = jp.sweep(ur5, scene, qs64, qg64, GRID_3X3X3, key=KEY, config=CFG)
+        first = len(traces)
         jp.sweep(ur5, scene, qs64, qg64, {k: [v * 1.1 for v in vals] for k, vals in GRID_3X3X3.items()}, key=KEY, config=CFG)
     finally:
-        batch.apf = orig
+        batch.apf_advance = orig
     assert len(res.rows) == 27 * 64
-    assert len(traces) == 1
+    assert 1 <= first <= len(batch.APF_ROUNDS) + 1 and len(traces) == first
 
 
 def _cli(out, cache, *extra):
