@@ -21,7 +21,7 @@ Two backends run the same search (``AStarConfig.backend``):
   or improved ones, for every problem at once. No host round trip, at the price of testing every
   neighbour of every popped node and of running rounds in lockstep with the slowest problem: the
   right choice on a GPU, where a host round costs far more than the device's share of it.
-  ``"auto"`` picks ``"device"`` on a GPU/TPU and ``"host"`` on the CPU.
+  ``"auto"`` picks ``"device"`` on a GPU/TPU and ``"host"`` on the CPU (and for ``"full"`` neighbours).
 
 The backends return the same statuses, popped-node counts and paths except where equal ``f`` values
 tie differently in the device's float32 and the host's float64 (tested on recorded escapes).
@@ -93,7 +93,9 @@ class AStarConfig:
       backend: where the search runs. ``"host"``: per-problem heaps in Python, one batched collision
         call per round. ``"device"``: per-problem Open/Closed arrays of ``1 + max_nodes · O`` slots
         inside one jitted ``lax.while_loop`` (every problem advances one round per iteration; no host
-        round trip). ``"auto"``: ``"device"`` on a GPU/TPU, ``"host"`` on the CPU.
+        round trip). ``"auto"``: ``"device"`` on a GPU/TPU, ``"host"`` on the CPU and for
+        ``neighbours="full"`` (3^n − 1 = 728 neighbours per pop for n = 6: a round would compare
+        ``E · 728`` keys with ``1 + max_nodes · 728`` slots per problem).
     """
 
     step: float = 0.1
@@ -139,7 +141,7 @@ class AStarConfig:
         """``backend`` with ``"auto"`` resolved for JAX's default device."""
         if self.backend != "auto":
             return self.backend
-        return "host" if jax.default_backend() == "cpu" else "device"
+        return "host" if jax.default_backend() == "cpu" or self.neighbours == "full" else "device"
 
 
 class AStarResult(NamedTuple):

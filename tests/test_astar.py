@@ -213,6 +213,7 @@ def test_auto_backend_follows_the_default_device():
     assert AStarConfig().backend == "auto"
     assert AStarConfig().resolved_backend() == ("host" if jax.default_backend() == "cpu" else "device")
     assert AStarConfig(backend="device").resolved_backend() == "device"
+    assert AStarConfig(neighbours="full").resolved_backend() == "host"  # 728 neighbours a pop: the host's lookups
     with pytest.raises(ConfigError, match="backend"):
         AStarConfig(backend="gpu")
 
