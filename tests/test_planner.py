@@ -203,3 +203,23 @@ def test_apf_rounds_equal_one_long_run(ur5, monkeypatch):
         np.testing.assert_array_equal(getattr(one, f), getattr(staged, f), err_msg=f)
     for k in ("apf_steps", "escapes"):
         np.testing.assert_array_equal(one.stats[k], staged.stats[k], err_msg=k)
+
+
+def test_plan_batch_with_the_device_astar_equals_the_host_astar(ur5):
+    """The GPU default (the A* escape on the device) through the whole pipeline, on the CPU: the same
+    plans as the host search, on table-top problems (batched scenes) whose escapes succeed and fail."""
+    import dataclasses
+
+    scene, pr, _ = jp.scenes.tabletop_set(1, 20, n_per_scene=8, seed=0, arm=ur5)
+    key = jax.random.PRNGKey(3)
+    res = {}
+    for backend in ("host", "device"):
+        cfg = jp.PlannerConfig(astar=dataclasses.replace(jp.PlannerConfig().astar, backend=backend))
+        res[backend] = jp.plan_batch(ur5, scene, pr.q_start, pr.q_goal, key=key, config=cfg, on_invalid="status")
+    host, dev = res["host"], res["device"]
+    assert (host.stats["stage"] == 1).any() and (host.stats["astar_nodes"] >= 200).any()  # escapes that succeed and that fail
+    for f in ("status", "success", "n_waypoints"):
+        np.testing.assert_array_equal(getattr(dev, f), getattr(host, f), err_msg=f)
+    np.testing.assert_allclose(dev.path, host.path, atol=1e-5)
+    for k in ("astar_nodes", "escapes", "stage"):
+        np.testing.assert_array_equal(dev.stats[k], host.stats[k], err_msg=k)
