@@ -452,6 +452,16 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         """Per-problem leaves (gains, keys) of rows ``pidx``, placed for the stage."""
         return _sh.put(jax.tree.map(lambda x: x[pidx], tree), mesh)
 
+    def regroup(problems: np.ndarray, pos: np.ndarray, P: int, s: Scene, state: Any):
+        """The rows ``pos`` (problems ``problems``) of a P-row stage ``state`` moved into the smallest
+        bucket that holds them, when that is smaller; returns (state, scene, P, pos)."""
+        P2 = _sh.padded_size(subset_bucket(len(problems), B), mesh)
+        if P2 >= P:
+            return state, s, P, pos
+        rows_kept = jnp.asarray(_pad_rows(pos, P2))
+        state = jax.tree.map(lambda x: _sh.put(x[rows_kept], mesh), state)
+        return state, sub(problems)[0], P2, np.arange(len(problems))
+
     def run_apf(idx: np.ndarray, q_from: np.ndarray, q_to: np.ndarray):
         """APF for the problems ``idx`` in rounds (:data:`APF_ROUNDS`), the finished runs set aside and the
         rest regrouped into the smallest bucket after each (same runs as one call); returns the
@@ -472,12 +482,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             live, pos = live[~done], pos[~done]
             if not len(live):
                 break
-            P2 = _sh.padded_size(subset_bucket(len(live), B), mesh)
-            if P2 < P:  # regroup the unfinished runs into a smaller bucket
-                rows_kept = jnp.asarray(_pad_rows(pos, P2))
-                st, b, p, m = jax.tree.map(lambda x: _sh.put(x[rows_kept], mesh), (st, b, p, m))
-                s, _ = sub(idx[live])
-                P, pos = P2, np.arange(len(live))
+            (st, b, p, m), s, P, pos = regroup(idx[live], pos, P, s, (st, b, p, m))
         return out
 
     def run_rrt(idx: np.ndarray, tree_keys: Any):
@@ -502,12 +507,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             live, pos = live[running[pos]], pos[running[pos]]
             if not len(live):
                 break
-            P2 = _sh.padded_size(subset_bucket(len(live), B), mesh)
-            if P2 < P:  # regroup the still-growing trees into a smaller bucket
-                rows_kept = jnp.asarray(_pad_rows(pos, P2))
-                st, a, b, p = jax.tree.map(lambda x: _sh.put(x[rows_kept], mesh), (st, a, b, p))
-                s, _ = sub(live)
-                P, pos = P2, np.arange(len(live))
+            (st, a, b, p), s, P, pos = regroup(live, pos, P, s, (st, a, b, p))
 
     # Stage 1: APF, then rounds of: connect the problems in the goal's range (d1), escape the stuck ones.
     if method in ("research", "apf", "iapf"):
@@ -620,7 +620,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     fin = finish(np.arange(B))
     tick("smooth", B, B)
     retry = np.where((status == Status.REACHED) & ~fin["free"] & (stats["stage"] == 2))[0]
-    for attempt in range(1, config.rrt_retries + 1 if method in ("research", "rrt", "irrt") else 1):
+    for attempt in range(1, config.rrt_retries + 1):  # only IRRT paths (stage 2) are retried
         if not len(retry):
             break
         tick("retry", 0, len(retry))
