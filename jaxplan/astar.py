@@ -66,6 +66,7 @@ from ._checks import as_float_array
 from .errors import ConfigError, InputError
 from .kinematics import Arm
 from .scene import Scene
+from .sharding import take_rows
 from .types import Status
 
 Array = jax.Array
@@ -331,7 +332,7 @@ def astar_batch(
     B = q_from.shape[0]
     if np.ndim(scenes.ground_z) == 1:  # pad the scene batch to a power of two so the call compiles for few batch sizes
         Bp = _next_pow2(B)
-        scenes = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], Bp - B, 0)]), scenes)
+        scenes = take_rows(scenes, np.minimum(np.arange(Bp), B - 1))
     search = _device_run if config.resolved_backend() == "device" else _host_run
     status, keys, expanded, finish, n_calls = search(arm, scenes, q_from, q_target, margin, config, t0)
 

@@ -12,7 +12,7 @@ and regrouping on the host between stages (DESIGN §2, "Batching rules"):
 4. shortcut + 4th-degree B-spline smoothing (vmapped), re-checked;
 5. statistics (lengths, execution time) and, if asked, validation in MuJoCo (MJX or native).
 
-Batches are padded to power-of-two buckets so a new batch size rarely compiles anew, and every
+Batches are padded to buckets (two sizes per octave, :func:`bucket`) so a new batch size rarely compiles anew, and every
 gain lives in traced pytrees, so a sweep over gains never recompiles: every leaf of ``params`` /
 ``rrt_params`` may be a scalar (shared) or a [B] array (one value per problem), and the stages always
 vmap over a [B] copy, so shared and per-problem gains run the same compiled programs
@@ -102,29 +102,31 @@ def for_method(method: str, **kw) -> PlannerConfig:
     return cfg
 
 
-#: Batches of more than ``2 · BUCKET_STEP`` problems pad to a multiple of ``BUCKET_STEP`` rather than to
-#: the next power of two: 192 problems run as 192 rows, not 256 (every padded row costs a real one).
-BUCKET_STEP = 64
-
-
 def bucket(n: int) -> int:
-    """Padded batch size: the next power of two up to ``2 · BUCKET_STEP``, then the next multiple of ``BUCKET_STEP``."""
+    """Padded batch size: the smallest 2^k or 3 · 2^(k-1) that holds n (1, 2, 3, 4, 6, 8, 12, 16, 24, …).
+
+    Two sizes per octave: a padded row costs at most half a real one more (192 problems run as 192
+    rows, 200 as 256), and a batch of B and its shrinking subsets compile for ~2 log2(B) sizes only
+    (the multiples of 64 used before gave 66 sizes up to B = 4096, each a compile of every stage).
+    """
     n = max(1, int(n))
-    if n <= 2 * BUCKET_STEP:
-        return 1 << (n - 1).bit_length()
-    return -(-n // BUCKET_STEP) * BUCKET_STEP
+    p = 1 << (n - 1).bit_length()  # the power of two that holds n
+    return 3 * p // 4 if n <= 3 * p // 4 else p
 
 
-#: Smallest padded size of a later stage's subset (the stuck problems, an escape round's few): a
-#: round of 1, 2 or 5 problems runs padded to 16 rows (when the batch has that many), so a new tiny
-#: subset reuses a compiled program instead of compiling the stage anew for its size.
-SUBSET_BUCKET = 16
+#: Smallest padded size of a later stage's subset (the stuck problems, an escape round's few), per
+#: platform: on the CPU, where every padded row costs a real one, 16 (a round of 1, 2 or 5 problems
+#: reuses a compiled program instead of compiling the stage for its size); on a GPU or TPU, where a
+#: stage round of a few hundred rows is bound by its sequential steps rather than by its rows, 256,
+#: so a batch compiles each stage for the sizes 256 … B only.
+SUBSET_BUCKET = {"cpu": 16, "accelerator": 256}
 
 
 def subset_bucket(n: int, B: int) -> int:
     """Padded size of a subset of n problems of a batch of B: :func:`bucket`, at least
-    ``min(SUBSET_BUCKET, bucket(B))`` (so a single problem still runs unpadded)."""
-    return max(bucket(n), min(SUBSET_BUCKET, bucket(B)))
+    ``min(SUBSET_BUCKET[platform], bucket(B))`` (so a single problem still runs unpadded)."""
+    floor = SUBSET_BUCKET["cpu" if jax.default_backend() == "cpu" else "accelerator"]
+    return max(bucket(n), min(floor, bucket(B)))
 
 
 def _scene_batched(scene: Scene) -> bool:
@@ -132,7 +134,7 @@ def _scene_batched(scene: Scene) -> bool:
 
 
 def _take(scene: Scene, idx: np.ndarray) -> Scene:
-    return jax.tree.map(lambda x: x[idx], scene)
+    return _sh.take_rows(scene, idx)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -450,7 +452,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
 
     def take(tree: Any, pidx: np.ndarray):
         """Per-problem leaves (gains, keys) of rows ``pidx``, placed for the stage."""
-        return _sh.put(jax.tree.map(lambda x: x[pidx], tree), mesh)
+        return _sh.put(_sh.take_rows(tree, pidx), mesh)
 
     def regroup(problems: np.ndarray, pos: np.ndarray, P: int, s: Scene, state: Any):
         """The rows ``pos`` (problems ``problems``) of a P-row stage ``state`` moved into the smallest
@@ -458,8 +460,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         P2 = _sh.padded_size(subset_bucket(len(problems), B), mesh)
         if P2 >= P:
             return state, s, P, pos
-        rows_kept = jnp.asarray(_pad_rows(pos, P2))
-        state = jax.tree.map(lambda x: _sh.put(x[rows_kept], mesh), state)
+        rows_kept = _pad_rows(pos, P2)
+        state = _sh.put(_sh.take_rows(state, rows_kept), mesh)
         return state, sub(problems)[0], P2, np.arange(len(problems))
 
     def run_apf(idx: np.ndarray, q_from: np.ndarray, q_to: np.ndarray):

@@ -26,6 +26,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -84,6 +85,18 @@ def put(tree: Any, mesh: Mesh | None, batched: bool = True) -> Any:
         return tree
     sharding = NamedSharding(mesh, PartitionSpec(AXIS) if batched else PartitionSpec())
     return jax.device_put(tree, sharding)
+
+
+@jax.jit
+def _gather(tree: Any, idx: jax.Array) -> Any:
+    return jax.tree.map(lambda x: x[idx], tree)
+
+
+def take_rows(tree: Any, idx: Any) -> Any:
+    """Rows ``idx`` of every leaf of a batched pytree (a scene batch, per-problem gains, a stage's state)
+    as one compiled gather: indexing leaf by leaf compiles one gather per leaf and shape, which a
+    planner call's many subset sizes made hundreds of small compiles (seconds on a GPU)."""
+    return _gather(tree, jnp.asarray(idx, jnp.int32))
 
 
 def host(tree: Any) -> Any:

@@ -146,7 +146,7 @@ def test_irrt_rounds_equal_one_long_run(trap, ur5, monkeypatch):
     """The IRRT stage grows trees in rounds and regroups the unfinished ones: the same plans as one run."""
     scene, q0, q1 = trap
     shift = np.linspace(-0.1, 0.1, 6)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
-    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 6, 0)  # 6 problems: buckets of 8, 4, 2, 1
+    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 6, 0)  # 6 problems, one bucket of 6
     cfg = batch.for_method("irrt")
     key = jax.random.PRNGKey(3)
     monkeypatch.setattr(batch, "RRT_ROUNDS", ())
@@ -187,7 +187,7 @@ def test_apf_rounds_equal_one_long_run(ur5, monkeypatch):
     """The APF stage steps runs in rounds and regroups the unfinished ones: the same plans as one run."""
     scene, qs, qg = _small_problems()
     shift = np.linspace(-0.15, 0.15, 12)[:, None] * np.array([1.0, 0.3, 0.0, 0.0, 0.5, 0.0])
-    qs, qg = np.concatenate([qs + s for s in shift]), np.concatenate([qg - s for s in shift[::-1]])  # 36 problems: buckets 64 … 16
+    qs, qg = np.concatenate([qs + s for s in shift]), np.concatenate([qg - s for s in shift[::-1]])  # 36 problems: buckets 48 … 16
     cfg = batch.for_method("iapf", smooth=False)  # APF, then APF again from the escape points
     key = jax.random.PRNGKey(3)
     monkeypatch.setattr(batch, "APF_ROUNDS", ())
@@ -198,7 +198,7 @@ def test_apf_rounds_equal_one_long_run(ur5, monkeypatch):
     monkeypatch.setattr(batch, "_apf_advance_batch", lambda *a, **k: sizes.append(len(a[3])) or advance(*a, **k))
     staged = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg)
     assert len(set(one.stats["apf_steps"].tolist())) > 2, one.stats["apf_steps"]  # runs finish in different rounds
-    assert 64 in sizes and min(sizes) < 64, sizes  # the unfinished runs were regrouped into smaller buckets
+    assert max(sizes) == batch.bucket(36) == 48 and min(sizes) < 48, sizes  # the unfinished runs were regrouped into smaller buckets
     for f in ("path", "n_waypoints", "status", "success"):
         np.testing.assert_array_equal(getattr(one, f), getattr(staged, f), err_msg=f)
     for k in ("apf_steps", "escapes"):
@@ -223,3 +223,19 @@ def test_plan_batch_with_the_device_astar_equals_the_host_astar(ur5):
     np.testing.assert_allclose(dev.path, host.path, atol=1e-5)
     for k in ("astar_nodes", "escapes", "stage"):
         np.testing.assert_array_equal(dev.stats[k], host.stats[k], err_msg=k)
+
+
+def test_buckets_bound_padding_and_the_number_of_compiled_sizes(monkeypatch):
+    """A batch pads to at most 1.5x its size, a batch of B and all its subsets use ~2 log2(B) sizes,
+    and a subset pads to the platform's floor (16 rows on the CPU, 256 on an accelerator) but never
+    past the batch's own bucket."""
+    n = np.arange(1, 16385)
+    b = np.array([batch.bucket(int(i)) for i in n])
+    assert np.all(b >= n) and np.all(b <= 1.5 * n) and np.all(np.diff(b) >= 0)
+    assert batch.bucket(192) == 192 and batch.bucket(200) == 256 and batch.bucket(1) == 1
+    assert len(set(b[:4096].tolist())) == 2 * 12 and len(set(b.tolist())) == 2 * 14
+    assert [batch.subset_bucket(k, 4096) for k in (1, 20, 300)] == [16, 24, 384]
+    assert batch.subset_bucket(1, 1) == 1 and batch.subset_bucket(3, 6) == 6
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert [batch.subset_bucket(k, 4096) for k in (1, 20, 300)] == [256, 256, 384]
+    assert batch.subset_bucket(3, 100) == 128
