@@ -95,7 +95,8 @@ def _summary(res) -> dict:
     return {"success": float(ok.mean()), "n_solved": int(ok.sum()),
             "median_joint_path_length_rad": med("joint_path_length"), "median_ee_path_length_m": med("ee_path_length"),
             "stages": {"apf": int((res.stats["stage"] == 0).sum()), "apf_astar": int((res.stats["stage"] == 1).sum()),
-                       "irrt": int((res.stats["stage"] == 2).sum()), "failed": int((~ok).sum())}}
+                       "irrt": int((res.stats["stage"] == 2).sum()), "rrt_connect": int((res.stats["stage"] == 3).sum()),
+                       "failed": int((~ok).sum())}}
 
 
 class StageClock:

@@ -130,7 +130,7 @@ def section_02(r: dict[str, Any]) -> str:
     sets = "\n".join(f"- `{k}`: {v['describe']} ({v['distinct_problems']} distinct problems, tiled past that)" for k, v in r["sets"].items())
     rows = [[x["set"], num(x["B"]), x.get("astar_backend", "host"), num(x["first_s"]), num(x["median_s"]), num(x["plans_per_s"]), pct(x["success"]),
              num(x["median_joint_path_length_rad"]), num(x["median_ee_path_length_m"]),
-             f"{x['stages']['apf']}/{x['stages']['apf_astar']}/{x['stages']['irrt']}/{x['stages']['failed']}",
+             f"{x['stages']['apf']}/{x['stages']['apf_astar']}/{x['stages']['irrt']}/{x['stages'].get('rrt_connect', '-')}/{x['stages']['failed']}",
              ", ".join(f"{k} {v:.2f}" for k, v in x["stage_s"].items()) if x.get("stage_s") else "-"] for x in r["rows"]]
     lat = [[x["set"], x["n"], ms(x["median_s"]), ms(x["p95_s"]), pct(x["success"]), num(x["median_joint_path_length_rad"])]
            for x in r.get("latency", [])]
@@ -139,9 +139,10 @@ def section_02(r: dict[str, Any]) -> str:
         "Throughput: `first s` includes compilation; `median s` is the median of warm calls of the whole batch; "
         "`time by stage` splits the last warm call (apf: the first APF pass; escape: the local-minimum rounds, "
         "temporary target + A* + APF again; irrt: the dense re-check and the IRRT re-planner; smooth: shortcut, "
-        "B-spline and statistics; retry: IRRT re-planning of paths the final re-check rejected). `A*`: where the "
+        "B-spline and statistics; connect: the RRT-Connect fallback for the trees IRRT left (`-` in the stage counts: "
+        "rows from before it); retry: re-planning of tree paths the final re-check rejected). `A*`: where the "
         "escape's search ran (`AStarConfig.backend`; rows without it predate the device backend and ran on the host).", "",
-        table(["set", "B", "A*", "first s", "median s", "plans/s", "success", "joint length rad", "EE length m", "APF/A*/IRRT/failed",
+        table(["set", "B", "A*", "first s", "median s", "plans/s", "success", "joint length rad", "EE length m", "APF/A*/IRRT/RRT-C/failed",
                "time by stage, s"], rows), "",
         "Single-problem latency (`plan`, one problem at a time, warm):", "",
         table(["set", "problems", "median", "p95", "success", "joint length rad"], lat),

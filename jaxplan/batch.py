@@ -64,6 +64,12 @@ class PlannerConfig:
       rrt_retries: fresh IRRT trees for a problem whose IRRT path fails the final dense re-check (its
         edges are checked at ``rrt_params.resolution``, coarser than ``resolution``; at the millimetre
         margins of :func:`endpoint_margin` a gap between samples can hide a contact).
+      fallback: the research pipeline's last stage, for the problems whose IRRT tree ran out of
+        passes: a bidirectional RRT (RRT-Connect, :class:`~jaxplan.rrt.RRTConfig` ``bidirectional``)
+        with ``fallback_params`` and the IRRT's margin; ``None`` leaves them failed. On the 15 of 64
+        table-top problems IRRT left, 1,500 passes of it solved 9, IRRT's own biases with the same
+        two trees 3 (field attraction and effect-area pushes steer into the clutter).
+      fallback_params: its traced knobs (default: no field biases, 1 rad steps, 5 % goal bias).
       capacity: waypoint capacity W of the returned paths.
       smooth: run shortcut + B-spline smoothing on solved paths.
       resolution: joint-space resolution of every dense JAX re-check, rad (∞-norm).
@@ -76,6 +82,8 @@ class PlannerConfig:
     rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=1500, max_path=128)
     max_escapes: int = 3
     rrt_retries: int = 2
+    fallback: RRTConfig | None = RRTConfig(capacity=1024, max_iters=1500, max_path=128, max_step=1.0, bidirectional=True)
+    fallback_params: RRTParams = plain_rrt_params(step=1.0, goal_bias=0.05)
     capacity: int = 128
     smooth: bool = True
     resolution: float = 0.02
@@ -90,6 +98,10 @@ class PlannerConfig:
             raise ConfigError(f"rrt_retries must be an int >= 0, got {self.rrt_retries!r}")
         if self.capacity < 2:
             raise ConfigError(f"capacity must be >= 2, got {self.capacity}")
+        if self.fallback is not None and not isinstance(self.fallback, RRTConfig):
+            raise ConfigError(f"fallback must be an RRTConfig or None, got {type(self.fallback).__name__}")
+        if not isinstance(self.fallback_params, RRTParams):
+            raise ConfigError(f"fallback_params must be an RRTParams, got {type(self.fallback_params).__name__}")
 
 
 def for_method(method: str, **kw) -> PlannerConfig:
@@ -434,6 +446,9 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     m_b = endpoint_margin(margin, c_end)  # [B]: margin, lowered only for endpoints closer than it
     rrt_params = dataclasses.replace(rrt_params, margin=jnp.asarray(endpoint_margin(np.asarray(rrt_params.margin), c_end),
                                                                    jnp.result_type(float)))
+    fallback = config.fallback if method == "research" else None
+    if fallback is not None:
+        fb_params = dataclasses.replace(_check_rrt_params(config.fallback_params, B, fallback), margin=rrt_params.margin)
     stats = {k: np.zeros(B, np.int64) for k in ("apf_steps", "escapes", "astar_nodes", "rrt_iterations")}
     stats["stage"] = np.full(B, -1, np.int64)
     t_done = np.full(B, np.nan)
@@ -487,22 +502,24 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             (st, b, p, m), s, P, pos = regroup(idx[live], pos, P, s, (st, b, p, m))
         return out
 
-    def run_rrt(idx: np.ndarray, tree_keys: Any):
-        """IRRT for the problems ``idx`` in rounds (:data:`RRT_ROUNDS`): after each, the finished trees are
-        read out and the rest regrouped into the smallest bucket that holds them (same trees as one call)."""
+    def run_rrt(idx: np.ndarray, tree_keys: Any, stage: int = 2):
+        """IRRT (stage 2; the fallback RRT-Connect, stage 3) for the problems ``idx`` in rounds
+        (:data:`RRT_ROUNDS`): after each, the finished trees are read out and the rest regrouped into the
+        smallest bucket that holds them (same trees as one call)."""
+        cfg, prm = (config.rrt, rrt_params) if stage == 2 else (fallback, fb_params)
         s, pidx = sub(idx)
         P = len(pidx)
-        a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(rrt_params, pidx)
-        st = _rrt_init_batch(arm, s, a, b, take(tree_keys, pidx), p, config=config.rrt, scene_axis=ax, mesh=mesh)
+        a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(prm, pidx)
+        st = _rrt_init_batch(arm, s, a, b, take(tree_keys, pidx), p, config=cfg, scene_axis=ax, mesh=mesh)
         live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
-        for until in [u for u in RRT_ROUNDS if u < config.rrt.max_iters] + [config.rrt.max_iters]:
-            st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, jnp.int32(until), config=config.rrt, scene_axis=ax, mesh=mesh)
+        for until in [u for u in RRT_ROUNDS if u < cfg.max_iters] + [cfg.max_iters]:
+            st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, jnp.int32(until), config=cfg, scene_axis=ax, mesh=mesh)
             rr, running = _sh.host((rr, running))
             for i, j in zip(live[~running[pos]], pos[~running[pos]]):
                 stats["rrt_iterations"][i] += rr.iterations[j]
                 if rr.success[j]:
                     path[i], count[i] = _to_capacity([rr.path[j, : rr.n_waypoints[j]]], W)
-                    status[i], stats["stage"][i] = Status.REACHED, 2
+                    status[i], stats["stage"][i] = Status.REACHED, stage
                     t_done[i] = time.perf_counter() - t_begin
                 else:
                     status[i] = Status.RRT_FAILED
@@ -510,6 +527,10 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             if not len(live):
                 break
             (st, a, b, p), s, P, pos = regroup(live, pos, P, s, (st, a, b, p))
+
+    def fallback_keys(attempt: int) -> jax.Array:
+        """The fallback trees' keys (attempt 0, then one per retry), apart from the IRRT's."""
+        return jax.vmap(lambda k: jax.random.fold_in(jax.random.fold_in(k, 1 << 20), attempt))(keys)
 
     # Stage 1: APF, then rounds of: connect the problems in the goal's range (d1), escape the stuck ones.
     if method in ("research", "apf", "iapf"):
@@ -608,6 +629,11 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         if len(todo):
             run_rrt(todo, keys)
         tick("irrt", len(todo), len(todo))
+        left = todo[status[todo] == Status.RRT_FAILED] if fallback is not None else todo[:0]
+        if len(left):  # the trees that ran out of passes: both ends, no field biases
+            tick("connect", 0, len(left))
+            run_rrt(left, fallback_keys(0), stage=3)
+            tick("connect", int(np.sum(status[left] == Status.REACHED)), len(left))
 
     # Stage 4: dense re-check, smoothing, statistics; an IRRT path the re-check rejects is re-planned
     # with a fresh tree (config.rrt_retries times).
@@ -621,12 +647,14 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     tick("smooth", 0, B)
     fin = finish(np.arange(B))
     tick("smooth", B, B)
-    retry = np.where((status == Status.REACHED) & ~fin["free"] & (stats["stage"] == 2))[0]
-    for attempt in range(1, config.rrt_retries + 1):  # only IRRT paths (stage 2) are retried
+    retry = np.where((status == Status.REACHED) & ~fin["free"] & (stats["stage"] >= 2))[0]
+    for attempt in range(1, config.rrt_retries + 1):  # only tree paths (stages 2, 3) are retried, by their own tree
         if not len(retry):
             break
         tick("retry", 0, len(retry))
-        run_rrt(retry, jax.vmap(lambda k: jax.random.fold_in(k, attempt))(keys))  # noqa: B023
+        for stage, k in ((2, jax.vmap(lambda k: jax.random.fold_in(k, attempt))(keys)), (3, fallback_keys(attempt))):  # noqa: B023
+            if np.any(stats["stage"][retry] == stage):
+                run_rrt(retry[stats["stage"][retry] == stage], k, stage=stage)
         again = retry[status[retry] == Status.REACHED]
         tick("retry", len(again), len(retry))
         if len(again):

@@ -97,7 +97,7 @@ def summary_table(res, validated: np.ndarray | None = None) -> str:
     rows = [
         ("problems", f"{B}"),
         ("success", f"{ok.sum()} / {B} ({100 * ok.mean():.1f} %)"),
-        ("solved by APF alone / APF+A* / IRRT", f"{(s['stage'] == 0).sum()} / {(s['stage'] == 1).sum()} / {(s['stage'] == 2).sum()}"),
+        ("solved by APF alone / APF+A* / IRRT / RRT-Connect", " / ".join(str((s["stage"] == k).sum()) for k in range(4))),
         ("median planning time per problem (batch wall / B)", f"{1e3 * float(s['batch_time'][0]) / B:.1f} ms"),
         ("median joint-space path length", f"{med(s['joint_path_length']):.3f} rad"),
         ("median end-effector path length", f"{med(s['ee_path_length']):.3f} m"),

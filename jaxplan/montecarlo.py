@@ -128,7 +128,7 @@ class MonteCarloReport:
       ci95: the 95 % Wilson interval of the success rate.
       distributions: ``{field: {"median", "p5", "p95", "mean", "n"}}`` over the successful problems
         (``astar_nodes``: over all problems), fields :data:`DISTRIBUTIONS`.
-      status_counts: ``{Status name: count}``; stage_counts: ``{"apf", "apf+astar", "irrt", "failed"}``.
+      status_counts: ``{Status name: count}``; stage_counts: ``{"apf", "apf+astar", "irrt", "rrt-connect", "failed"}``.
       trees: ``{"seeds": [...], "obstacle_ratios": [...]}``.
     """
 
@@ -179,7 +179,7 @@ def report_of(rows: list[dict], trees: dict[str, list]) -> MonteCarloReport:
     status: dict[str, int] = {}
     for r in rows:
         status[r["status"]] = status.get(r["status"], 0) + 1
-    names = {0: "apf", 1: "apf+astar", 2: "irrt", -1: "failed"}
+    names = {0: "apf", 1: "apf+astar", 2: "irrt", 3: "rrt-connect", -1: "failed"}
     stages = {v: sum(r["stage"] == s for r in rows) for s, v in names.items()}
     return MonteCarloReport(rows=rows, n=n, successes=k, success_rate=k / n if n else 0.0, ci95=wilson_interval(k, n),
                             distributions=dist, status_counts=status, stage_counts=stages, trees=trees)

@@ -33,6 +33,16 @@ is tried if it is within ``connect_range`` (∞-norm, rad; also capped at ``conn
 resolution``). :func:`jaxplan.smoothing.motion_bound` gives the margin that makes a dense check a
 certificate.
 
+**Bidirectional** (``RRTConfig(bidirectional=True)``, the RRT-Connect idea, Kuffner & LaValle 2000):
+a second tree grows from the goal, the two taking turns (pass 1, 3, … the start tree, 2, 4, … the
+goal tree), each drawn by its own field (attraction to the other tree's root, goal bias sampling
+it). The straight connection is tried from each new node to the other tree's nearest node instead
+of to the goal only, with the same samples, so a pass costs what it costs one tree. A goal whose
+way out is narrow (a grasp pose inside a cage) is found from both ends. The connection is
+RRT-Connect's CONNECT in one straight move: checked from the other tree's node toward the new one
+and cut at ``connect_range``, its free prefix becomes a node of the other tree when the trees do
+not meet. The single tree is the same loop with the goal tree left as its root.
+
 Example:
   >>> from jaxplan.rrt import rrt, plain_rrt_params
   >>> res = rrt(arm, scene, q_start, q_goal, jax.random.key(0))        # IRRT
@@ -125,6 +135,7 @@ class RRTConfig:
         samples per pass instead of 20 + 60 (same trees, half the collision work).
       attraction: ``"joint"`` (``q_goal − q``) or ``"workspace"`` (−∇ eq. 6).
       repulsive: one of :data:`jaxplan.potentials.REPULSIVE_FORMS` (eq. 11 continuous / as printed, eq. 7).
+      bidirectional: grow a second tree from the goal, in turns with the start tree (module docstring).
     """
 
     capacity: int = 2048
@@ -135,6 +146,7 @@ class RRTConfig:
     min_resolution: float = 0.05
     attraction: str = "joint"
     repulsive: str = "improved"
+    bidirectional: bool = False
 
     def __post_init__(self):
         for name, lo in (("capacity", 2), ("max_iters", 1), ("max_path", 2)):
@@ -149,6 +161,8 @@ class RRTConfig:
             raise ConfigError(f"RRTConfig.attraction must be one of {ATTRACTIONS}, got {self.attraction!r}")
         if self.repulsive not in REPULSIVE_FORMS:
             raise ConfigError(f"RRTConfig.repulsive must be one of {REPULSIVE_FORMS}, got {self.repulsive!r}")
+        if not isinstance(self.bidirectional, bool):
+            raise ConfigError(f"RRTConfig.bidirectional must be a bool, got {self.bidirectional!r}")
 
     @property
     def edge_samples(self) -> int:
@@ -172,9 +186,9 @@ class RRTResult(NamedTuple):
       status: [] int32 :class:`jaxplan.types.Status` (SUCCESS, RRT_FAILED, START_IN_COLLISION,
         GOAL_IN_COLLISION, OUT_OF_LIMITS).
       iterations: [] int32, loop passes (pass 0 only tries the straight start → goal segment).
-      tree_size: [] int32, nodes in the tree (root included).
+      tree_size: [] int32, nodes in the tree (root included; both trees when bidirectional).
 
-    A tree that reaches the goal along a chain longer than ``max_path − 1`` nodes reads RRT_FAILED.
+    A tree that reaches the goal along a chain longer than ``max_path`` waypoints reads RRT_FAILED.
     """
 
     path: Array
@@ -186,11 +200,13 @@ class RRTResult(NamedTuple):
 
 
 class _Carry(NamedTuple):
-    """Loop state: key, nodes [C, n], parent [C], count, pass, done (goal reached), last (node joined to it)."""
+    """Loop state: key, nodes [C, n], parent [C], side [C] (0: start tree rooted at node 0, 1: goal tree
+    rooted at node 1), count, pass, done (trees joined), last [2] (the joined nodes: start side, goal side)."""
 
     key: Array
     nodes: Array
     parent: Array
+    side: Array
     count: Array
     it: Array
     done: Array
@@ -267,15 +283,16 @@ def _derived(params: RRTParams, config: RRTConfig, dtype) -> tuple[RRTParams, Ar
 
 
 def rrt_init(arm: Arm, scene: Scene, q_start: Array, q_goal: Array, key: Array, params: RRTParams, config: RRTConfig) -> RRTState:
-    """The state before pass 0: a tree holding only the start; start/goal checked."""
+    """The state before pass 0: the start tree's root (node 0) and the goal tree's (node 1); start/goal checked."""
     n, C = arm.n_joints, config.capacity
     dtype = q_start.dtype
     p, _, _ = _derived(params, config, dtype)
     in_limits = within_limits(arm, q_start) & within_limits(arm, q_goal)
     start_ok, goal_ok = is_free(arm, scene, jnp.stack([q_start, q_goal]), p.margin)
-    nodes0 = jnp.broadcast_to(q_start, (C, n)).astype(dtype)
+    nodes0 = jnp.broadcast_to(q_start, (C, n)).astype(dtype).at[1].set(q_goal.astype(dtype))
+    roots = jnp.zeros(C, jnp.int32).at[1].set(1)  # each root is its own parent; node 1 is the goal side
     zero = jnp.array(0, jnp.int32)
-    carry = _Carry(key, nodes0, jnp.zeros(C, jnp.int32), zero + 1, zero, jnp.array(False), zero)
+    carry = _Carry(key, nodes0, roots, roots, zero + 2, zero, jnp.array(False), jnp.array([0, 1], jnp.int32))
     return RRTState(carry, in_limits, start_ok, goal_ok)
 
 
@@ -300,32 +317,50 @@ def rrt_grow(
     p, step, reach = _derived(params, config, dtype)
     lo, hi = arm.lower.astype(dtype), arm.upper.astype(dtype)
     k_edge, k_conn = config.edge_samples, config.connect_samples
-    C_goal = joint_positions(arm, q_goal)  # [n, 3], loop-invariant
+    C_root = jnp.stack([joint_positions(arm, q_goal), joint_positions(arm, q_start)])  # [2, n, 3]: each tree's target, loop-invariant
     until = config.max_iters if until is None else until
 
     def body(c: _Carry) -> _Carry:
         key, k_goal, k_rand = jax.random.split(c.key, 3)
+        s = (c.it + 1) % 2 if config.bidirectional else jnp.array(0, jnp.int32)  # the side this pass grows
+        target = jnp.where(s == 0, q_goal, q_start)  # the other tree's root: goal bias and attraction
         q_unif = jax.random.uniform(k_rand, (n,), dtype, lo, hi)
         use_goal = jax.random.uniform(k_goal, (), dtype) < p.goal_bias
-        q_rand = jnp.where(use_goal, q_goal, _effect_push(arm, scene, q_unif, p))
-        i_near = _nearest(c.nodes, c.count, q_rand)
+        q_rand = jnp.where(use_goal, target, _effect_push(arm, scene, q_unif, p))
+        i_near = _nearest(c.nodes, c.count, c.side == s, q_rand)
         q_near = c.nodes[i_near]
-        att, rep = _field_directions(arm, scene, q_near, q_goal, p, config, C_goal)
+        att, rep = _field_directions(arm, scene, q_near, target, p, config, C_root[s])
         diff = q_rand - q_near
         u = _unit(_unit(diff) + p.w_att * att + p.w_rep * rep)
         q_new = jnp.clip(q_near + jnp.minimum(step, jnp.sqrt(jnp.sum(diff * diff))) * u, lo, hi)
         first = c.it == 0  # iteration 0 only tries the straight start -> goal segment
         q_from = jnp.where(first, q_start, q_new)
-        pts = jnp.concatenate([_segment_points(q_near, q_new, p.resolution, k_edge),
-                               _segment_points(q_from, q_goal, p.resolution, k_conn)])
-        free = is_free(arm, scene, pts, p.margin)  # one dense check for both segments
+        j = jnp.where(first, 1, _nearest(c.nodes, c.count, c.side != s, q_from))  # the other tree's nearest node
+        q_j = c.nodes[j]
+        if config.bidirectional:  # from q_j toward q_from, cut at reach: its free prefix is a move of the other tree
+            gap = jnp.max(jnp.abs(q_from - q_j))
+            conn = _segment_points(q_j, q_j + jnp.minimum(1.0, reach / jnp.maximum(gap, _EPS)) * (q_from - q_j), p.resolution, k_conn)
+        else:
+            conn = _segment_points(q_from, q_j, p.resolution, k_conn)
+        free = is_free(arm, scene, jnp.concatenate([_segment_points(q_near, q_new, p.resolution, k_edge), conn]), p.margin)
         ok = ~first & (jnp.max(jnp.abs(q_new - q_near)) > 1e-6) & jnp.all(free[:k_edge])
-        done = (ok | first) & (jnp.max(jnp.abs(q_goal - q_from)) <= reach) & jnp.all(free[k_edge:])
+        done = (ok | first) & (jnp.max(jnp.abs(q_j - q_from)) <= reach) & jnp.all(free[k_edge:])
         i = c.count  # < C by the loop condition (out-of-range writes are dropped under vmap)
         nodes = c.nodes.at[i].set(jnp.where(ok, q_new, c.nodes[i]))
         parent = c.parent.at[i].set(jnp.where(ok, i_near, c.parent[i]))
-        last = jnp.where(done, jnp.where(first, 0, i), c.last)
-        return _Carry(key, nodes, parent, c.count + ok.astype(jnp.int32), c.it + 1, done, last)
+        side = c.side.at[i].set(jnp.where(ok, s, c.side[i]))
+        count = c.count + ok.astype(jnp.int32)
+        if config.bidirectional:  # RRT-Connect's CONNECT, one straight move: the other tree keeps the free prefix
+            k_free = jnp.where(jnp.all(free[k_edge:]), k_conn, jnp.argmin(free[k_edge:]))  # leading free samples
+            q_pre = conn[jnp.maximum(k_free - 1, 0)]
+            grow = ok & ~done & (k_free > 0) & (count < config.capacity) & (jnp.max(jnp.abs(q_pre - q_j)) > 1e-6)
+            nodes = nodes.at[count].set(jnp.where(grow, q_pre, nodes[count]))
+            parent = parent.at[count].set(jnp.where(grow, j, parent[count]))
+            side = side.at[count].set(jnp.where(grow, 1 - s, side[count]))
+            count = count + grow.astype(jnp.int32)
+        new = jnp.where(first, 0, i)  # pass 0 joins the start root itself to the goal root
+        last = jnp.where(done, jnp.where(first | (s == 0), jnp.stack([new, j]), jnp.stack([j, new])), c.last)
+        return _Carry(key, nodes, parent, side, count, c.it + 1, done, last)
 
     def cond(c: _Carry) -> Array:
         return rrt_running(state._replace(carry=c), config) & (c.it < until)
@@ -334,26 +369,31 @@ def rrt_grow(
 
 
 def rrt_result(state: RRTState, q_goal: Array, config: RRTConfig) -> RRTResult:
-    """The :class:`RRTResult` of a grown tree: the start → goal chain, padded with the goal."""
+    """The :class:`RRTResult` of grown trees: start root → joined node of the start tree, then the goal
+    tree's joined node → goal root (just the goal for a single tree), padded with the goal."""
     c, W, n = state.carry, config.max_path, q_goal.shape[-1]
-    # Walk parents back from the connecting node (root 0 is its own parent), then reverse.
-    _, chain = jax.lax.scan(lambda i, _: (c.parent[i], i), c.last, None, length=W)  # [W] node indices
-    at_root = chain == 0
-    fits = jnp.any(at_root[: W - 1])  # room for the goal after the root→last chain
-    depth = jnp.argmax(at_root).astype(jnp.int32) + 1  # nodes on the chain
+
+    def chain(last: Array, root: int):  # [W] node indices walking parents from last (a root is its own parent)
+        _, ch = jax.lax.scan(lambda i, _: (c.parent[i], i), last, None, length=W)
+        at_root = ch == root
+        return ch, jnp.any(at_root), jnp.argmax(at_root).astype(jnp.int32) + 1  # chain, reaches root, nodes on it
+
+    ch0, fit0, d0 = chain(c.last[0], 0)
+    ch1, fit1, d1 = chain(c.last[1], 1)
+    dup = jnp.all(c.nodes[c.last[0]] == c.nodes[c.last[1]]).astype(jnp.int32)  # joined exactly (a goal sample landed): once
+    total = d0 + d1 - dup
     j = jnp.arange(W, dtype=jnp.int32)
-    src = chain[jnp.clip(depth - 1 - j, 0, W - 1)]
-    success = c.done & fits
-    path = jnp.where((j < depth)[:, None] & success, c.nodes[src], q_goal[None, :])
-    ends_at_goal = jnp.all(c.nodes[c.last] == q_goal)  # a goal sample landed exactly: no repeat
-    n_wp = jnp.where(success, depth + 1 - ends_at_goal.astype(jnp.int32), 0)
+    src = jnp.where(j < d0, ch0[jnp.clip(d0 - 1 - j, 0, W - 1)], ch1[jnp.clip(j - d0 + dup, 0, W - 1)])
+    success = c.done & fit0 & fit1 & (total <= W)
+    path = jnp.where((j < total)[:, None] & success, c.nodes[src], q_goal[None, :])
+    n_wp = jnp.where(success, total, 0)
     assert path.shape == (W, n)
     status = jnp.select(
         [~state.in_limits, ~state.start_ok, ~state.goal_ok, success],
         [Status.OUT_OF_LIMITS, Status.START_IN_COLLISION, Status.GOAL_IN_COLLISION, Status.SUCCESS],
         Status.RRT_FAILED,
     ).astype(jnp.int32)
-    return RRTResult(path, n_wp.astype(jnp.int32), success, status, c.it, c.count)
+    return RRTResult(path, n_wp.astype(jnp.int32), success, status, c.it, c.count - (0 if config.bidirectional else 1))  # a lone goal root is no tree
 
 
 def rrt_core(
@@ -365,9 +405,9 @@ def rrt_core(
     return rrt_result(state, q_goal, config)
 
 
-def _nearest(nodes: Array, count: Array, q: Array) -> Array:
-    """[] int32 index of the tree node nearest to q (2-norm), brute force over the masked buffer."""
-    d2 = jnp.where(jnp.arange(nodes.shape[0]) < count, jnp.sum((nodes - q[None, :]) ** 2, -1), jnp.inf)
+def _nearest(nodes: Array, count: Array, mask: Array, q: Array) -> Array:
+    """[] int32 index of the node nearest to q (2-norm) among the first ``count`` with ``mask`` (one tree), brute force."""
+    d2 = jnp.where((jnp.arange(nodes.shape[0]) < count) & mask, jnp.sum((nodes - q[None, :]) ** 2, -1), jnp.inf)
     return jnp.argmin(d2).astype(jnp.int32)
 
 

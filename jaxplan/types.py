@@ -52,7 +52,7 @@ class PlanResult(NamedTuple):
       status: [B] int32 :class:`Status`.
       stats: dict of [B] arrays — ``apf_steps``, ``escapes``, ``astar_nodes``, ``rrt_iterations``,
         ``joint_path_length`` (rad), ``ee_path_length`` (m), ``execution_time`` (s),
-        ``planning_time`` (s), ``stage`` (which stage solved it: 0 APF, 1 APF+A*, 2 IRRT, -1 none),
+        ``planning_time`` (s), ``stage`` (which stage solved it: 0 APF, 1 APF+A*, 2 IRRT, 3 the RRT-Connect fallback, -1 none),
         ``margin`` (m, the clearance its path keeps: the call's margin unless an endpoint was closer).
     """
 

@@ -68,7 +68,7 @@ def test_report_statistics_and_histograms(tmp_path):
     d = rep.distributions["joint_path_length"]
     assert d["n"] == 75 and d["median"] == np.median(ok) and d["p5"] == np.percentile(ok, 5) and d["p95"] == np.percentile(ok, 95)
     assert rep.distributions["astar_nodes"]["n"] == 100  # A* nodes: over every problem
-    assert rep.stage_counts == {"apf": 75, "apf+astar": 0, "irrt": 0, "failed": 25}
+    assert rep.stage_counts == {"apf": 75, "apf+astar": 0, "irrt": 0, "rrt-connect": 0, "failed": 25}
     f = rep.histograms(str(tmp_path / "h.png"))
     with open(f, "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"

@@ -239,3 +239,26 @@ def test_buckets_bound_padding_and_the_number_of_compiled_sizes(monkeypatch):
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     assert [batch.subset_bucket(k, 4096) for k in (1, 20, 300)] == [256, 256, 384]
     assert batch.subset_bucket(3, 100) == 128
+
+
+def test_trees_irrt_leaves_go_to_the_rrt_connect_fallback(trap, ur5):
+    """With no A* escape and an IRRT budget too small to solve anything, the fallback (two trees, no field biases)
+    solves the problems as stage 3, MuJoCo-valid; without it they stay RRT_FAILED; the baselines
+    never use it."""
+    from jaxplan.rrt import RRTConfig
+
+    scene, q0, q1 = trap
+    shift = np.linspace(-0.1, 0.1, 4)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 4, 0)
+    tiny = RRTConfig(capacity=1024, max_iters=2, max_path=128)
+    run = lambda **kw: jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), config=jp.PlannerConfig(rrt=tiny, max_escapes=0, **kw))
+    alone = run(fallback=None)
+    assert not alone.success.any() and np.all(np.asarray(alone.status) == Status.RRT_FAILED)
+    res = run()
+    assert res.success.all(), [Status(int(s)).name for s in res.status]
+    assert np.all(res.stats["stage"] == 3) and np.all(res.stats["rrt_iterations"] > 2)
+    assert jp.validate(ur5, scene, res.path, res.n_waypoints, q_start=qs, q_goal=qg, backend="native").all()
+    irrt = jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), config=batch.for_method("irrt", rrt=tiny))
+    assert not irrt.success.any()
+    with pytest.raises(jp.ConfigError, match="fallback"):
+        jp.PlannerConfig(fallback=3)

@@ -78,8 +78,9 @@ def problems(arm, clutter):
     return qs[ok][:16], qg[ok][:16]
 
 
-def _check_path(arm, scene, res, q_start, q_goal, params=PARAMS):
-    """Success, exact ends, short edges, waypoints clear of ``margin``, segments free at CHECK_RES."""
+def _check_path(arm, scene, res, q_start, q_goal, params=PARAMS, bidirectional=False):
+    """Success, exact ends, short edges, waypoints clear of ``margin``, segments free at CHECK_RES.
+    (Two trees: an edge may also be a connection move, up to ``connect_range`` in ∞-norm.)"""
     assert bool(res.success) and int(res.status) == Status.SUCCESS
     n = int(res.n_waypoints)
     path = np.asarray(res.path, np.float64)
@@ -88,7 +89,10 @@ def _check_path(arm, scene, res, q_start, q_goal, params=PARAMS):
     np.testing.assert_array_equal(path[n - 1], np.asarray(q_goal, np.float32))
     np.testing.assert_array_equal(path[n:], np.broadcast_to(path[n - 1], path[n:].shape))  # padding repeats the goal
     steps = np.linalg.norm(np.diff(path[: n - 1], axis=0), axis=-1)
-    assert np.all(steps <= float(params.step) + 1e-5)  # tree edges; the last one is the goal connection
+    if bidirectional:
+        assert np.all(np.max(np.abs(np.diff(path[:n], axis=0)), -1) <= CONFIG.connect_range + 1e-5)
+    else:
+        assert np.all(steps <= float(params.step) + 1e-5)  # tree edges; the last one is the goal connection
     assert np.max(np.abs(path[n - 1] - path[n - 2])) <= CONFIG.connect_range + 1e-5
     d_way = _clearance_padded(arm, scene, path[:n])
     assert np.all(d_way > float(params.margin))  # every checked configuration keeps the margin
@@ -132,24 +136,26 @@ def test_vmap_equals_loop(arm, empty, clutter, problems):
             np.testing.assert_allclose(getattr(batch, name)[b], getattr(one, name), rtol=0, atol=1e-6, err_msg=name)
 
 
-def test_staged_growth_equals_one_call(arm, clutter, problems):
+@pytest.mark.parametrize("bidirectional", [False, True])
+def test_staged_growth_equals_one_call(arm, clutter, problems, bidirectional):
     """rrt_grow in stages (until = 1, 3, then the budget) builds exactly the tree of one rrt call."""
+    cfg = dataclasses.replace(CONFIG, bidirectional=bidirectional)
     qs, qg = (jnp.asarray(x[5], jnp.float32) for x in problems)
     key = jax.random.key(3)
 
     @jax.jit
     def staged(qs, qg, key):
-        st = R.rrt_init(arm, clutter, qs, qg, key, PARAMS, CONFIG)
+        st = R.rrt_init(arm, clutter, qs, qg, key, PARAMS, cfg)
         for until in (1, 3, None):
-            st = R.rrt_grow(arm, clutter, qs, qg, PARAMS, CONFIG, st, until)
+            st = R.rrt_grow(arm, clutter, qs, qg, PARAMS, cfg, st, until)
             if until is not None:
                 assert st.carry.it.shape == ()
-        return R.rrt_result(st, qg, CONFIG), st
+        return R.rrt_result(st, qg, cfg), st
 
     got, st = staged(qs, qg, key)
-    want = R.rrt(arm, clutter, qs, qg, key, PARAMS, config=CONFIG)
+    want = R.rrt(arm, clutter, qs, qg, key, PARAMS, config=cfg)
     assert int(want.iterations) > 3  # the stages really split the growth
-    assert not bool(R.rrt_running(st, CONFIG))
+    assert not bool(R.rrt_running(st, cfg))
     for name in R.RRTResult._fields:  # the same tree; floats may differ by rounding between the two programs
         np.testing.assert_allclose(np.asarray(getattr(got, name)), np.asarray(getattr(want, name)), rtol=0, atol=1e-6, err_msg=name)
 
@@ -301,3 +307,26 @@ def test_buffers_sized_finer_grow_the_same_tree(arm, clutter, problems):
 def test_plain_params_zero_every_bias():
     p = R.plain_rrt_params()
     assert p.goal_bias == p.w_att == p.w_rep == p.effect_strength == 0.0
+
+
+def test_bidirectional_trees_meet_on_a_collision_free_path(arm, clutter, problems):
+    """Two trees (RRT-Connect): rrt_batch equals a loop of rrt calls; every path runs from q_start to
+    q_goal clear of the margin at waypoints and free at the 0.01 rad re-check; the goal tree grew (a
+    single tree keeps it at its root)."""
+    bi = dataclasses.replace(CONFIG, bidirectional=True)
+    qs, qg = problems[0][:8], problems[1][:8]
+    key = jax.random.key(5)
+    both = R.rrt_batch(arm, clutter, qs, qg, key, PARAMS, config=bi)
+    one_tree = R.rrt_batch(arm, clutter, qs, qg, key, PARAMS, config=CONFIG)
+    for b, k in enumerate(jax.random.split(key, 8)):
+        one = R.rrt(arm, clutter, qs[b], qg[b], k, PARAMS, config=bi)
+        for name in R.RRTResult._fields:
+            np.testing.assert_allclose(getattr(both, name)[b], getattr(one, name), rtol=0, atol=1e-6, err_msg=name)
+        _check_path(arm, clutter, one, qs[b], qg[b], bidirectional=True)
+    st = jax.vmap(lambda a, b, k: R.rrt_grow(arm, clutter, a, b, PARAMS, bi, R.rrt_init(arm, clutter, a, b, k, PARAMS, bi)))(
+        jnp.asarray(qs, jnp.float32), jnp.asarray(qg, jnp.float32), jax.random.split(key, 8))
+    goal_side = ((np.asarray(st.carry.side) == 1) & (np.arange(bi.capacity)[None, :] < np.asarray(st.carry.count)[:, None])).sum(1)
+    assert np.all(goal_side >= 1) and np.any(goal_side > 1), goal_side  # node 1 is the goal root
+    assert np.asarray(both.success).all() and np.asarray(one_tree.success).all()
+    with pytest.raises(jp.ConfigError, match="bidirectional"):
+        R.RRTConfig(bidirectional=1)
