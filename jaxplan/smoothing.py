@@ -187,11 +187,16 @@ def shortcut(
     arm: Arm, scene: Scene, path: Array, n_waypoints: Array, key: Array, n_iters: int = 64,
     resolution: Array | float = 0.05, margin: Array | float = 0.0, *, max_samples: int = 64,
 ) -> tuple[Array, Array]:
-    """Random shortcutting: pick waypoints i < j − 1; if ``i → j`` is free, drop those between.
+    """Random shortcutting, in two kinds of attempt that never lengthen the path (triangle inequality):
 
-    Iteration 0 tries start → goal; later ones draw ``i`` uniformly in ``[0, c−3]`` and ``j`` in
-    ``[i+2, c−1]``. By the triangle inequality the joint-space length never increases; start and
-    goal are kept exactly. Fixed buffers, ``lax.fori_loop``.
+    * even iterations, between waypoints: pick i < j − 1; if ``i → j`` is free, drop those between
+      (iteration 0 tries start → goal);
+    * odd iterations, between points inside two edges (OMPL's ``shortcutPath`` idea): a on edge
+      e1 and b on edge e2 > e1, at uniform fractions; if ``a → b`` is free, the waypoints between are
+      replaced by a, b. It cuts the corners that waypoint shortcuts cannot — long tree edges (an
+      RRT-Connect path's 1 rad steps) leave few waypoints to pick — and may add one waypoint.
+
+    Start and goal are kept exactly. Fixed buffers, ``lax.fori_loop``.
 
     Args:
       path: [W, n] rad; n_waypoints: [] int. key: PRNG key.
@@ -206,14 +211,28 @@ def shortcut(
 
     def body(it, carry):
         p, c = carry
-        k1, k2 = jax.random.split(jax.random.fold_in(key, it))
+        k1, k2, k3 = jax.random.split(jax.random.fold_in(key, it), 3)
+        # Waypoints (even iterations): a = p[i], b = p[j], kept as they are.
         i = jax.random.randint(k1, (), 0, jnp.maximum(c - 2, 1))
         j = jax.random.randint(k2, (), i + 2, jnp.maximum(c, i + 3))
         i, j = jnp.where(it == 0, 0, i), jnp.where(it == 0, c - 1, j)
-        ok = (c >= 3) & (j <= c - 1) & segment_free(arm, scene, p[i], p[j], resolution, margin, max_samples=max_samples)
-        removed = j - i - 1
-        src = jnp.minimum(jnp.where(idx <= i, idx, idx + removed), c - 1)
-        return jnp.where(ok, p[src], p), jnp.where(ok, c - removed, c)
+        # Points inside edges e1 < e2 (odd iterations): a on p[e1] → p[e1+1], b on p[e2] → p[e2+1].
+        e1 = jax.random.randint(k1, (), 0, jnp.maximum(c - 2, 1))
+        e2 = jax.random.randint(k2, (), e1 + 1, jnp.maximum(c - 1, e1 + 2))
+        s, t = jax.random.uniform(k3, (2,), p.dtype)
+        a, b = p[e1] + s * (p[e1 + 1] - p[e1]), p[e2] + t * (p[e2 + 1] - p[e2])
+        inner = it % 2 == 1
+        qa, qb = jnp.where(inner, a, p[i]), jnp.where(inner, b, p[j])
+        c_new = jnp.where(inner, c + 2 - (e2 - e1), c - (j - i - 1))
+        valid = jnp.where(inner, (c >= 3) & (e2 <= c - 2) & (c_new <= W), (c >= 3) & (j <= c - 1))
+        ok = valid & segment_free(arm, scene, qa, qb, resolution, margin, max_samples=max_samples)
+        # New rows: inner — p[..e1], a, b, p[e2+1..]; waypoints — p[..i], p[j..].
+        src_in = jnp.where(idx <= e1, idx, idx + e2 - e1 - 2)  # rows e1+1, e1+2 are overwritten by a, b
+        src_wp = jnp.where(idx <= i, idx, idx + j - i - 1)
+        q = p[jnp.minimum(jnp.where(inner, src_in, src_wp), c - 1)]  # rows past the new count repeat the goal
+        q = jnp.where(inner & (idx == e1 + 1)[:, None], a, q)
+        q = jnp.where(inner & (idx == e1 + 2)[:, None], b, q)
+        return jnp.where(ok, q, p), jnp.where(ok, c_new, c)
 
     return jax.lax.fori_loop(0, n_iters, body, (path, c))
 

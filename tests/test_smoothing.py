@@ -230,7 +230,7 @@ def test_shortcut_shortens_and_keeps_ends(ur5, problems):
     out, c = _jitted()["short_b"](ur5, roomy, paths, ns, problems["keys"][:4])
     for b in range(4):
         cb = int(c[b])
-        assert 3 <= cb <= 5  # the direct segment collides, so a detour waypoint must stay
+        assert 3 <= cb <= W  # the direct segment collides, so a detour waypoint must stay (corner cuts may add one)
         assert float(sm.path_length(out[b], c[b])) <= float(sm.path_length(paths[b], ns[b])) + 1e-5
         np.testing.assert_array_equal(np.asarray(out[b, 0]), np.asarray(paths[b, 0]))
         np.testing.assert_array_equal(np.asarray(out[b, cb - 1]), np.asarray(paths[b, 4]))
@@ -246,19 +246,26 @@ def test_smoothed_paths_are_free(ur5, problems):
         n = int(res.n_waypoints[b])
         np.testing.assert_array_equal(np.asarray(res.path[b, 0]), np.asarray(paths[b, 0]))  # exact ends
         np.testing.assert_array_equal(np.asarray(res.path[b, n - 1]), np.asarray(paths[b, 4]))
-        assert n == N_OUT if bool(res.used_smoothed[b]) else n <= 5
+        assert n == N_OUT if bool(res.used_smoothed[b]) else n <= W
         assert _dense_min_clearance(ur5, problems["roomy"], res.path[b], n) > 0.0
 
 
 def test_fallback_when_smoothing_would_collide(ur5, problems):
-    tight, path, res = problems["tight"], problems["paths"][4], problems["res"]
+    """The B-spline of the L path cuts into the obstacle it hugs: smooth returns the (shortcut) path.
+    One shortcut attempt (start → goal, which collides) keeps the L path as it is, so its spline is
+    the one smoothing tries; with more attempts corner cuts move the path off the obstacle first."""
+    tight, path = problems["tight"], problems["paths"][4]
     assert _dense_min_clearance(ur5, tight, path, 3) > 0.0
     # Precondition: the B-spline of this path does collide, so the case really tests the fallback.
     assert float(jnp.min(_jitted()["clear"](ur5, tight, _jitted()["curve"](path, jnp.int32(3))))) < 0.0
-    assert not bool(res.used_smoothed[4])
-    assert int(res.n_waypoints[4]) == 3
-    np.testing.assert_array_equal(np.asarray(res.path[4, :3]), np.asarray(path[:3]))
-    np.testing.assert_array_equal(np.asarray(res.path[4, 3:]), np.repeat(np.asarray(path[2:3]), N_OUT - 3, 0))
+    res = jax.jit(lambda p, k: sm.smooth(ur5, tight, p, jnp.int32(3), k, **{**SMOOTH_KW, "n_iters": 1}))(path, problems["keys"][4])
+    assert not bool(res.used_smoothed)
+    assert int(res.n_waypoints) == 3
+    np.testing.assert_array_equal(np.asarray(res.path[:3]), np.asarray(path[:3]))
+    np.testing.assert_array_equal(np.asarray(res.path[3:]), np.repeat(np.asarray(path[2:3]), N_OUT - 3, 0))
+    multi = problems["res"]  # 16 attempts: a smoothed path or the shortcut one, free either way
+    n = int(multi.n_waypoints[4])
+    assert _dense_min_clearance(ur5, tight, multi.path[4], n) > 0.0
 
 
 def test_smooth_vmap_equals_loop(ur5, problems):
@@ -353,3 +360,27 @@ def test_time_scale_curve_falls_back_on_short_paths(ur5):
 def test_public_names():
     for name in sm.__all__:
         assert hasattr(sm, name), name
+
+
+def test_corner_cuts_beat_every_waypoint_only_shortcut(ur5, problems):
+    """The odd, between-edges attempts cut corners: on these paths the shortcut ends shorter than the
+    best path any subset of the original waypoints gives (the oracle: every subset whose segments are
+    free at the same resolution, by brute force)."""
+    import itertools
+
+    paths, ns, roomy = problems["paths"][:4], problems["ns"][:4], problems["roomy"]
+    out, c = _jitted()["short_b"](ur5, roomy, paths, ns, problems["keys"][:4])
+    free = jax.jit(lambda a, b: sm.segment_free(ur5, roomy, a, b, RES, 0.0, max_samples=SMOOTH_KW["max_samples"]))
+    gain = []
+    for b in range(4):
+        p, n = np.asarray(paths[b]), int(ns[b])
+        best = np.inf
+        for k in range(n - 1):
+            for keep in itertools.combinations(range(1, n - 1), k):
+                q = p[[0, *keep, n - 1]]
+                if all(bool(free(q[i], q[i + 1])) for i in range(len(q) - 1)):
+                    best = min(best, float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=-1))))
+        got = float(sm.path_length(out[b], c[b]))
+        assert got <= best + 1e-5
+        gain.append(best - got)
+    assert max(gain) > 1e-3, gain
