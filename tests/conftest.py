@@ -40,3 +40,13 @@ def mbm_path(name: str) -> str:
     if not os.path.exists(p):
         pytest.skip(f"MotionBenchMaker data {name} not found under {MBM_DIR} (set JAXPLAN_MBM_DIR)")
     return p
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _fresh_compile_caches():
+    """Each test module ends by clearing JAX's compilation caches: the suite compiles thousands of
+    programs, and on the CPU every executable keeps its own memory mappings; one process holding all
+    of them crashed inside XLA's compiler (a segfault at the same test, late in the run, whatever the
+    test), while every module passed on its own."""
+    yield
+    jax.clear_caches()
