@@ -104,6 +104,11 @@ class PlannerConfig:
         if not isinstance(self.fallback_params, RRTParams):
             raise ConfigError(f"fallback_params must be an RRTParams, got {type(self.fallback_params).__name__}")
 
+    @property
+    def fallback_tree(self) -> RRTConfig | None:
+        """The fallback's RRTConfig where it runs (the research method only; the baselines never use it)."""
+        return self.fallback if self.method == "research" else None
+
 
 def for_method(method: str, **kw) -> PlannerConfig:
     """The :class:`PlannerConfig` of one of :data:`METHODS` (classic APF switches to eq. 7)."""
@@ -447,7 +452,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     m_b = endpoint_margin(margin, c_end)  # [B]: margin, lowered only for endpoints closer than it
     rrt_params = dataclasses.replace(rrt_params, margin=jnp.asarray(endpoint_margin(np.asarray(rrt_params.margin), c_end),
                                                                    jnp.result_type(float)))
-    fallback = config.fallback if method == "research" else None
+    fallback = config.fallback_tree
     if fallback is not None:
         fb_params = dataclasses.replace(_check_rrt_params(config.fallback_params, B, fallback), margin=rrt_params.margin)
     stats = {k: np.zeros(B, np.int64) for k in ("apf_steps", "escapes", "astar_nodes", "rrt_iterations")}
@@ -529,8 +534,11 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 break
             (st, a, b, p), s, P, pos = regroup(live, pos, P, s, (st, a, b, p))
 
-    def fallback_keys(attempt: int) -> jax.Array:
-        """The fallback trees' keys (attempt 0, then one per retry), apart from the IRRT's."""
+    def tree_keys(stage: int, attempt: int) -> jax.Array:
+        """Keys of the trees of ``stage`` (2 IRRT, 3 the fallback), attempt 0 then one per retry; the
+        fallback's apart from the IRRT's."""
+        if stage == 2:
+            return keys if attempt == 0 else jax.vmap(lambda k: jax.random.fold_in(k, attempt))(keys)
         return jax.vmap(lambda k: jax.random.fold_in(jax.random.fold_in(k, 1 << 20), attempt))(keys)
 
     # Stage 1: APF, then rounds of: connect the problems in the goal's range (d1), escape the stuck ones.
@@ -628,12 +636,12 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         todo = np.where(valid & (status != Status.REACHED))[0]
         tick("irrt", 0, len(todo))
         if len(todo):
-            run_rrt(todo, keys)
+            run_rrt(todo, tree_keys(2, 0))
         tick("irrt", len(todo), len(todo))
         left = todo[status[todo] == Status.RRT_FAILED] if fallback is not None else todo[:0]
         if len(left):  # the trees that ran out of passes: both ends, no field biases
             tick("connect", 0, len(left))
-            run_rrt(left, fallback_keys(0), stage=3)
+            run_rrt(left, tree_keys(3, 0), stage=3)
             tick("connect", int(np.sum(status[left] == Status.REACHED)), len(left))
 
     # Stage 4: dense re-check, smoothing, statistics; an IRRT path the re-check rejects is re-planned
@@ -653,9 +661,10 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         if not len(retry):
             break
         tick("retry", 0, len(retry))
-        for stage, k in ((2, jax.vmap(lambda k: jax.random.fold_in(k, attempt))(keys)), (3, fallback_keys(attempt))):  # noqa: B023
-            if np.any(stats["stage"][retry] == stage):
-                run_rrt(retry[stats["stage"][retry] == stage], k, stage=stage)
+        for stage in (2, 3):  # each path re-planned by the kind of tree that found it
+            redo = retry[stats["stage"][retry] == stage]
+            if len(redo):
+                run_rrt(redo, tree_keys(stage, attempt), stage=stage)
         again = retry[status[retry] == Status.REACHED]
         tick("retry", len(again), len(retry))
         if len(again):

@@ -335,12 +335,14 @@ def rrt_grow(
         q_new = jnp.clip(q_near + jnp.minimum(step, jnp.sqrt(jnp.sum(diff * diff))) * u, lo, hi)
         first = c.it == 0  # iteration 0 only tries the straight start -> goal segment
         q_from = jnp.where(first, q_start, q_new)
-        j = jnp.where(first, 1, _nearest(c.nodes, c.count, c.side != s, q_from))  # the other tree's nearest node
-        q_j = c.nodes[j]
-        if config.bidirectional:  # from q_j toward q_from, cut at reach: its free prefix is a move of the other tree
+        if config.bidirectional:  # the other tree's nearest node; from it toward q_from, cut at reach: its free prefix is a move of that tree
+            j = jnp.where(first, 1, _nearest(c.nodes, c.count, c.side != s, q_from))
+            q_j = c.nodes[j]
             gap = jnp.max(jnp.abs(q_from - q_j))
             conn = _segment_points(q_j, q_j + jnp.minimum(1.0, reach / jnp.maximum(gap, _EPS)) * (q_from - q_j), p.resolution, k_conn)
-        else:
+        else:  # a single tree: the other side is the goal root alone
+            j = jnp.array(1, jnp.int32)
+            q_j = c.nodes[j]
             conn = _segment_points(q_from, q_j, p.resolution, k_conn)
         free = is_free(arm, scene, jnp.concatenate([_segment_points(q_near, q_new, p.resolution, k_edge), conn]), p.margin)
         ok = ~first & (jnp.max(jnp.abs(q_new - q_near)) > 1e-6) & jnp.all(free[:k_edge])
