@@ -69,8 +69,11 @@ class PlannerConfig:
         passes: a bidirectional RRT (RRT-Connect, :class:`~jaxplan.rrt.RRTConfig` ``bidirectional``)
         with ``fallback_params`` and the IRRT's margin; ``None`` leaves them failed. On the 15 of 64
         table-top problems IRRT left, 1,500 passes of it solved 9, IRRT's own biases with the same
-        two trees 3 (field attraction and effect-area pushes steer into the clutter).
-      fallback_params: its traced knobs (default: no field biases, 1 rad steps, 5 % goal bias).
+        two trees 3 (field attraction and effect-area pushes steer into the clutter). Its buffers
+        are the IRRT's, so both stages run one compiled program (:attr:`rrt_program`); on 256
+        table-top problems (8 scenes × 32, seed 0) its 0.5 rad steps solved 35 (231 solved in all),
+        1 rad steps (twice the edge buffer, a program of its own) 32 (228).
+      fallback_params: its traced knobs (default: no field biases, 0.5 rad steps, 5 % goal bias).
       capacity: waypoint capacity W of the returned paths.
       smooth: run shortcut + B-spline smoothing on solved paths.
       resolution: joint-space resolution of every dense JAX re-check, rad (∞-norm).
@@ -83,8 +86,8 @@ class PlannerConfig:
     rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=1500, max_path=128)
     max_escapes: int = 3
     rrt_retries: int = 2
-    fallback: RRTConfig | None = RRTConfig(capacity=1024, max_iters=1500, max_path=128, max_step=1.0, bidirectional=True)
-    fallback_params: RRTParams = plain_rrt_params(step=1.0, goal_bias=0.05)
+    fallback: RRTConfig | None = RRTConfig(capacity=1024, max_iters=1500, max_path=128, bidirectional=True)
+    fallback_params: RRTParams = plain_rrt_params(step=0.5, goal_bias=0.05)
     capacity: int = 128
     smooth: bool = True
     resolution: float = 0.02
@@ -108,6 +111,16 @@ class PlannerConfig:
     def fallback_tree(self) -> RRTConfig | None:
         """The fallback's RRTConfig where it runs (the research method only; the baselines never use it)."""
         return self.fallback if self.method == "research" else None
+
+    @property
+    def rrt_program(self) -> RRTConfig:
+        """The RRTConfig the IRRT stage compiles: the fallback's where the two differ only in
+        ``bidirectional`` (one program for both stages, IRRT's own tree count traced; a compilation
+        per bucket saved), else ``rrt``."""
+        fb = self.fallback_tree
+        if fb is not None and dataclasses.replace(fb, bidirectional=self.rrt.bidirectional) == self.rrt:
+            return fb
+        return self.rrt
 
 
 def for_method(method: str, **kw) -> PlannerConfig:
@@ -197,11 +210,11 @@ def _path_free_batch(arm, scene, path, n, resolution, margin, *, scene_axis, mes
 
 
 @functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
-def _rrt_init_batch(arm, scene, qs, qg, keys, params, *, config: RRTConfig, scene_axis, mesh=None):
-    def one(arm, s, a, b, k, p):
-        return rrt_init(arm, s, a, b, k, p, config)
+def _rrt_init_batch(arm, scene, qs, qg, keys, params, two_trees, *, config: RRTConfig, scene_axis, mesh=None):
+    def one(arm, s, a, b, k, p, two):
+        return rrt_init(arm, s, a, b, k, p, config, two)
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, keys, params)
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, qs, qg, keys, params, two_trees)
 
 
 @functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
@@ -513,10 +526,12 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         (:data:`RRT_ROUNDS`): after each, the finished trees are read out and the rest regrouped into the
         smallest bucket that holds them (same trees as one call)."""
         cfg, prm = (config.rrt, rrt_params) if stage == 2 else (fallback, fb_params)
+        two = jnp.asarray(cfg.bidirectional)
+        cfg = config.rrt_program if stage == 2 else cfg
         s, pidx = sub(idx)
         P = len(pidx)
         a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(prm, pidx)
-        st = _rrt_init_batch(arm, s, a, b, take(tree_keys, pidx), p, config=cfg, scene_axis=ax, mesh=mesh)
+        st = _rrt_init_batch(arm, s, a, b, take(tree_keys, pidx), p, two, config=cfg, scene_axis=ax, mesh=mesh)
         live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
         for until in [u for u in RRT_ROUNDS if u < cfg.max_iters] + [cfg.max_iters]:
             st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, jnp.int32(until), config=cfg, scene_axis=ax, mesh=mesh)

@@ -94,7 +94,7 @@ def estimate(arm: Any, scene: Any, batch_size: int, config: Any) -> MemoryEstima
     if method in ("research", "apf", "iapf"):
         q["apf"] = len(neighbourhood_offsets(arm.n_joints, config.apf.neighbourhood)) + int(config.apf.goal_step)
     if method in ("research", "rrt", "irrt"):
-        trees = [config.rrt] + ([config.fallback_tree] if getattr(config, "fallback_tree", None) else [])
+        trees = [getattr(config, "rrt_program", config.rrt)] + ([config.fallback_tree] if getattr(config, "fallback_tree", None) else [])
         q["irrt"] = max(int(t.edge_samples) + int(t.connect_samples) for t in trees)
     q["finish"] = max(1024, 8 * int(config.capacity))
     stages = {k: P * v * per for k, v in q.items()}

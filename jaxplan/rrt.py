@@ -41,7 +41,9 @@ of to the goal only, with the same samples, so a pass costs what it costs one tr
 way out is narrow (a grasp pose inside a cage) is found from both ends. The connection is
 RRT-Connect's CONNECT in one straight move: checked from the other tree's node toward the new one
 and cut at ``connect_range``, its free prefix becomes a node of the other tree when the trees do
-not meet. The single tree is the same loop with the goal tree left as its root.
+not meet. The single tree is the same loop with the goal tree left as its root, and a bidirectional
+program runs it too: ``rrt_init(..., two_trees=False)`` (traced, per problem) grows exactly the
+tree of a one-tree config, so IRRT and an RRT-Connect of the same buffers share one compilation.
 
 Example:
   >>> from jaxplan.rrt import rrt, plain_rrt_params
@@ -267,12 +269,14 @@ def _field_directions(
 
 
 class RRTState(NamedTuple):
-    """Resumable IRRT state of one problem: the loop carry and the input checks."""
+    """Resumable IRRT state of one problem: the loop carry, the input checks and whether the goal
+    tree grows (``two_trees``, [] bool; always False under a one-tree config)."""
 
     carry: _Carry
     in_limits: Array
     start_ok: Array
     goal_ok: Array
+    two_trees: Array
 
 
 def _derived(params: RRTParams, config: RRTConfig, dtype) -> tuple[RRTParams, Array, Array]:
@@ -282,8 +286,16 @@ def _derived(params: RRTParams, config: RRTConfig, dtype) -> tuple[RRTParams, Ar
     return p, step, reach
 
 
-def rrt_init(arm: Arm, scene: Scene, q_start: Array, q_goal: Array, key: Array, params: RRTParams, config: RRTConfig) -> RRTState:
-    """The state before pass 0: the start tree's root (node 0) and the goal tree's (node 1); start/goal checked."""
+def rrt_init(
+    arm: Arm, scene: Scene, q_start: Array, q_goal: Array, key: Array, params: RRTParams, config: RRTConfig,
+    two_trees: Array | bool | None = None,
+) -> RRTState:
+    """The state before pass 0: the start tree's root (node 0) and the goal tree's (node 1); start/goal checked.
+
+    ``two_trees`` ([] bool, traced; default ``config.bidirectional``): whether the goal tree grows. Under
+    a bidirectional config, False grows the single tree of the one-tree config with the same key, so
+    one compiled program serves both; a one-tree config grows one tree whatever it says.
+    """
     n, C = arm.n_joints, config.capacity
     dtype = q_start.dtype
     p, _, _ = _derived(params, config, dtype)
@@ -293,7 +305,8 @@ def rrt_init(arm: Arm, scene: Scene, q_start: Array, q_goal: Array, key: Array, 
     roots = jnp.zeros(C, jnp.int32).at[1].set(1)  # each root is its own parent; node 1 is the goal side
     zero = jnp.array(0, jnp.int32)
     carry = _Carry(key, nodes0, roots, roots, zero + 2, zero, jnp.array(False), jnp.array([0, 1], jnp.int32))
-    return RRTState(carry, in_limits, start_ok, goal_ok)
+    two = config.bidirectional if two_trees is None else two_trees
+    return RRTState(carry, in_limits, start_ok, goal_ok, jnp.asarray(two, bool) & config.bidirectional)
 
 
 def rrt_running(state: RRTState, config: RRTConfig) -> Array:
@@ -319,10 +332,11 @@ def rrt_grow(
     k_edge, k_conn = config.edge_samples, config.connect_samples
     C_root = jnp.stack([joint_positions(arm, q_goal), joint_positions(arm, q_start)])  # [2, n, 3]: each tree's target, loop-invariant
     until = config.max_iters if until is None else until
+    two = state.two_trees
 
     def body(c: _Carry) -> _Carry:
         key, k_goal, k_rand = jax.random.split(c.key, 3)
-        s = (c.it + 1) % 2 if config.bidirectional else jnp.array(0, jnp.int32)  # the side this pass grows
+        s = jnp.where(two, (c.it + 1) % 2, 0)  # the side this pass grows
         target = jnp.where(s == 0, q_goal, q_start)  # the other tree's root: goal bias and attraction
         q_unif = jax.random.uniform(k_rand, (n,), dtype, lo, hi)
         use_goal = jax.random.uniform(k_goal, (), dtype) < p.goal_bias
@@ -336,10 +350,11 @@ def rrt_grow(
         first = c.it == 0  # iteration 0 only tries the straight start -> goal segment
         q_from = jnp.where(first, q_start, q_new)
         if config.bidirectional:  # the other tree's nearest node; from it toward q_from, cut at reach: its free prefix is a move of that tree
-            j = jnp.where(first, 1, _nearest(c.nodes, c.count, c.side != s, q_from))
+            j = jnp.where(first | ~two, 1, _nearest(c.nodes, c.count, c.side != s, q_from))
             q_j = c.nodes[j]
             gap = jnp.max(jnp.abs(q_from - q_j))
-            conn = _segment_points(q_j, q_j + jnp.minimum(1.0, reach / jnp.maximum(gap, _EPS)) * (q_from - q_j), p.resolution, k_conn)
+            conn = jnp.where(two, _segment_points(q_j, q_j + jnp.minimum(1.0, reach / jnp.maximum(gap, _EPS)) * (q_from - q_j), p.resolution, k_conn),
+                             _segment_points(q_from, q_j, p.resolution, k_conn))  # one tree: the samples of the one-tree config
         else:  # a single tree: the other side is the goal root alone
             j = jnp.array(1, jnp.int32)
             q_j = c.nodes[j]
@@ -355,7 +370,7 @@ def rrt_grow(
         if config.bidirectional:  # RRT-Connect's CONNECT, one straight move: the other tree keeps the free prefix
             k_free = jnp.where(jnp.all(free[k_edge:]), k_conn, jnp.argmin(free[k_edge:]))  # leading free samples
             q_pre = conn[jnp.maximum(k_free - 1, 0)]
-            grow = ok & ~done & (k_free > 0) & (count < config.capacity) & (jnp.max(jnp.abs(q_pre - q_j)) > 1e-6)
+            grow = two & ok & ~done & (k_free > 0) & (count < config.capacity) & (jnp.max(jnp.abs(q_pre - q_j)) > 1e-6)
             nodes = nodes.at[count].set(jnp.where(grow, q_pre, nodes[count]))
             parent = parent.at[count].set(jnp.where(grow, j, parent[count]))
             side = side.at[count].set(jnp.where(grow, 1 - s, side[count]))
@@ -395,7 +410,7 @@ def rrt_result(state: RRTState, q_goal: Array, config: RRTConfig) -> RRTResult:
         [Status.OUT_OF_LIMITS, Status.START_IN_COLLISION, Status.GOAL_IN_COLLISION, Status.SUCCESS],
         Status.RRT_FAILED,
     ).astype(jnp.int32)
-    return RRTResult(path, n_wp.astype(jnp.int32), success, status, c.it, c.count - (0 if config.bidirectional else 1))  # a lone goal root is no tree
+    return RRTResult(path, n_wp.astype(jnp.int32), success, status, c.it, c.count - 1 + state.two_trees.astype(jnp.int32))  # a lone goal root is no tree
 
 
 def rrt_core(

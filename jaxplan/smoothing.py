@@ -194,7 +194,7 @@ def shortcut(
     * odd iterations, between points inside two edges (OMPL's ``shortcutPath`` idea): a on edge
       e1 and b on edge e2 > e1, at uniform fractions; if ``a → b`` is free, the waypoints between are
       replaced by a, b. It cuts the corners that waypoint shortcuts cannot — long tree edges (an
-      RRT-Connect path's 1 rad steps) leave few waypoints to pick — and may add one waypoint.
+      RRT-Connect path's half-radian steps) leave few waypoints to pick — and may add one waypoint.
 
     Start and goal are kept exactly. Fixed buffers, ``lax.fori_loop``.
 

@@ -241,6 +241,36 @@ def test_buckets_bound_padding_and_the_number_of_compiled_sizes(monkeypatch):
     assert batch.subset_bucket(3, 100) == 128
 
 
+def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5):
+    """A fallback RRTConfig that differs from the IRRT's only in ``bidirectional`` runs both stages in one
+    compiled program (one ``rrt_grow`` compilation per bucket instead of two), and the plans are those
+    of two separate programs."""
+    import dataclasses
+
+    from jaxplan.rrt import RRTConfig
+
+    scene, q0, q1 = trap
+    shift = np.linspace(-0.1, 0.1, 4)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 4, 0)
+    tree = RRTConfig(capacity=256, max_iters=60, max_path=64)
+    shared = jp.PlannerConfig(rrt=tree, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True))
+    apart = jp.PlannerConfig(rrt=tree, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True, max_path=65))
+    assert shared.rrt_program == shared.fallback and apart.rrt_program == tree
+    assert jp.PlannerConfig().rrt_program == jp.PlannerConfig().fallback  # the default shares
+    results, compiles = [], []
+    for cfg in (shared, apart):
+        before = batch._rrt_grow_batch._cache_size()
+        results.append(jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), config=cfg))
+        compiles.append(batch._rrt_grow_batch._cache_size() - before)
+    assert compiles == [1, 2]  # 4 problems: every stage in one bucket
+    a, b = results
+    assert set(np.asarray(a.stats["stage"]).tolist()) >= {2}, a.stats["stage"]  # IRRT solved some
+    for k in ("stage", "rrt_iterations"):
+        np.testing.assert_array_equal(a.stats[k], b.stats[k], err_msg=k)
+    np.testing.assert_array_equal(np.asarray(a.status), np.asarray(b.status))
+    np.testing.assert_allclose(np.asarray(a.path), np.asarray(b.path), rtol=0, atol=1e-5)
+
+
 def test_trees_irrt_leaves_go_to_the_rrt_connect_fallback(trap, ur5):
     """With no A* escape and an IRRT budget too small to solve anything, the fallback (two trees, no field biases)
     solves the problems as stage 3, MuJoCo-valid; without it they stay RRT_FAILED; the baselines

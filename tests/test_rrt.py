@@ -304,6 +304,32 @@ def test_buffers_sized_finer_grow_the_same_tree(arm, clutter, problems):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+def test_one_tree_in_a_bidirectional_program_is_the_one_tree_config(arm, clutter, problems):
+    """two_trees=False under a bidirectional config (traced, per problem) grows exactly the tree of
+    the one-tree config with the same key: IRRT and RRT-Connect can share one compiled program.
+    Mixing both in one vmapped call keeps each row's own tree."""
+    bi = dataclasses.replace(CONFIG, bidirectional=True)
+    qs, qg = (jnp.asarray(x[:B], jnp.float32) for x in problems)
+    keys = jax.random.split(jax.random.key(7), B)
+    two = jnp.array([False, True, False, True])
+
+    @jax.jit
+    def grow(qs, qg, keys, two):
+        def one(a, b, k, t):
+            st = R.rrt_grow(arm, clutter, a, b, PARAMS, bi, R.rrt_init(arm, clutter, a, b, k, PARAMS, bi, t))
+            return R.rrt_result(st, b, bi)
+        return jax.vmap(one)(qs, qg, keys, two)
+
+    got = grow(qs, qg, keys, two)
+    for b in range(B):
+        want = R.rrt(arm, clutter, qs[b], qg[b], keys[b], PARAMS, config=bi if bool(two[b]) else CONFIG)
+        for name in R.RRTResult._fields:
+            np.testing.assert_allclose(np.asarray(getattr(got, name)[b]), np.asarray(getattr(want, name)), rtol=0, atol=1e-6,
+                                       err_msg=f"{name}, row {b}")
+    st = R.rrt_init(arm, clutter, qs[0], qg[0], keys[0], PARAMS, CONFIG, True)
+    assert not bool(st.two_trees)  # a one-tree config grows one tree whatever it is told
+
+
 def test_plain_params_zero_every_bias():
     p = R.plain_rrt_params()
     assert p.goal_bias == p.w_att == p.w_rep == p.effect_strength == 0.0
