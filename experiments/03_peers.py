@@ -228,7 +228,7 @@ def run_jaxplan(arm, problems, args) -> dict:
                     on_invalid="status")
         dt = time.perf_counter() - t0
         ok = bool(r.success)
-        rows.append({"id": p["id"], "success": ok, "status": jp.Status(int(r.status)).name, "time_s": dt,
+        rows.append({"id": p["id"], "success": ok, "status": jp.Status(int(r.status)).name, "stage": int(r.stats["stage"]), "time_s": dt,
                      "path": np.asarray(r.path)[: int(r.n_waypoints)] if ok else None})
     out = {"available": True, "version": jp.__version__, "planner": "plan (research: APF + A* escape + IRRT + B-spline)",
            "compile_s": compile_s, "batch": {}, "problems": rows}
@@ -341,7 +341,7 @@ def main(argv=None) -> dict:
         print(f"jaxplan / {k}: time x{v['time']:.2f}, path length x{v['path_length']:.2f} on {v['common_solved']} problems both solved")
     per_problem = [{"id": q["id"], "source": q["source"], "endpoints_keep_margin": q["endpoints_keep_margin"],
                     **{f"{n}_{f}": next((x.get(f) for x in runs[n].get("problems", []) if x["id"] == q["id"]), None)
-                       for n in runs for f in ("success", "time_s", "mujoco_valid")}} for q in problems]
+                       for n in runs for f in ("success", "time_s", "mujoco_valid", "stage")}} for q in problems]
     out = {"experiment": NAME, "command": _bench.command_line(), "arm": arm.name, "arm_source": label,
            "resolution_rad": args.resolution, "margin_m": args.margin, "timeout_s": args.timeout,
            "sources": sorted({q["source"] for q in problems}), "n_problems": len(problems),

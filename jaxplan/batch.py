@@ -72,7 +72,9 @@ class PlannerConfig:
         two trees 3 (field attraction and effect-area pushes steer into the clutter). Its buffers
         are the IRRT's, so both stages run one compiled program (:attr:`rrt_program`); on 256
         table-top problems (8 scenes × 32, seed 0) its 0.5 rad steps solved 35 (231 solved in all),
-        1 rad steps (twice the edge buffer, a program of its own) 32 (228).
+        1 rad steps (twice the edge buffer, a program of its own) 32 (228); on the 100
+        MotionBenchMaker cage problems 2 against 7. Both stages in a 1 rad buffer instead: the same
+        trees, IRRT 32 % slower.
       fallback_params: its traced knobs (default: no field biases, 0.5 rad steps, 5 % goal bias).
       capacity: waypoint capacity W of the returned paths.
       smooth: run shortcut + B-spline smoothing on solved paths.
