@@ -238,6 +238,20 @@ def test_shortcut_shortens_and_keeps_ends(ur5, problems):
         assert _dense_min_clearance(ur5, roomy, out[b], cb) > 0.0
 
 
+def test_shortcut_spans_the_planners_long_segments(ur5):
+    """At the planner's 0.02 rad resolution the default shortcut check reaches 2.5 rad (∞-norm): a
+    detour around nothing whose ends are 2 rad apart becomes the straight segment; with 64 samples
+    (1.26 rad) it cannot be cut at all."""
+    empty = jp.scenes.from_primitives(ground_z=-10.0)
+    q0 = np.array([0.0, -1.57, 0.0, -1.57, 0.0, 0.0])
+    path = np.stack([q0, q0 + [1.0, 0.3, 0.0, 0.0, 0.0, 0.0], q0 + [2.0, 0.0, 0.0, 0.0, 0.0, 0.0]] + [q0 + [2.0, 0, 0, 0, 0, 0]] * 3)
+    args = (ur5, empty, jnp.asarray(path, jnp.float32), jnp.int32(3), jax.random.key(0), 4, 0.02, 0.0)
+    p, c = jax.jit(sm.shortcut, static_argnums=5)(*args)
+    assert int(c) == 2 and abs(float(sm.path_length(p, c)) - 2.0) < 1e-5
+    p64, c64 = jax.jit(functools.partial(sm.shortcut, max_samples=64), static_argnums=5)(*args)
+    assert int(c64) > 2 and float(sm.path_length(p64, c64)) > 2.0 + 1e-3  # corner cuts only, each under 1.26 rad
+
+
 def test_smoothed_paths_are_free(ur5, problems):
     res, paths = problems["res"], problems["paths"]
     assert res.path.shape == (5, N_OUT, 6)
