@@ -527,9 +527,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         """IRRT (stage 2; the fallback RRT-Connect, stage 3) for the problems ``idx`` in rounds
         (:data:`RRT_ROUNDS`): after each, the finished trees are read out and the rest regrouped into the
         smallest bucket that holds them (same trees as one call)."""
-        cfg, prm = (config.rrt, rrt_params) if stage == 2 else (fallback, fb_params)
-        two = jnp.asarray(cfg.bidirectional)
-        cfg = config.rrt_program if stage == 2 else cfg
+        tree, cfg, prm = (config.rrt, config.rrt_program, rrt_params) if stage == 2 else (fallback, fallback, fb_params)
+        two = jnp.asarray(tree.bidirectional)  # the stage's own tree count; cfg is the program it runs in
         s, pidx = sub(idx)
         P = len(pidx)
         a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(prm, pidx)
