@@ -98,6 +98,8 @@ def device_info() -> dict[str, Any]:
     """Platform, device kind, count, host CPU, JAX version and the FP32 peak used for roofline fractions."""
     import jax
 
+    from jaxplan import compiling
+
     dev = jax.devices()[0]
     kind = getattr(dev, "device_kind", "") or ""
     peak, source = None, ""
@@ -120,6 +122,8 @@ def device_info() -> dict[str, Any]:
         "fp32_peak_flops": peak,
         "fp32_peak_source": source,
         "contended": os.environ.get("JAXPLAN_BENCH_CONTENDED", "1" if (os.cpu_count() or 1) <= 2 else "0") == "1",
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "compiler_options": compiling.compiler_options(),
     }
 
 

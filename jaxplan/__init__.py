@@ -12,6 +12,7 @@ from . import apf as apf
 from . import arms as arms
 from . import astar as astar
 from . import batch as batch
+from . import compiling as compiling
 from . import geometry as geometry
 from . import kinematics as kinematics
 from . import mbm as mbm

@@ -63,6 +63,7 @@ import numpy as np
 
 from . import geometry
 from ._checks import as_float_array
+from .compiling import jit
 from .errors import ConfigError, InputError
 from .kinematics import Arm
 from .scene import Scene
@@ -176,7 +177,7 @@ _RADIUS_TOL = 1e-5
 _TRACES = [0]  # incremented at trace time of _rows_free; tests pin "no recompile" with it
 
 
-@functools.partial(jax.jit, static_argnames=("n_chunks",))
+@jit(static_argnames=("n_chunks",))
 def _rows_free(arm: Arm, scene: Scene, q: Array, row_scene: Array, margin: Array, *, n_chunks: int) -> Array:
     """Batched validity of a flat list of configurations.
 
@@ -686,7 +687,7 @@ def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Arr
     return t.status, t.expanded, chain, on
 
 
-@functools.partial(jax.jit, static_argnames=("cfg", "scene_batched"))
+@jit(static_argnames=("cfg", "scene_batched"))
 def _device_batch(arm, scene, q0, target, margin, live, *, cfg: AStarConfig, scene_batched: bool):
     """:func:`_device_search` vmapped over problems (and their scenes when ``scene_batched``)."""
     one = functools.partial(_device_search, cfg=cfg)

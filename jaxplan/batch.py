@@ -24,7 +24,6 @@ split over them (:mod:`jaxplan.sharding`).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -38,6 +37,7 @@ from . import smoothing
 from ._checks import as_float_array, check_plan_call
 from .apf import APFConfig, apf_advance, apf_init, apf_result, apf_running, temporary_target
 from .astar import AStarConfig, astar_batch
+from .compiling import jit
 from .errors import CollisionError, ConfigError, InputError
 from .geometry import clearance, sphere_clearance, within_limits
 from .kinematics import Arm
@@ -174,7 +174,7 @@ def _take(scene: Scene, idx: np.ndarray) -> Scene:
 # Jitted, vmapped single-problem stages (cached by jax.jit on the static arguments).
 
 
-@functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
+@jit(static_argnames=("config", "scene_axis", "mesh"))
 def _apf_init_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_axis, mesh=None):
     def one(arm, s, a, b, p, m):
         return apf_init(arm, s, a, b, p, m, config=config)
@@ -182,7 +182,7 @@ def _apf_init_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, sc
     return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, params, margin)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
+@jit(static_argnames=("config", "scene_axis", "mesh"))
 def _apf_advance_batch(arm, scene, state, qg, params, margin, until, *, config: APFConfig, scene_axis, mesh=None):
     """Steps B APF runs up to step ``until`` (traced: every round reuses one program per bucket).
 
@@ -196,22 +196,22 @@ def _apf_advance_batch(arm, scene, state, qg, params, margin, until, *, config: 
     return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, state, qg, params, margin, until)
 
 
-@functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
+@jit(static_argnames=("scene_axis", "mesh"))
 def _temp_batch(arm, scene, q, qg, params, margin, *, scene_axis, mesh=None):
     return _sh.batch_map(temporary_target, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, q, qg, params, margin)
 
 
-@functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
+@jit(static_argnames=("scene_axis", "mesh"))
 def _segment_batch(arm, scene, qa, qb, resolution, margin, *, scene_axis, mesh=None):
     return _sh.batch_map(smoothing.segment_free, (None, scene_axis, 0, 0, None, 0), mesh)(arm, scene, qa, qb, resolution, margin)
 
 
-@functools.partial(jax.jit, static_argnames=("scene_axis", "mesh"))
+@jit(static_argnames=("scene_axis", "mesh"))
 def _path_free_batch(arm, scene, path, n, resolution, margin, *, scene_axis, mesh=None):
     return _sh.batch_map(smoothing.path_free, (None, scene_axis, 0, 0, None, 0), mesh)(arm, scene, path, n, resolution, margin)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
+@jit(static_argnames=("config", "scene_axis", "mesh"))
 def _rrt_init_batch(arm, scene, qs, qg, keys, params, two_trees, *, config: RRTConfig, scene_axis, mesh=None):
     def one(arm, s, a, b, k, p, two):
         return rrt_init(arm, s, a, b, k, p, config, two)
@@ -219,7 +219,7 @@ def _rrt_init_batch(arm, scene, qs, qg, keys, params, two_trees, *, config: RRTC
     return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, qs, qg, keys, params, two_trees)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "scene_axis", "mesh"))
+@jit(static_argnames=("config", "scene_axis", "mesh"))
 def _rrt_grow_batch(arm, scene, qs, qg, params, state, until, *, config: RRTConfig, scene_axis, mesh=None):
     """Grows B IRRT trees up to pass ``until`` (traced: every round reuses one program per bucket).
 
@@ -244,7 +244,7 @@ APF_ROUNDS = (16, 32, 64, 128, 256)
 RRT_ROUNDS = (32, 64, 128, 256, 512, 1024, 2048)
 
 
-@functools.partial(jax.jit, static_argnames=("scene_axis", "n_out", "do_smooth", "mesh"))
+@jit(static_argnames=("scene_axis", "n_out", "do_smooth", "mesh"))
 def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, n_out, do_smooth, mesh=None):
     """Dense re-check, smoothing, lengths and timing of B padded paths."""
 
@@ -284,7 +284,7 @@ def _check_problems(arm: Arm, scene: Scene, q_starts: Any, q_goals: Any) -> tupl
     return qs, qg
 
 
-@functools.partial(jax.jit, static_argnames=("scene_axis",))
+@jit(static_argnames=("scene_axis",))
 def _clearance_batch(arm, scene, q, *, scene_axis):
     """[B] clearance (obstacles and self) and [B] obstacle clearance (the one a margin applies to,
     :func:`jaxplan.geometry.is_free`) of B configurations (scene shared or one per row)."""

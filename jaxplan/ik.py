@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import as_float_array
+from .compiling import jit
 from .errors import InputError
 from .geometry import clearance, within_limits
 from .kinematics import Arm
@@ -178,7 +179,7 @@ def _sample_seeds(key, q_seed, lower, upper, *, n_seeds, per_target):
 
 
 # Its own jit, so the (slow to compile) threefry sampler is shared by every arm, task and tolerance.
-_sample_core = jax.jit(_sample_seeds, static_argnames=("n_seeds", "per_target"))
+_sample_core = jit(_sample_seeds, static_argnames=("n_seeds", "per_target"))
 
 
 def _solve(arm, q0, p_t, R_t, pos_tol, ang_tol, damping, rot_weight, max_step, *, mode, max_iters):
@@ -216,7 +217,7 @@ def _solve(arm, q0, p_t, R_t, pos_tol, ang_tol, damping, rot_weight, max_step, *
     return IKResult(c.q.T[: B * K].reshape(B, K, n), *flat)
 
 
-_solve_core = jax.jit(_solve, static_argnames=("mode", "max_iters"))
+_solve_core = jit(_solve, static_argnames=("mode", "max_iters"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -410,7 +411,7 @@ def _ik(arm, scene, res: IKResult, q_near, pos_tol, ang_tol, margin):
 
 
 # The solver before it is the same compiled _solve_core as solve_ik's, so the two share compiles.
-_ik_core = jax.jit(_ik)
+_ik_core = jit(_ik)
 
 
 def ik(arm: Arm, scene: Scene, fruit_xyz: Any, *, key: Any = None, approach: Any = None, standoff: Any = 0.0,

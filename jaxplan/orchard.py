@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import geometry
+from .compiling import jit
 from .errors import ConfigError
 from .scene import KINDS, Scene, as_primitives, from_primitives
 
@@ -481,7 +482,7 @@ def _bounds(kind: str, p: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray
     return c - ext, c + ext
 
 
-@jax.jit
+@jit
 def _occupied(pts: Array, prims: dict[str, dict[str, Array]]) -> Array:
     """[G, C, 3] points of G cells, per-cell gathered primitives [G, K, ...] -> [G, C] bool occupied."""
 

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .compiling import jit
 from .errors import InputError, UnreachableError
 from .geometry import clearance
 from .ik import ik
@@ -42,7 +43,7 @@ class Problems(NamedTuple):
 
 # Arm and scene are arguments, not closed-over constants: a closure made XLA constant-fold the distance
 # reduction of masked-out padded slots (8 s per call) and compiled anew for every scene.
-_clearance = jax.jit(clearance)
+_clearance = jit(clearance)
 
 
 def random_starts(

@@ -41,6 +41,7 @@ import numpy as np
 import optax
 
 from .batch import bucket
+from .compiling import jit
 from .errors import ConfigError, InputError
 from .geometry import link_clearance
 from .kinematics import Arm
@@ -288,7 +289,7 @@ def refine_path(
     return RefineInfo(out, c_out, accepted, jnp.where(accepted, alphas[first], 0.0), before, after, accepted | free0)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "scene_axis"))
+@jit(static_argnames=("config", "scene_axis"))
 def _refine_batch(arm, scene, path, nw, params, margin, *, config: RefineConfig, scene_axis):
     def one(s, p, c):
         info = refine_path(arm, s, p, c, params, margin, config=config)

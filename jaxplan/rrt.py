@@ -63,6 +63,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import as_float_array
+from .compiling import jit
 from .errors import ConfigError, InputError
 from .geometry import is_free, link_clearance, safe_norm, within_limits
 from .kinematics import Arm, fk, joint_positions
@@ -428,10 +429,10 @@ def _nearest(nodes: Array, count: Array, mask: Array, q: Array) -> Array:
     return jnp.argmin(d2).astype(jnp.int32)
 
 
-_rrt_jit = jax.jit(rrt_core, static_argnames=("config",))
+_rrt_jit = jit(rrt_core, static_argnames=("config",))
 
 
-@functools.partial(jax.jit, static_argnames=("config", "scene_batched"))
+@jit(static_argnames=("config", "scene_batched"))
 def _rrt_batch_jit(arm, scene, q_starts, q_goals, key, params, config, scene_batched):
     keys = jax.random.split(key, q_starts.shape[0])
     f = functools.partial(rrt_core, config=config)

@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .compiling import jit
 from .errors import InputError
 
 AXIS = "batch"
@@ -87,7 +88,7 @@ def put(tree: Any, mesh: Mesh | None, batched: bool = True) -> Any:
     return jax.device_put(tree, sharding)
 
 
-@jax.jit
+@jit
 def _gather(tree: Any, idx: jax.Array) -> Any:
     return jax.tree.map(lambda x: x[idx], tree)
 

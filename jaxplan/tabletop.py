@@ -41,6 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .compiling import jit
 from .errors import InputError, SceneError
 from .geometry import clearance, is_free
 from .kinematics import Arm, fk
@@ -170,7 +171,7 @@ def _obstacles(rng: np.random.Generator, n: int, kinds: Sequence[str], L: Tablet
     return out
 
 
-@jax.jit
+@jit
 def _config_terms(arm: Arm, scene: Scene, q: jax.Array, margin: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """[C] free with margin, [C] clearance (m), [C, 3] tool point (m) of [C, n] configurations."""
     return is_free(arm, scene, q, margin), clearance(arm, scene, q), fk(arm, q)[..., -1, :3, 3]

@@ -34,7 +34,6 @@ gains with :func:`jaxplan.plan_batch` on held-out problems (``experiments/32_tun
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -44,6 +43,7 @@ import optax
 
 from ._checks import as_float_array
 from .apf import neighbourhood_offsets, tool_point
+from .compiling import jit
 from .errors import ConfigError, InputError
 from .geometry import link_clearance
 from .kinematics import Arm, fk
@@ -220,7 +220,7 @@ def _with_logs(params: APFParams, theta: dict[str, Array]) -> APFParams:
     return params.replace(**{k: jnp.exp(v) for k, v in theta.items()})
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
+@jit(static_argnames=("config",))
 def _log_value_and_grad(arm, scene, qs, qg, params, theta, margin, *, config: SurrogateConfig):
     return jax.value_and_grad(lambda t: surrogate_loss(arm, scene, qs, qg, _with_logs(params, t), margin, config=config))(theta)
 

@@ -50,6 +50,7 @@ import mujoco
 import numpy as np
 
 from ._checks import as_float_array
+from .compiling import jit
 from .errors import InputError, JaxplanError
 from .kinematics import Arm
 from .mjcf import ARM_GEOM, to_mjcf
@@ -70,8 +71,8 @@ _APPROX = {int(_G.mjGEOM_CYLINDER), int(_G.mjGEOM_ELLIPSOID)}  # MJX collides th
 _ARM_PREFIX = ARM_GEOM.split("{")[0]  # "arm_s"
 
 
-_densify_jit = jax.jit(densify_samples, static_argnums=3)
-_counts_jit = jax.jit(segment_counts)
+_densify_jit = jit(densify_samples, static_argnums=3)
+_counts_jit = jit(segment_counts)
 
 
 def densify(path: Array, n_waypoints: Array, resolution: float | Array, max_samples: int | None = None) -> tuple[Array, Array]:
@@ -169,7 +170,7 @@ class _MjxChecker:
             return
         self.d0 = mjx.make_data(self.mx)
         with jax.numpy_rank_promotion("allow"):  # MJX relies on implicit rank promotion
-            geom = np.asarray(jax.jit(lambda: _contacts(mjx.collision(self.mx, self.d0))[1])())  # constants only
+            geom = np.asarray(jit(lambda: _contacts(mjx.collision(self.mx, self.d0))[1])())  # constants only
         missing = sorted(_expected_pairs(m) - {tuple(sorted(map(int, g))) for g in geom})
         if missing:
             names = [tuple(mujoco.mj_id2name(m, _GEOM, g) for g in p) for p in missing[:3]]
@@ -201,7 +202,7 @@ class _MjxChecker:
             dt = d0.qpos.dtype
             with jax.numpy_rank_promotion("allow"):
                 spec = jax.ShapeDtypeStruct((size, n), dt), jax.ShapeDtypeStruct((), dt)
-                lowered = jax.jit(jax.vmap(one, (0, None))).lower(*spec)
+                lowered = jit(jax.vmap(one, (0, None))).lower(*spec)
             try:
                 opts = _CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
                 self.fns[size] = lowered.compile(compiler_options=opts)
