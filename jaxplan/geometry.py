@@ -195,16 +195,32 @@ def _distance_columns(scene: Scene, centers: Array) -> list[tuple[Array, Array]]
     ]
 
 
+def _pair_norms_rows(centers: Array, i: Array, j: Array) -> Array:
+    """[..., P] ``|c_i − c_j|``, the pairs gathered as [..., P, 3] rows (the GPU's layout)."""
+    return safe_norm(jnp.take(centers, i, axis=-2) - jnp.take(centers, j, axis=-2))
+
+
+def _pair_norms_coords(centers: Array, i: Array, j: Array) -> Array:
+    """[..., P] ``|c_i − c_j|``, gathered coordinate by coordinate as [..., P] (the CPU's layout)."""
+    x, y, z = _xyz(centers)
+    return _norm((jnp.take(x, i, -1) - jnp.take(x, j, -1), jnp.take(y, i, -1) - jnp.take(y, j, -1),
+                  jnp.take(z, i, -1) - jnp.take(z, j, -1)))
+
+
 def self_distances(arm: Arm, centers: Array) -> Array:
-    """[..., P] signed distances of the arm's self-collision sphere pairs (``arm.self_pair``)."""
+    """[..., P] signed distances of the arm's self-collision sphere pairs (``arm.self_pair``).
+
+    The pair gathers take the layout each backend runs fastest (``lax.platform_dependent``; same
+    values): per-coordinate [..., P] gathers on the CPU (the 40-sphere UR5's 383 pairs at 4,096
+    configurations: 4.1 against 6.4 ms on the 2-core CPU), [..., P, 3] rows elsewhere (per-coordinate
+    gathers ran 3.5x slower on an H200 at 2^20 configurations: XLA laid them out pair-major).
+    """
     if arm.self_pair.shape[0] == 0:
         return jnp.full(centers.shape[:-2] + (1,), FAR, centers.dtype)
     i, j = arm.self_pair[:, 0], arm.self_pair[:, 1]
-    # Gathered as [..., P, 3] rows: per-coordinate [..., P] gathers from [..., S] ran 3.5x slower on an
-    # H200 at 2^20 configurations (XLA laid them out pair-major), though 1.9x faster on the 2-core CPU.
-    ci, cj = jnp.take(centers, i, axis=-2), jnp.take(centers, j, axis=-2)
+    d = jax.lax.platform_dependent(centers, i, j, cpu=_pair_norms_coords, default=_pair_norms_rows)
     r = arm.sphere_radius[i] + arm.sphere_radius[j]
-    return safe_norm(ci - cj) - r.reshape((1,) * (ci.ndim - 2) + r.shape)
+    return d - r.reshape((1,) * (d.ndim - 1) + r.shape)
 
 
 def sphere_clearance(arm: Arm, scene: Scene, q: Array) -> Array:

@@ -114,6 +114,22 @@ def test_self_collision_matches_mujoco(ur5, rng):
     assert (ds < 0).sum() > 10, "random UR5 poses must include some self-collisions"
 
 
+def test_self_pair_layouts_agree_in_value_and_gradient(ur5, rng):
+    """self_distances picks its gather layout per backend (CPU: per coordinate, else rows): both give
+    the same distances and gradients, so a GPU run plans what the CPU tests check."""
+    c = jp.kinematics.sphere_centers(ur5, jnp.asarray(rng.uniform(-3, 3, (64, 6)), jnp.float32))
+    i, j = ur5.self_pair[:, 0], ur5.self_pair[:, 1]
+    rows = jax.jit(G._pair_norms_rows)(c, i, j)
+    coords = jax.jit(G._pair_norms_coords)(c, i, j)
+    np.testing.assert_allclose(rows, coords, rtol=1e-6, atol=1e-7)
+    r = ur5.sphere_radius[i] + ur5.sphere_radius[j]
+    np.testing.assert_allclose(G.self_distances(ur5, c), coords - r[None], rtol=1e-6, atol=1e-7)
+    g_rows, g_coords = (jax.grad(lambda c, f=f: jnp.sum(jnp.sin(f(c, i, j))))(c)
+                        for f in (G._pair_norms_rows, G._pair_norms_coords))
+    np.testing.assert_allclose(g_rows, g_coords, rtol=1e-5, atol=1e-6)
+    assert float(jnp.max(jnp.abs(g_rows))) > 0.1
+
+
 def test_link_clearance_and_vmap_over_scenes(ur5, rng):
     scenes = [_random_scene(rng) for _ in range(3)]
     batch = jp.scenes.stack(scenes)
