@@ -211,9 +211,10 @@ def self_distances(arm: Arm, centers: Array) -> Array:
     """[..., P] signed distances of the arm's self-collision sphere pairs (``arm.self_pair``).
 
     The pair gathers take the layout each backend runs fastest (``lax.platform_dependent``; same
-    values): per-coordinate [..., P] gathers on the CPU (the 40-sphere UR5's 383 pairs at 4,096
-    configurations: 4.1 against 6.4 ms on the 2-core CPU), [..., P, 3] rows elsewhere (per-coordinate
-    gathers ran 3.5x slower on an H200 at 2^20 configurations: XLA laid them out pair-major).
+    values): per-coordinate [..., P] gathers on the CPU, [..., P, 3] rows elsewhere. On the 2-core CPU,
+    the 40-sphere UR5's :func:`is_free` (383 pairs) took 10.7 against 13.1 ms at 4,096 configurations
+    and 50 against 87 ms at 16,384 (0.37 against 0.32 ms at 64); on an H200 per-coordinate gathers ran
+    3.5x slower at 2^20 configurations (XLA laid them out pair-major).
     """
     if arm.self_pair.shape[0] == 0:
         return jnp.full(centers.shape[:-2] + (1,), FAR, centers.dtype)
