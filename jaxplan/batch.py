@@ -171,7 +171,7 @@ def _take(scene: Scene, idx: np.ndarray) -> Scene:
 
 
 # ---------------------------------------------------------------------------------------------
-# Jitted, vmapped single-problem stages (cached by jax.jit on the static arguments).
+# Jitted, vmapped single-problem stages (compiled once per static arguments; jaxplan.compiling.jit).
 
 
 @jit(static_argnames=("config", "scene_axis", "mesh"))

@@ -37,5 +37,5 @@ def test_no_module_compiles_around_the_options():
     root = pathlib.Path(jp.__file__).parent
     bare = [f"{p.name}:{i}" for p in sorted(root.glob("*.py")) if p.name != "compiling.py"
             for i, line in enumerate(p.read_text().splitlines(), 1)
-            if re.search(r"\bjax\.jit\b", line) and not line.strip().startswith(">>>") and "(cached by jax.jit" not in line]
+            if re.search(r"\bjax\.jit\b", line) and not line.strip().startswith(">>>")]
     assert not bare, bare
