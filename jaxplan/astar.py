@@ -347,12 +347,12 @@ def astar_batch(
             continue
         path[b, : len(p)], path[b, len(p) :], n_wp[b] = p, p[-1], len(p)
     return AStarResult(
-        path=jnp.asarray(path, jnp.float32),
-        n_waypoints=jnp.asarray(n_wp),
-        success=jnp.asarray(status == Status.SUCCESS),
-        status=jnp.asarray(status),
-        nodes_expanded=jnp.asarray(expanded, jnp.int32),
-        wall_time=jnp.asarray(finish, jnp.float32),
+        path=jax.device_put(path.astype(np.float32)),  # device_put: jnp.asarray would compile a copy per shape
+        n_waypoints=jax.device_put(n_wp),
+        success=jax.device_put(status == Status.SUCCESS),
+        status=jax.device_put(status),
+        nodes_expanded=jax.device_put(np.asarray(expanded, np.int32)),
+        wall_time=jax.device_put(np.asarray(finish, np.float32)),
         n_device_calls=n_calls,
     )
 
@@ -450,7 +450,7 @@ def _host_run(arm, scenes, q_from, q_target, margin, cfg: AStarConfig, t0: float
             q_rows[:R], b_rows[:R] = np.concatenate(rows), np.concatenate(row_b)
         n_chunks = max(1, Rp // cfg.chunk)
         free = np.asarray(
-            _rows_free(arm, scenes, jnp.asarray(q_rows), jnp.asarray(b_rows), jnp.asarray(margin[b_rows]), n_chunks=n_chunks)
+            _rows_free(arm, scenes, q_rows, b_rows, np.asarray(margin[b_rows], np.float32), n_chunks=n_chunks)
         )
         n_calls += 1
 

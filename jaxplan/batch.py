@@ -286,19 +286,20 @@ def _check_problems(arm: Arm, scene: Scene, q_starts: Any, q_goals: Any) -> tupl
 
 @jit(static_argnames=("scene_axis",))
 def _clearance_batch(arm, scene, q, *, scene_axis):
-    """[B] clearance (obstacles and self) and [B] obstacle clearance (the one a margin applies to,
-    :func:`jaxplan.geometry.is_free`) of B configurations (scene shared or one per row)."""
-    both = lambda s, x: (clearance(arm, s, x), jnp.min(sphere_clearance(arm, s, x), axis=-1))
+    """[B] clearance (obstacles and self), [B] obstacle clearance (the one a margin applies to,
+    :func:`jaxplan.geometry.is_free`) and [B] within the joint limits, of B configurations (scene
+    shared or one per row)."""
+    both = lambda s, x: (clearance(arm, s, x), jnp.min(sphere_clearance(arm, s, x), axis=-1), within_limits(arm, x))
     return jax.vmap(both, in_axes=(scene_axis, 0))(scene, q)
 
 
 def _input_status(arm, scene, qs, qg, scene_axis, on_invalid: str) -> tuple[np.ndarray, np.ndarray]:
     """Status per problem from start/goal limits and collisions, and the [B] smaller obstacle clearance
     of each problem's start and goal (m); raises when ``on_invalid='raise'``."""
-    lim = np.asarray(within_limits(arm, jnp.asarray(np.concatenate([qs, qg]), jnp.float32)))
     B = len(qs)
-    (c_s, o_s), (c_g, o_g) = (jax.tree.map(np.asarray, _clearance_batch(arm, scene, jnp.asarray(q, jnp.float32), scene_axis=scene_axis))
-                              for q in (qs, qg))
+    (c_s, o_s, lim_s), (c_g, o_g, lim_g) = (jax.tree.map(np.asarray, _clearance_batch(arm, scene, np.asarray(q, np.float32), scene_axis=scene_axis))
+                                            for q in (qs, qg))
+    lim = np.concatenate([lim_s, lim_g])
     free_s, free_g = c_s > 0, c_g > 0
     status = np.full(B, Status.NOT_RUN, np.int32)
     status[~free_g] = Status.GOAL_IN_COLLISION
@@ -389,8 +390,13 @@ def _check_key(key: Any) -> jax.Array:
 
 def _problem_keys(key: Any, B: int) -> jax.Array:
     """[B] keys, ``fold_in(key, i)`` for problem i."""
-    key = _check_key(key)
-    return jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(B))
+    return _fold_in_each(_check_key(key), np.arange(B, dtype=np.int32), one_key=True)
+
+
+@jit(static_argnames=("one_key",))
+def _fold_in_each(keys: jax.Array, data: jax.Array, *, one_key: bool = False) -> jax.Array:
+    """[B] keys ``fold_in(keys[i], data[i])``, or ``fold_in(keys, data[i])`` with ``one_key``: one program."""
+    return jax.vmap(jax.random.fold_in, in_axes=(None if one_key else 0, 0))(keys, data)
 
 
 def plan_batch(
@@ -484,7 +490,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     def rows(x: Any, P: int, dtype: Any = jnp.float32):
         """[len, ...] rows padded to P and placed for the stage (split over the mesh)."""
         x = _pad_rows(np.asarray(x, dtype), P)
-        return jnp.asarray(x) if mesh is None else _sh.put(x, mesh)
+        return jax.device_put(x) if mesh is None else _sh.put(x, mesh)  # (jnp.asarray compiles a copy per shape)
 
     def take(tree: Any, pidx: np.ndarray):
         """Per-problem leaves (gains, keys) of rows ``pidx``, placed for the stage."""
@@ -528,7 +534,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         (:data:`RRT_ROUNDS`): after each, the finished trees are read out and the rest regrouped into the
         smallest bucket that holds them (same trees as one call)."""
         tree, cfg, prm = (config.rrt, config.rrt_program, rrt_params) if stage == 2 else (fallback, fallback, fb_params)
-        two = jnp.asarray(tree.bidirectional)  # the stage's own tree count; cfg is the program it runs in
+        two = np.asarray(tree.bidirectional)  # the stage's own tree count; cfg is the program it runs in
         s, pidx = sub(idx)
         P = len(pidx)
         a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(prm, pidx)
@@ -553,9 +559,10 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     def tree_keys(stage: int, attempt: int) -> jax.Array:
         """Keys of the trees of ``stage`` (2 IRRT, 3 the fallback), attempt 0 then one per retry; the
         fallback's apart from the IRRT's."""
+        n = np.full(len(keys), attempt, np.int32)
         if stage == 2:
-            return keys if attempt == 0 else jax.vmap(lambda k: jax.random.fold_in(k, attempt))(keys)
-        return jax.vmap(lambda k: jax.random.fold_in(jax.random.fold_in(k, 1 << 20), attempt))(keys)
+            return keys if attempt == 0 else _fold_in_each(keys, n)
+        return _fold_in_each(_fold_in_each(keys, np.full(len(keys), 1 << 20, np.int32)), n)
 
     # Stage 1: APF, then rounds of: connect the problems in the goal's range (d1), escape the stuck ones.
     if method in ("research", "apf", "iapf"):
@@ -599,11 +606,11 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 stats["apf_steps"][stuck] += r.steps
             else:
                 a = astar_batch(arm, _take(scene, stuck) if batched else scene, q_here, q_temp, config=config.astar, margin=m_b[stuck])
-                escaped = np.asarray(a.success)
+                escaped, a_path, a_n = np.asarray(a.success), np.asarray(a.path), np.asarray(a.n_waypoints)
                 stats["astar_nodes"][stuck] += np.asarray(a.nodes_expanded)
                 for j, i in enumerate(stuck):
                     if escaped[j]:
-                        segments[i].append(np.asarray(a.path)[j, 1 : int(a.n_waypoints[j])])
+                        segments[i].append(a_path[j, 1 : a_n[j]])
             status[stuck[~escaped]] = Status.NO_ESCAPE
             go = stuck[escaped]
             at_goal = np.array([np.all(np.abs(segments[i][-1][-1] - qg[i]) <= 1e-6) if len(segments[i][-1]) else False for i in go], bool)

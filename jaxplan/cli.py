@@ -194,7 +194,8 @@ def enable_compile_cache(cache_dir: str | None = None) -> str | None:
 
     Folder: ``cache_dir``, else ``$JAXPLAN_CACHE_DIR``, else ``~/.cache/jaxplan/xla``. Every program
     that took at least 0.05 s to compile is stored, so a second run of a command loads the planner's
-    stages instead of compiling them. ``$JAXPLAN_NO_CACHE`` set to a non-empty value turns it off
+    stages instead of compiling them; jaxplan's program cache (:func:`jaxplan.compiling.enable_program_cache`)
+    keeps their traced form in its ``programs`` subfolder, so that run does not trace them either. ``$JAXPLAN_NO_CACHE`` set to a non-empty value turns it off
     everywhere (the test suite does: a process-wide cache must not outlive one test).
     """
     import jax
@@ -210,6 +211,9 @@ def enable_compile_cache(cache_dir: str | None = None) -> str | None:
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    from .compiling import enable_program_cache
+
+    enable_program_cache(os.path.join(path, "programs"))
     return path
 
 

@@ -1,26 +1,62 @@
-"""XLA options of jaxplan's compiled programs: :func:`jit` is :func:`jax.jit` with them.
+"""How jaxplan compiles its programs: :func:`jit` is :func:`jax.jit` with its XLA options, plus a
+program cache that spares a new process the tracing.
 
-Autotuning is off (``xla_gpu_autotune_level = 0``). XLA:GPU autotunes a program's large fusions by
-compiling and timing candidate kernels on the device; for the planner's collision checks that is
-most of a first call. Measured on an H200 (jax 0.11.2), the dense path re-check of 256 table-top
-problems (``batch._path_free_batch``, 1,024 samples each): **87.0 s to compile with autotuning,
-1.2 s without**, and 2.59 against 2.72 ms per warm call. The option is a GPU one: CPU programs
-compile exactly as before.
+**XLA options.** Autotuning is off (``xla_gpu_autotune_level = 0``). XLA:GPU autotunes a program's
+large fusions by compiling and timing candidate kernels on the device; for the planner's collision
+checks that is most of a first call. Measured on an H200 (jax 0.11.2), the dense path re-check of
+256 table-top problems (``batch._path_free_batch``, 1,024 samples each): **87.0 s to compile with
+autotuning, 1.2 s without**, and 2.59 against 2.72 ms per warm call. The option is a GPU one: CPU
+programs compile exactly as before. A user who wants autotuning back names the level in
+``XLA_FLAGS`` before importing jaxplan (``XLA_FLAGS=--xla_gpu_autotune_level=4``): an explicit
+level there is left to XLA.
 
-A user who wants autotuning back names the level in ``XLA_FLAGS`` before importing jaxplan
-(``XLA_FLAGS=--xla_gpu_autotune_level=4``): an explicit level there is left to XLA.
+**Program cache** (:func:`enable_program_cache`, turned on with JAX's persistent compilation cache
+by ``jaxplan.cli.enable_compile_cache``). JAX's cache stores compiled executables, but a new process
+still traces and lowers every program to find its cache key: for one ``plan_batch`` call of 16
+table-top problems that was 4.4 s of tracing and 2.3 s of lowering (2-core CPU), most of a warm
+start. With the program cache on, the first call of a program with new argument shapes and static
+arguments exports it (:func:`jax.export.export`: the traced, lowered StableHLO) into the folder; a
+later process loads that instead of tracing, and runs it through :meth:`jax.export.Exported.call`,
+whose compilation JAX's own cache then serves.
+
+A program is served from the folder only where that cannot change its result:
+
+- the key holds the package's source (every ``jaxplan/*.py``), the jax and jaxlib versions, the
+  platform and device kind, ``jax_enable_x64``, the static arguments (canonical form: ``None``,
+  numbers, strings, enums, tuples and frozen dataclasses of those; anything else, and the program
+  is traced as usual), and the shapes, dtypes and tree structure of the array arguments;
+- a call under a transformation (``jax.grad``, ``vmap``, an outer ``jit``: any tracer among the
+  arguments), with arrays on several devices, or of a lambda, closure or nested function goes to
+  plain :func:`jax.jit`;
+- an entry that cannot be read is traced again and rewritten; writes are atomic.
+
+Entries are Python pickles: the folder must be as trusted as the code (it is the user's own cache).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import functools
+import hashlib
+import inspect
 import os
+import pathlib
+import pickle
+import tempfile
 from collections.abc import Callable
 from typing import Any
 
 import jax
+import numpy as np
 
 AUTOTUNE_OPTION = "xla_gpu_autotune_level"
+
+_FOLDER: list[str | None] = [None]  # the program cache's folder; None = off
+_PROGRAMS: dict[tuple, Callable] = {}  # in-memory: call signature -> jitted Exported.call
+_FINGERPRINT: list[str | None] = [None]  # hash of the package's source, computed once
+_TRACER = getattr(jax.core, "Tracer", None) or jax._src.core.Tracer  # (jax.core's name may go)
+_top_level = jax._src.core.trace_state_clean  # True when no transformation or outer jit is tracing
 
 
 def compiler_options() -> dict[str, Any]:
@@ -29,7 +65,178 @@ def compiler_options() -> dict[str, Any]:
 
 
 def jit(fun: Callable | None = None, **kwargs: Any) -> Any:
-    """:func:`jax.jit` with :func:`compiler_options`; usable as ``@jit`` or ``@jit(static_argnames=...)``."""
+    """:func:`jax.jit` with :func:`compiler_options` and the program cache; ``@jit`` or ``@jit(static_argnames=...)``.
+
+    The result behaves as the :func:`jax.jit` object it wraps (``lower``, ``trace``, … are its own).
+    """
     if fun is None:
         return functools.partial(jit, **kwargs)
-    return jax.jit(fun, compiler_options=compiler_options(), **kwargs)
+    return Program(fun, **kwargs)
+
+
+def enable_program_cache(folder: str | os.PathLike | None) -> str | None:
+    """Turns the program cache on in ``folder`` (made if missing), or off with ``None``; returns the folder."""
+    _PROGRAMS.clear()
+    if folder is None:
+        _FOLDER[0] = None
+        return None
+    os.makedirs(folder, exist_ok=True)
+    _FOLDER[0] = os.fspath(folder)
+    return _FOLDER[0]
+
+
+class _Uncacheable(Exception):
+    """A call the program cache must leave to plain jax.jit."""
+
+
+_TRACE = object()  # in _PROGRAMS: this call signature goes to plain jax.jit
+
+
+class Program:
+    """A jaxplan program: :func:`jax.jit` of ``fun`` with jaxplan's options, served from the program cache when on."""
+
+    def __init__(self, fun: Callable, **kwargs: Any):
+        self._fun = fun
+        self._jitted = jax.jit(fun, compiler_options=compiler_options(), **kwargs)
+        self._nested = jax.jit(fun, **kwargs)  # inside an outer jit or grad: XLA options belong to the outer program
+        functools.update_wrapper(self, fun)
+        self._static: tuple[str, ...] | None = _static_names(fun, kwargs)
+        self._sig = inspect.signature(fun)
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if not _top_level():
+            return self._nested(*args, **kwargs)  # (jax refuses compiler_options on a nested jit)
+        if _FOLDER[0] is None or self._static is None:
+            return self._jitted(*args, **kwargs)
+        try:
+            key, dyn = self._signature(args, kwargs)
+        except _Uncacheable:
+            return self._jitted(*args, **kwargs)
+        run = _PROGRAMS.get(key)
+        if run is None:
+            run = _PROGRAMS[key] = self._load_or_export(key, dyn)
+        return self._jitted(*args, **kwargs) if run is _TRACE else run(**dyn)
+
+    def __getattr__(self, name: str) -> Any:  # lower, trace, eval_shape, ... of the jax.jit object
+        return getattr(self._jitted, name)
+
+    def _signature(self, args: tuple, kwargs: dict) -> tuple[tuple, dict]:
+        """(in-memory key, dynamic arguments by name) of one call, or _Uncacheable."""
+        try:
+            bound = self._sig.bind(*args, **kwargs)
+        except TypeError:
+            raise _Uncacheable from None  # jax.jit reports the bad call
+        bound.apply_defaults()
+        statics = tuple((n, bound.arguments[n]) for n in self._static)
+        dyn = {n: v for n, v in bound.arguments.items() if n not in self._static}
+        leaves, tree = jax.tree_util.tree_flatten(dyn)
+        key = (self._fun, statics, tree, tuple(_aval_key(x) for x in leaves), bool(jax.config.jax_enable_x64))
+        try:
+            hash(key)
+        except TypeError:
+            raise _Uncacheable from None  # an unhashable static argument: jax.jit reports it
+        return key, dyn
+
+    def _load_or_export(self, key: tuple, dyn: dict) -> Callable:
+        """The jitted :meth:`Exported.call` for ``key``: read from the folder, else traced and written there."""
+        _, statics, tree, avals, x64 = key
+        name = f"{self._fun.__module__}.{self._fun.__qualname__}"
+        try:
+            described = repr((_fingerprint(), name, [(n, _canonical(v)) for n, v in statics], pickle.dumps(tree), avals, x64))
+        except (_Uncacheable, pickle.PicklingError, TypeError, AttributeError):
+            return _TRACE  # a static argument or tree without a canonical form: traced as usual
+        digest = hashlib.sha256(described.encode()).hexdigest()[:40]
+        path = pathlib.Path(_FOLDER[0], f"{self._fun.__qualname__}-{digest}.pkl")
+        exported = _read(path)
+        if exported is None:
+            traced = jax.jit(functools.partial(self._fun, **dict(statics)), compiler_options=compiler_options())
+            try:
+                exported = jax.export.export(traced)(**dyn)
+            except Exception:  # noqa: BLE001 (a bad argument, which jax.jit raises again, or a program export refuses)
+                return _TRACE
+            _write(path, exported)
+        return jax.jit(exported.call, compiler_options=compiler_options())
+
+
+def _static_names(fun: Callable, kwargs: dict) -> tuple[str, ...] | None:
+    """The static parameters' names, or None where the program cache must not serve ``fun``."""
+    if (not inspect.isfunction(fun) or fun.__closure__ or "<" in fun.__qualname__
+            or set(kwargs) - {"static_argnames", "static_argnums"}):
+        return None  # lambdas, closures, local functions: their code is not all in the arguments
+    params = list(inspect.signature(fun).parameters.values())
+    if any(p.kind not in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) for p in params):
+        return None
+    names = kwargs.get("static_argnames", ())
+    nums = kwargs.get("static_argnums", ())
+    names = (names,) if isinstance(names, str) else tuple(names)
+    nums = (nums,) if isinstance(nums, int) else tuple(nums)
+    return tuple(dict.fromkeys(names + tuple(params[i].name for i in nums)))
+
+
+def _aval_key(x: Any) -> tuple:
+    """(shape, dtype, weak type) of one array argument; _Uncacheable for tracers and multi-device arrays."""
+    if isinstance(x, jax.core.Tracer):
+        raise _Uncacheable
+    if isinstance(x, jax.Array):
+        if len(x.sharding.device_set) != 1:
+            raise _Uncacheable
+        return (x.shape, str(x.dtype), x.weak_type)
+    if isinstance(x, (np.ndarray, np.generic)):
+        return (x.shape, str(x.dtype), False)
+    if isinstance(x, (bool, int, float, complex)):
+        return ((), type(x).__name__, True)
+    raise _Uncacheable
+
+
+def _canonical(v: Any) -> Any:
+    """A static argument in a form whose repr is its value (same in every process); else _Uncacheable."""
+    if v is None or isinstance(v, (bool, int, float, complex, str)):
+        return v
+    if isinstance(v, enum.Enum):
+        return (type(v).__qualname__, v.name)
+    if isinstance(v, (tuple, list)):
+        return (type(v).__name__, tuple(_canonical(x) for x in v))
+    if dataclasses.is_dataclass(v) and not isinstance(v, type) and type(v).__dataclass_params__.frozen:
+        return (type(v).__module__, type(v).__qualname__, tuple((f.name, _canonical(getattr(v, f.name))) for f in dataclasses.fields(v)))
+    raise _Uncacheable
+
+
+def _fingerprint() -> str:
+    """Hash of everything a traced program depends on beyond its arguments: source, versions, platform."""
+    if _FINGERPRINT[0] is None:
+        h = hashlib.sha256()
+        for p in sorted(pathlib.Path(__file__).parent.glob("*.py")):
+            h.update(p.name.encode() + p.read_bytes())
+        import jaxlib
+
+        dev = jax.devices()[0]
+        h.update(repr((jax.__version__, jaxlib.__version__, dev.platform, dev.device_kind, sorted(compiler_options().items()))).encode())
+        _FINGERPRINT[0] = h.hexdigest()
+    return _FINGERPRINT[0]
+
+
+def _read(path: pathlib.Path) -> Any:
+    """The Exported stored at ``path``, or None (missing, unreadable, or from another jax)."""
+    try:
+        with open(path, "rb") as f:
+            exported = pickle.load(f)
+    except Exception:  # noqa: BLE001 (missing, truncated, or written by another version: trace again)
+        return None
+    return exported if isinstance(exported, jax.export.Exported) else None
+
+
+def _write(path: pathlib.Path, exported: Any) -> None:
+    """Stores ``exported`` at ``path`` atomically; a program that cannot be pickled is simply not stored."""
+    try:
+        data = pickle.dumps(dataclasses.replace(exported, _get_vjp=None))  # the VJP builder is a closure
+    except Exception:  # noqa: BLE001 (a program that does not pickle is traced in every process, as without the cache)
+        return
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError:  # a read-only or full cache folder costs speed, not results
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)

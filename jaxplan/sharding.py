@@ -97,7 +97,7 @@ def take_rows(tree: Any, idx: Any) -> Any:
     """Rows ``idx`` of every leaf of a batched pytree (a scene batch, per-problem gains, a stage's state)
     as one compiled gather: indexing leaf by leaf compiles one gather per leaf and shape, which a
     planner call's many subset sizes made hundreds of small compiles (seconds on a GPU)."""
-    return _gather(tree, jnp.asarray(idx, jnp.int32))
+    return _gather(tree, np.asarray(idx, np.int32))
 
 
 def host(tree: Any) -> Any:

@@ -3,7 +3,9 @@
 import pathlib
 import re
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import jaxplan as jp
@@ -39,3 +41,154 @@ def test_no_module_compiles_around_the_options():
             for i, line in enumerate(p.read_text().splitlines(), 1)
             if re.search(r"\bjax\.jit\b", line) and not line.strip().startswith(">>>")]
     assert not bare, bare
+
+
+# ---------------------------------------------------------------------------------------------
+# The program cache: a new process loads the traced program instead of tracing it.
+
+TRACES = [0]
+
+
+def _scaled_norms(x, w, *, power):
+    """A module-level program of the kind the cache serves: arrays in, a static number."""
+    TRACES[0] += 1  # runs at trace time only
+    return {"n": jnp.sum(jnp.abs(x * w.reshape((1,) * (x.ndim - 1) + w.shape)) ** power, axis=-1), "first": x[..., 0]}
+
+
+scaled_norms = compiling.jit(static_argnames=("power",))(_scaled_norms)
+
+
+@pytest.fixture
+def program_cache(tmp_path):
+    folder = tmp_path / "programs"
+    compiling.enable_program_cache(folder)
+    yield folder
+    compiling.enable_program_cache(None)
+
+
+def _new_process(folder):
+    """What a new process with the same folder starts from: no program in memory."""
+    compiling.enable_program_cache(folder)
+
+
+def _entries(folder):
+    return sorted(p.name for p in folder.glob("*.pkl"))
+
+
+def test_program_cache_serves_a_new_process_without_tracing(program_cache):
+    x = np.linspace(-1.0, 2.0, 12, dtype=np.float32).reshape(4, 3)
+    w = jnp.asarray([1.0, 2.0, 3.0])
+    plain = jax.jit(_scaled_norms, static_argnames=("power",))(x, w, power=3)
+    before = TRACES[0]
+    first = scaled_norms(x, w, power=3)
+    assert TRACES[0] == before + 1 and len(_entries(program_cache)) == 1
+    _new_process(program_cache)
+    again = scaled_norms(x, w=w, power=3)  # keyword or positional: the same program
+    assert TRACES[0] == before + 1  # loaded, not traced
+    for out in (first, again):
+        np.testing.assert_allclose(out["n"], plain["n"], rtol=1e-6)
+        np.testing.assert_array_equal(out["first"], plain["first"])
+    scaled_norms(x, w, power=2)  # another static argument
+    scaled_norms(x[:2], w, power=3)  # another shape
+    assert TRACES[0] == before + 3 and len(_entries(program_cache)) == 3
+
+
+def test_program_cache_leaves_transformations_to_jax(program_cache):
+    """Under grad and vmap the arguments are tracers: plain jax.jit, the same derivatives, nothing written."""
+    x = jnp.asarray([[0.3, -0.7, 1.1]])
+    w = jnp.asarray([1.0, 2.0, 3.0])
+    g = jax.grad(lambda w: scaled_norms(x, w, power=2)["n"].sum())(w)
+    np.testing.assert_allclose(g, 2 * w * x[0] ** 2, rtol=1e-6)
+    v = jax.vmap(lambda xi: scaled_norms(xi, w, power=2)["n"])(x)
+    np.testing.assert_allclose(v, jnp.sum((x * w[None]) ** 2, -1), rtol=1e-6)
+    assert _entries(program_cache) == []
+
+
+class _Loose:  # hashable but no canonical form: its repr names its address
+    pass
+
+
+def test_program_cache_traces_what_it_cannot_key(program_cache):
+    """Lambdas, closures and static arguments without a canonical form are traced in every process."""
+    scale = 3.0
+    f = compiling.jit(lambda x: scale * x)
+    h = compiling.jit(static_argnames=("tag",))(_tagged)
+    assert float(f(jnp.float32(2.0))) == 6.0
+    assert float(h(jnp.float32(2.0), tag=_Loose())) == 2.0
+    assert _entries(program_cache) == []
+
+
+def _tagged(x, *, tag):
+    return x
+
+
+def test_program_cache_rewrites_an_unreadable_entry(program_cache):
+    x, w = np.ones((2, 3), np.float32), np.ones(3, np.float32)
+    scaled_norms(x, w, power=1)
+    (entry,) = program_cache.glob("*.pkl")
+    entry.write_bytes(b"not a program")
+    _new_process(program_cache)
+    before = TRACES[0]
+    np.testing.assert_allclose(scaled_norms(x, w, power=1)["n"], [3.0, 3.0])
+    assert TRACES[0] == before + 1 and entry.read_bytes() != b"not a program"
+
+
+def test_program_cache_keys_on_the_package_source(program_cache, monkeypatch):
+    """An edited jaxplan (another source fingerprint) never loads the old entries."""
+    x, w = np.ones((2, 3), np.float32), np.ones(3, np.float32)
+    scaled_norms(x, w, power=1)
+    monkeypatch.setattr(compiling, "_FINGERPRINT", ["edited source"])
+    _new_process(program_cache)
+    before = TRACES[0]
+    scaled_norms(x, w, power=1)
+    assert TRACES[0] == before + 1 and len(_entries(program_cache)) == 2
+
+
+def test_program_cache_falls_back_when_export_refuses(program_cache, monkeypatch):
+    def refuse(*a, **k):
+        raise NotImplementedError("this program does not export")
+
+    monkeypatch.setattr(jax.export, "export", refuse)
+    x, w = np.ones((2, 3), np.float32), np.ones(3, np.float32)
+    np.testing.assert_allclose(scaled_norms(x, w, power=1)["n"], [3.0, 3.0])
+    assert _entries(program_cache) == []
+    with pytest.raises(jp.InputError):  # and a bad argument still raises what jax.jit raises
+        compiling.jit(_checked)(jnp.zeros(2))
+
+
+def _checked(x):
+    if x.shape != (3,):
+        raise jp.InputError(f"x must be [3], got {x.shape}")
+    return x
+
+
+def test_plan_batch_through_the_program_cache(program_cache):
+    """A planner call in a 'new process' loads every stage and plans exactly as a traced one."""
+    arm = jp.arms.ur5()
+    scene, pr, _ = jp.scenes.tabletop_set(1, 4, n_per_scene=3, seed=0, arm=arm)
+    cfg = jp.batch.for_method("apf")
+    call = lambda: jp.plan_batch(arm, scene, pr.q_start, pr.q_goal, key=jax.random.PRNGKey(0), config=cfg, on_invalid="status")
+    compiling.enable_program_cache(None)
+    plain = call()
+    compiling.enable_program_cache(program_cache)
+    call()
+    n = len(_entries(program_cache))
+    assert n >= 3  # the stages of the call (APF, finish, clearance, ...)
+    _new_process(program_cache)
+    loaded = call()
+    assert len(_entries(program_cache)) == n  # nothing traced anew
+    np.testing.assert_array_equal(loaded.status, plain.status)
+    np.testing.assert_array_equal(loaded.n_waypoints, plain.n_waypoints)
+    np.testing.assert_allclose(loaded.path, plain.path, atol=1e-6)
+
+
+def test_programs_nest_in_jit_and_grad():
+    """A jaxplan program called inside a user's jit or grad runs there (XLA options belong to the outer program)."""
+    x = jnp.asarray([[0.3, -0.7, 1.1]])
+    w = jnp.asarray([1.0, 2.0, 3.0])
+    g = jax.grad(lambda w: scaled_norms(x, w, power=2)["n"].sum())(w)
+    np.testing.assert_allclose(g, 2 * w * x[0] ** 2, rtol=1e-6)
+    j = jax.jit(lambda w: scaled_norms(np.ones((1, 3), np.float32), w, power=1)["n"])(w)  # concrete x, traced w
+    np.testing.assert_allclose(j, [6.0])
+    k = jax.jit(lambda: scaled_norms(np.ones((1, 3), np.float32), np.ones(3, np.float32), power=1)["n"])()  # no tracer at all
+    np.testing.assert_allclose(k, [3.0])
