@@ -17,7 +17,9 @@ table-top problems that was 4.4 s of tracing and 2.3 s of lowering (2-core CPU),
 start. With the program cache on, the first call of a program with new argument shapes and static
 arguments exports it (:func:`jax.export.export`: the traced, lowered StableHLO) into the folder; a
 later process loads that instead of tracing, and runs it through :meth:`jax.export.Exported.call`,
-whose compilation JAX's own cache then serves.
+whose compilation JAX's own cache then serves. Measured (``experiments/05_cold_warm.py``, B = 16,
+same machine and day): a warm-cache first call 7.5 s beyond a warm call before, 2.0 s with it; on an
+H100 at B = 256, 3.4 s. A call through it costs ~20 µs more on the host (38 array leaves).
 
 A program is served from the folder only where that cannot change its result:
 
@@ -25,9 +27,9 @@ A program is served from the folder only where that cannot change its result:
   platform and device kind, ``jax_enable_x64``, the static arguments (canonical form: ``None``,
   numbers, strings, enums, tuples and frozen dataclasses of those; anything else, and the program
   is traced as usual), and the shapes, dtypes and tree structure of the array arguments;
-- a call under a transformation (``jax.grad``, ``vmap``, an outer ``jit``: any tracer among the
-  arguments), with arrays on several devices, or of a lambda, closure or nested function goes to
-  plain :func:`jax.jit`;
+- a call under a transformation (``jax.grad``, ``vmap``, an outer ``jit``), with arrays on several
+  devices or typed PRNG keys among the arguments, or of a lambda, closure or nested function goes
+  to plain :func:`jax.jit`;
 - an entry that cannot be read is traced again and rewritten; writes are atomic.
 
 Entries are Python pickles: the folder must be as trusted as the code (it is the user's own cache).
@@ -56,6 +58,7 @@ _FOLDER: list[str | None] = [None]  # the program cache's folder; None = off
 _PROGRAMS: dict[tuple, Callable] = {}  # in-memory: call signature -> jitted Exported.call
 _FINGERPRINT: list[str | None] = [None]  # hash of the package's source, computed once
 _TRACER = getattr(jax.core, "Tracer", None) or jax._src.core.Tracer  # (jax.core's name may go)
+_ARRAY = getattr(jax._src.array, "ArrayImpl", None)  # the concrete array type (without starting a backend)
 _top_level = jax._src.core.trace_state_clean  # True when no transformation or outer jit is tracing
 
 
@@ -175,14 +178,14 @@ def _static_names(fun: Callable, kwargs: dict) -> tuple[str, ...] | None:
 
 def _aval_key(x: Any) -> tuple:
     """(shape, dtype, weak type) of one array argument; _Uncacheable for tracers and multi-device arrays."""
-    if isinstance(x, jax.core.Tracer):
-        raise _Uncacheable
-    if isinstance(x, jax.Array):
-        if len(x.sharding.device_set) != 1:
+    if type(x) is _ARRAY:  # the common case first: ~0.5 us a leaf (isinstance on jax.Array is an ABC check)
+        if x.sharding.num_devices != 1:
             raise _Uncacheable
-        return (x.shape, str(x.dtype), x.weak_type)
+        return (x.shape, x.dtype, x.weak_type)
+    if isinstance(x, (_TRACER, jax.Array)):  # tracers, typed PRNG keys and other array kinds: plain jax.jit
+        raise _Uncacheable
     if isinstance(x, (np.ndarray, np.generic)):
-        return (x.shape, str(x.dtype), False)
+        return (x.shape, x.dtype, False)
     if isinstance(x, (bool, int, float, complex)):
         return ((), type(x).__name__, True)
     raise _Uncacheable

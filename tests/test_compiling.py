@@ -104,6 +104,18 @@ def test_program_cache_leaves_transformations_to_jax(program_cache):
     assert _entries(program_cache) == []
 
 
+def _key_uniform(key, x):
+    return x + jax.random.uniform(key, x.shape)
+
+
+def test_program_cache_leaves_typed_keys_to_jax(program_cache):
+    """A typed PRNG key (jax.random.key) is an array kind without a plain dtype: traced as usual, same numbers."""
+    f = compiling.jit(_key_uniform)
+    key, x = jax.random.key(3), jnp.zeros(4)
+    np.testing.assert_array_equal(f(key, x), jax.jit(_key_uniform)(key, x))
+    assert _entries(program_cache) == []
+
+
 class _Loose:  # hashable but no canonical form: its repr names its address
     pass
 
