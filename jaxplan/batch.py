@@ -64,7 +64,9 @@ class PlannerConfig:
       max_escapes: local-minimum escapes per problem.
       rrt_retries: fresh IRRT trees for a problem whose IRRT path fails the final dense re-check (its
         edges are checked at ``rrt_params.resolution``, coarser than ``resolution``; at the millimetre
-        margins of :func:`endpoint_margin` a gap between samples can hide a contact).
+        margins of :func:`endpoint_margin` a gap between samples can hide a contact). A rejected
+        RRT-Connect path is re-planned the same way, by its own kind of tree; where the two kinds
+        share a program (:attr:`rrt_program`) the retries of both grow side by side in one run.
       fallback: the research pipeline's last stage, for the problems whose IRRT tree ran out of
         passes: a bidirectional RRT (RRT-Connect, :class:`~jaxplan.rrt.RRTConfig` ``bidirectional``)
         with ``fallback_params`` and the IRRT's margin; ``None`` leaves them failed. On the 15 of 64
@@ -216,7 +218,7 @@ def _rrt_init_batch(arm, scene, qs, qg, keys, params, two_trees, *, config: RRTC
     def one(arm, s, a, b, k, p, two):
         return rrt_init(arm, s, a, b, k, p, config, two)
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, qs, qg, keys, params, two_trees)
+    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, keys, params, two_trees)
 
 
 @jit(static_argnames=("config", "scene_axis", "mesh"))
@@ -393,6 +395,12 @@ def _problem_keys(key: Any, B: int) -> jax.Array:
     return _fold_in_each(_check_key(key), np.arange(B, dtype=np.int32), one_key=True)
 
 
+@jit
+def _select_rows(mask: jax.Array, a: Any, b: Any) -> Any:
+    """Row i of every leaf from ``b`` where ``mask[i]``, else from ``a`` (pytrees of [B, ...] leaves, PRNG keys too)."""
+    return jax.tree.map(lambda x, y: jax.vmap(jax.lax.select)(mask, y, x), a, b)
+
+
 @jit(static_argnames=("one_key",))
 def _fold_in_each(keys: jax.Array, data: jax.Array, *, one_key: bool = False) -> jax.Array:
     """[B] keys ``fold_in(keys[i], data[i])``, or ``fold_in(keys, data[i])`` with ``one_key``: one program."""
@@ -529,16 +537,31 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             (st, b, p, m), s, P, pos = regroup(idx[live], pos, P, s, (st, b, p, m))
         return out
 
-    def run_rrt(idx: np.ndarray, tree_keys: Any, stage: int = 2):
-        """IRRT (stage 2; the fallback RRT-Connect, stage 3) for the problems ``idx`` in rounds
-        (:data:`RRT_ROUNDS`): after each, the finished trees are read out and the rest regrouped into the
-        smallest bucket that holds them (same trees as one call)."""
-        tree, cfg, prm = (config.rrt, config.rrt_program, rrt_params) if stage == 2 else (fallback, fallback, fb_params)
-        two = np.asarray(tree.bidirectional)  # the stage's own tree count; cfg is the program it runs in
+    def run_rrt(idx: np.ndarray, stages: Any, attempt: int = 0):
+        """IRRT (stage 2) or the fallback RRT-Connect (stage 3), per problem ``stages``, for the problems
+        ``idx`` in rounds (:data:`RRT_ROUNDS`): after each, the finished trees are read out and the rest
+        regrouped into the smallest bucket that holds them (same trees as one call). Trees of both kinds
+        grow side by side in one run where the two share a program (:attr:`PlannerConfig.rrt_program`):
+        the retries of both kinds then cost one run of rounds instead of two."""
+        stage_of = np.full(B, 2, np.int64)
+        stage_of[idx] = np.broadcast_to(np.asarray(stages), idx.shape)
+        kinds = sorted(set(stage_of[idx].tolist()))
+        if len(kinds) > 1 and config.rrt_program != fallback:  # two programs: one run each
+            for k in kinds:
+                run_rrt(idx[stage_of[idx] == k], k, attempt)
+            return
+        cfg = fallback if kinds == [3] else config.rrt_program  # mixed: the programs are one
+        if kinds == [2]:
+            prm, tk = rrt_params, tree_keys(2, attempt)
+        elif kinds == [3]:
+            prm, tk = fb_params, tree_keys(3, attempt)
+        else:
+            prm, tk = _select_rows(stage_of == 3, (rrt_params, tree_keys(2, attempt)), (fb_params, tree_keys(3, attempt)))
+        two = np.where(stage_of == 3, fallback is not None and fallback.bidirectional, config.rrt.bidirectional)  # each tree's own count
         s, pidx = sub(idx)
         P = len(pidx)
         a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(prm, pidx)
-        st = _rrt_init_batch(arm, s, a, b, take(tree_keys, pidx), p, two, config=cfg, scene_axis=ax, mesh=mesh)
+        st = _rrt_init_batch(arm, s, a, b, take(tk, pidx), p, rows(two[idx], P, bool), config=cfg, scene_axis=ax, mesh=mesh)
         live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
         for until in [u for u in RRT_ROUNDS if u < cfg.max_iters] + [cfg.max_iters]:
             st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, jnp.int32(until), config=cfg, scene_axis=ax, mesh=mesh)
@@ -547,7 +570,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 stats["rrt_iterations"][i] += rr.iterations[j]
                 if rr.success[j]:
                     path[i], count[i] = _to_capacity([rr.path[j, : rr.n_waypoints[j]]], W)
-                    status[i], stats["stage"][i] = Status.REACHED, stage
+                    status[i], stats["stage"][i] = Status.REACHED, stage_of[i]
                     t_done[i] = time.perf_counter() - t_begin
                 else:
                     status[i] = Status.RRT_FAILED
@@ -659,12 +682,12 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         todo = np.where(valid & (status != Status.REACHED))[0]
         tick("irrt", 0, len(todo))
         if len(todo):
-            run_rrt(todo, tree_keys(2, 0))
+            run_rrt(todo, 2)
         tick("irrt", len(todo), len(todo))
         left = todo[status[todo] == Status.RRT_FAILED] if fallback is not None else todo[:0]
         if len(left):  # the trees that ran out of passes: both ends, no field biases
             tick("connect", 0, len(left))
-            run_rrt(left, tree_keys(3, 0), stage=3)
+            run_rrt(left, 3)
             tick("connect", int(np.sum(status[left] == Status.REACHED)), len(left))
 
     # Stage 4: dense re-check, smoothing, statistics; an IRRT path the re-check rejects is re-planned
@@ -684,10 +707,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         if not len(retry):
             break
         tick("retry", 0, len(retry))
-        for stage in (2, 3):  # each path re-planned by the kind of tree that found it
-            redo = retry[stats["stage"][retry] == stage]
-            if len(redo):
-                run_rrt(redo, tree_keys(stage, attempt), stage=stage)
+        run_rrt(retry, stats["stage"][retry], attempt)  # each path re-planned by the kind of tree that found it
         again = retry[status[retry] == Status.REACHED]
         tick("retry", len(again), len(retry))
         if len(again):

@@ -23,13 +23,16 @@ H100 at B = 256, 3.4 s. A call through it costs ~20 µs more on the host (38 arr
 
 A program is served from the folder only where that cannot change its result:
 
+- only jaxplan's own module-level functions are served (:data:`SERVED_PACKAGES`);
 - the key holds the package's source (every ``jaxplan/*.py``), the jax and jaxlib versions, the
-  platform and device kind, ``jax_enable_x64``, the static arguments (canonical form: ``None``,
-  numbers, strings, enums, tuples and frozen dataclasses of those; anything else, and the program
-  is traced as usual), and the shapes, dtypes and tree structure of the array arguments;
-- a call under a transformation (``jax.grad``, ``vmap``, an outer ``jit``), with arrays on several
-  devices or typed PRNG keys among the arguments, or of a lambda, closure or nested function goes
-  to plain :func:`jax.jit`;
+  platform and device kind, the JAX settings :func:`jax.jit` keys on (``jax_enable_x64``, the PRNG
+  implementation, matmul precision, rank promotion, …), the static arguments (type and canonical
+  form: ``None``, numbers, strings, enums, tuples and frozen dataclasses of those; anything else,
+  and the program is traced as usual), and the shapes, dtypes and tree structure of the array
+  arguments;
+- a call under a transformation (``jax.grad``, ``vmap``, an outer ``jit``), under
+  ``jax.disable_jit`` or ``jax.default_device``, with arrays on several devices or on another
+  platform, or with typed PRNG keys among the arguments goes to plain :func:`jax.jit`;
 - an entry that cannot be read is traced again and rewritten; writes are atomic.
 
 Entries are Python pickles: the folder must be as trusted as the code (it is the user's own cache).
@@ -57,6 +60,8 @@ AUTOTUNE_OPTION = "xla_gpu_autotune_level"
 _FOLDER: list[str | None] = [None]  # the program cache's folder; None = off
 _PROGRAMS: dict[tuple, Callable] = {}  # in-memory: call signature -> jitted Exported.call
 _FINGERPRINT: list[str | None] = [None]  # hash of the package's source, computed once
+_PLATFORM: list[str | None] = [None]  # the platform programs are exported for (jax.devices()[0])
+SERVED_PACKAGES: tuple[str, ...] = ("jaxplan.",)  # modules whose programs the cache serves (their source is in the key)
 _TRACER = getattr(jax.core, "Tracer", None) or jax._src.core.Tracer  # (jax.core's name may go)
 _ARRAY = getattr(jax._src.array, "ArrayImpl", None)  # the concrete array type (without starting a backend)
 _top_level = jax._src.core.trace_state_clean  # True when no transformation or outer jit is tracing
@@ -84,6 +89,7 @@ def enable_program_cache(folder: str | os.PathLike | None) -> str | None:
         _FOLDER[0] = None
         return None
     os.makedirs(folder, exist_ok=True)
+    _PLATFORM[0] = jax.devices()[0].platform
     _FOLDER[0] = os.fspath(folder)
     return _FOLDER[0]
 
@@ -109,7 +115,7 @@ class Program:
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         if not _top_level():
             return self._nested(*args, **kwargs)  # (jax refuses compiler_options on a nested jit)
-        if _FOLDER[0] is None or self._static is None:
+        if _FOLDER[0] is None or self._static is None or jax.config.jax_disable_jit or jax.config.jax_default_device is not None:
             return self._jitted(*args, **kwargs)
         try:
             key, dyn = self._signature(args, kwargs)
@@ -129,11 +135,12 @@ class Program:
             bound = self._sig.bind(*args, **kwargs)
         except TypeError:
             raise _Uncacheable from None  # jax.jit reports the bad call
-        bound.apply_defaults()
-        statics = tuple((n, bound.arguments[n]) for n in self._static)
-        dyn = {n: v for n, v in bound.arguments.items() if n not in self._static}
+        given = bound.arguments  # unpassed dynamic defaults stay Python constants of the trace, as under jax.jit
+        statics = tuple((n, type(v), v) for n in self._static
+                        for v in [given[n] if n in given else self._sig.parameters[n].default])  # type: 2 is not 2.0
+        dyn = {n: v for n, v in given.items() if n not in self._static}
         leaves, tree = jax.tree_util.tree_flatten(dyn)
-        key = (self._fun, statics, tree, tuple(_aval_key(x) for x in leaves), bool(jax.config.jax_enable_x64))
+        key = (self._fun, statics, tree, tuple(_aval_key(x) for x in leaves), _trace_context())
         try:
             hash(key)
         except TypeError:
@@ -142,17 +149,18 @@ class Program:
 
     def _load_or_export(self, key: tuple, dyn: dict) -> Callable:
         """The jitted :meth:`Exported.call` for ``key``: read from the folder, else traced and written there."""
-        _, statics, tree, avals, x64 = key
+        _, statics, tree, avals, context = key
         name = f"{self._fun.__module__}.{self._fun.__qualname__}"
         try:
-            described = repr((_fingerprint(), name, [(n, _canonical(v)) for n, v in statics], pickle.dumps(tree), avals, x64))
+            described = repr((_fingerprint(), _source_hash(self._fun), name, [(n, _canonical(v)) for n, _, v in statics],
+                              pickle.dumps(tree), avals, _context_text(context)))
         except (_Uncacheable, pickle.PicklingError, TypeError, AttributeError):
             return _TRACE  # a static argument or tree without a canonical form: traced as usual
         digest = hashlib.sha256(described.encode()).hexdigest()[:40]
         path = pathlib.Path(_FOLDER[0], f"{self._fun.__qualname__}-{digest}.pkl")
         exported = _read(path)
         if exported is None:
-            traced = jax.jit(functools.partial(self._fun, **dict(statics)), compiler_options=compiler_options())
+            traced = jax.jit(functools.partial(self._fun, **{n: v for n, _, v in statics}), compiler_options=compiler_options())
             try:
                 exported = jax.export.export(traced)(**dyn)
             except Exception:  # noqa: BLE001 (a bad argument, which jax.jit raises again, or a program export refuses)
@@ -164,11 +172,11 @@ class Program:
 def _static_names(fun: Callable, kwargs: dict) -> tuple[str, ...] | None:
     """The static parameters' names, or None where the program cache must not serve ``fun``."""
     if (not inspect.isfunction(fun) or fun.__closure__ or "<" in fun.__qualname__
-            or set(kwargs) - {"static_argnames", "static_argnums"}):
-        return None  # lambdas, closures, local functions: their code is not all in the arguments
+            or not fun.__module__.startswith(SERVED_PACKAGES) or set(kwargs) - {"static_argnames", "static_argnums"}):
+        return None  # lambdas, closures, local functions, other packages: their code is not all in the key
     params = list(inspect.signature(fun).parameters.values())
-    if any(p.kind not in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) for p in params):
-        return None
+    if any(p.kind not in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) or p.name == "self" for p in params):
+        return None  # (Exported.call takes the arguments by name; its own first one is self)
     names = kwargs.get("static_argnames", ())
     nums = kwargs.get("static_argnums", ())
     names = (names,) if isinstance(names, str) else tuple(names)
@@ -178,9 +186,10 @@ def _static_names(fun: Callable, kwargs: dict) -> tuple[str, ...] | None:
 
 def _aval_key(x: Any) -> tuple:
     """(shape, dtype, weak type) of one array argument; _Uncacheable for tracers and multi-device arrays."""
-    if type(x) is _ARRAY:  # the common case first: ~0.5 us a leaf (isinstance on jax.Array is an ABC check)
-        if x.sharding.num_devices != 1:
-            raise _Uncacheable
+    if type(x) is _ARRAY:  # the common case first: ~1 us a leaf (isinstance on jax.Array is an ABC check)
+        devices = x.sharding.device_set
+        if len(devices) != 1 or next(iter(devices)).platform != _PLATFORM[0]:
+            raise _Uncacheable  # split over devices, or on another platform than the programs are exported for
         return (x.shape, x.dtype, x.weak_type)
     if isinstance(x, (_TRACER, jax.Array)):  # tracers, typed PRNG keys and other array kinds: plain jax.jit
         raise _Uncacheable
@@ -196,12 +205,32 @@ def _canonical(v: Any) -> Any:
     if v is None or isinstance(v, (bool, int, float, complex, str)):
         return v
     if isinstance(v, enum.Enum):
-        return (type(v).__qualname__, v.name)
+        return (type(v).__module__, type(v).__qualname__, _canonical(v.value))
     if isinstance(v, (tuple, list)):
         return (type(v).__name__, tuple(_canonical(x) for x in v))
     if dataclasses.is_dataclass(v) and not isinstance(v, type) and type(v).__dataclass_params__.frozen:
         return (type(v).__module__, type(v).__qualname__, tuple((f.name, _canonical(getattr(v, f.name))) for f in dataclasses.fields(v)))
     raise _Uncacheable
+
+
+def _trace_context() -> tuple:
+    """The JAX settings a trace depends on (x64, PRNG implementation, matmul precision, rank promotion, …):
+    the context :func:`jax.jit` keys its own cache on."""
+    return jax._src.config.trace_context()
+
+
+def _context_text(context: tuple) -> str:
+    """:func:`_trace_context` as text that is the same in every process: values, with objects that have
+    no value-like repr (the axis environment, empty at top level) by their type."""
+    return repr(tuple(type(x).__qualname__ if " at 0x" in repr(x) else x for x in context))
+
+
+def _source_hash(fun: Callable) -> str:
+    """Hash of the file that defines ``fun`` (the package's own files are in :func:`_fingerprint`)."""
+    try:
+        return hashlib.sha256(pathlib.Path(inspect.getsourcefile(fun)).read_bytes()).hexdigest()
+    except (TypeError, OSError):
+        raise _Uncacheable from None
 
 
 def _fingerprint() -> str:

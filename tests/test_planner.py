@@ -271,6 +271,38 @@ def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5):
     np.testing.assert_allclose(np.asarray(a.path), np.asarray(b.path), rtol=0, atol=1e-5)
 
 
+def test_retries_of_both_tree_kinds_grow_side_by_side(trap, ur5, monkeypatch):
+    """Rejected IRRT and RRT-Connect paths (edges checked at 0.3 rad) are re-planned in one run of rounds
+    where the two kinds share a program, with the trees, statuses and paths of one run per kind."""
+    import dataclasses
+
+    from jaxplan.rrt import RRTConfig, RRTParams
+
+    scene, q0, q1 = trap
+    shift = np.linspace(-0.1, 0.1, 8)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 8, 0)
+    tree = RRTConfig(capacity=1024, max_iters=40, max_path=128, min_resolution=0.3, max_step=0.3)
+    fb_params = dataclasses.replace(jp.PlannerConfig().fallback_params, resolution=0.3, step=0.3)
+    mixed, select = [0], batch._select_rows
+
+    def counted(*args):  # the rows of a run that mixes the two kinds are picked by _select_rows
+        mixed[0] += 1
+        return select(*args)
+
+    monkeypatch.setattr(batch, "_select_rows", counted)
+    results, n_mixed = [], []
+    for fallback in (dataclasses.replace(tree, bidirectional=True), dataclasses.replace(tree, bidirectional=True, max_path=129)):
+        cfg = jp.PlannerConfig(rrt=tree, max_escapes=0, rrt_retries=2, fallback=fallback, fallback_params=fb_params)
+        results.append(jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), rrt_params=RRTParams(resolution=0.3, step=0.3), config=cfg))
+        n_mixed.append(mixed[0])
+    shared, apart = results
+    assert n_mixed[0] >= 1 and n_mixed[1] == n_mixed[0]  # the shared program mixed the kinds; two programs never do
+    for k in ("stage", "rrt_iterations"):
+        np.testing.assert_array_equal(shared.stats[k], apart.stats[k], err_msg=k)
+    np.testing.assert_array_equal(np.asarray(shared.status), np.asarray(apart.status))
+    np.testing.assert_allclose(np.asarray(shared.path), np.asarray(apart.path), rtol=0, atol=1e-5)
+
+
 def test_trees_irrt_leaves_go_to_the_rrt_connect_fallback(trap, ur5):
     """With no A* escape and an IRRT budget too small to solve anything, the fallback (two trees, no field biases)
     solves the problems as stage 3, MuJoCo-valid; without it they stay RRT_FAILED; the baselines
