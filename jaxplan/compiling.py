@@ -64,7 +64,10 @@ _PLATFORM: list[str | None] = [None]  # the platform programs are exported for (
 SERVED_PACKAGES: tuple[str, ...] = ("jaxplan.",)  # modules whose programs the cache serves (their source is in the key)
 _TRACER = getattr(jax.core, "Tracer", None) or jax._src.core.Tracer  # (jax.core's name may go)
 _ARRAY = getattr(jax._src.array, "ArrayImpl", None)  # the concrete array type (without starting a backend)
-_top_level = jax._src.core.trace_state_clean  # True when no transformation or outer jit is tracing
+# JAX internals the cache relies on (jax 0.10-0.11); where a later jax drops one, programs still run:
+# every call then takes the option-free jit (no trace test) or plain jit (no trace context).
+_top_level = getattr(jax._src.core, "trace_state_clean", lambda: False)  # True when nothing is tracing
+_jit_context = getattr(jax._src.config, "trace_context", None)  # the settings jax.jit keys its cache on
 
 
 def compiler_options() -> dict[str, Any]:
@@ -115,7 +118,8 @@ class Program:
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         if not _top_level():
             return self._nested(*args, **kwargs)  # (jax refuses compiler_options on a nested jit)
-        if _FOLDER[0] is None or self._static is None or jax.config.jax_disable_jit or jax.config.jax_default_device is not None:
+        if (_FOLDER[0] is None or self._static is None or _jit_context is None
+                or jax.config.jax_disable_jit or jax.config.jax_default_device is not None):
             return self._jitted(*args, **kwargs)
         try:
             key, dyn = self._signature(args, kwargs)
@@ -216,7 +220,7 @@ def _canonical(v: Any) -> Any:
 def _trace_context() -> tuple:
     """The JAX settings a trace depends on (x64, PRNG implementation, matmul precision, rank promotion, …):
     the context :func:`jax.jit` keys its own cache on."""
-    return jax._src.config.trace_context()
+    return _jit_context()
 
 
 def _context_text(context: tuple) -> str:
