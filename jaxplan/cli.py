@@ -194,9 +194,10 @@ def enable_compile_cache(cache_dir: str | None = None) -> str | None:
 
     Folder: ``cache_dir``, else ``$JAXPLAN_CACHE_DIR``, else ``~/.cache/jaxplan/xla``. Every program
     that took at least 0.05 s to compile is stored, so a second run of a command loads the planner's
-    stages instead of compiling them; jaxplan's program cache (:func:`jaxplan.compiling.enable_program_cache`)
-    keeps their traced form in its ``programs`` subfolder, so that run does not trace them either. ``$JAXPLAN_NO_CACHE`` set to a non-empty value turns it off
-    everywhere (the test suite does: a process-wide cache must not outlive one test).
+    stages instead of compiling them; jaxplan's program cache
+    (:func:`jaxplan.compiling.enable_program_cache`) keeps their traced form in its ``programs``
+    subfolder, so that run does not trace them either. ``$JAXPLAN_NO_CACHE`` set to a non-empty
+    value turns both off everywhere (the test suite does: a process-wide cache must not outlive one test).
     """
     import jax
 

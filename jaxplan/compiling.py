@@ -18,7 +18,7 @@ start. With the program cache on, the first call of a program with new argument 
 arguments exports it (:func:`jax.export.export`: the traced, lowered StableHLO) into the folder; a
 later process loads that instead of tracing, and runs it through :meth:`jax.export.Exported.call`,
 whose compilation JAX's own cache then serves. Measured (``experiments/05_cold_warm.py``, B = 16,
-same machine and day): a warm-cache first call 7.5 s beyond a warm call before, 2.0 s with it; on an
+same machine and day): a warm-cache first call 7.5 s beyond a warm call before, 2.2 s with it; on an
 H100 at B = 256, 3.4 s. A call through it costs ~20 µs more on the host (38 array leaves).
 
 A program is served from the folder only where that cannot change its result:
@@ -67,7 +67,9 @@ _ARRAY = getattr(jax._src.array, "ArrayImpl", None)  # the concrete array type (
 # JAX internals the cache relies on (jax 0.10-0.11); where a later jax drops one, programs still run:
 # every call then takes the option-free jit (no trace test) or plain jit (no trace context).
 _top_level = getattr(jax._src.core, "trace_state_clean", lambda: False)  # True when nothing is tracing
-_jit_context = getattr(jax._src.config, "trace_context", None)  # the settings jax.jit keys its cache on
+# The JAX settings a trace depends on (x64, PRNG implementation, matmul precision, rank promotion, …):
+# the context jax.jit keys its own cache on.
+_jit_context = getattr(jax._src.config, "trace_context", None)
 
 
 def compiler_options() -> dict[str, Any]:
@@ -112,8 +114,8 @@ class Program:
         self._jitted = jax.jit(fun, compiler_options=compiler_options(), **kwargs)
         self._nested = jax.jit(fun, **kwargs)  # inside an outer jit or grad: XLA options belong to the outer program
         functools.update_wrapper(self, fun)
-        self._static: tuple[str, ...] | None = _static_names(fun, kwargs)
         self._sig = inspect.signature(fun)
+        self._static: tuple[str, ...] | None = _static_names(fun, self._sig, kwargs)
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         if not _top_level():
@@ -144,7 +146,7 @@ class Program:
                         for v in [given[n] if n in given else self._sig.parameters[n].default])  # type: 2 is not 2.0
         dyn = {n: v for n, v in given.items() if n not in self._static}
         leaves, tree = jax.tree_util.tree_flatten(dyn)
-        key = (self._fun, statics, tree, tuple(_aval_key(x) for x in leaves), _trace_context())
+        key = (self._fun, statics, tree, tuple(_aval_key(x) for x in leaves), _jit_context())
         try:
             hash(key)
         except TypeError:
@@ -173,12 +175,12 @@ class Program:
         return jax.jit(exported.call, compiler_options=compiler_options())
 
 
-def _static_names(fun: Callable, kwargs: dict) -> tuple[str, ...] | None:
+def _static_names(fun: Callable, sig: inspect.Signature, kwargs: dict) -> tuple[str, ...] | None:
     """The static parameters' names, or None where the program cache must not serve ``fun``."""
     if (not inspect.isfunction(fun) or fun.__closure__ or "<" in fun.__qualname__
             or not fun.__module__.startswith(SERVED_PACKAGES) or set(kwargs) - {"static_argnames", "static_argnums"}):
         return None  # lambdas, closures, local functions, other packages: their code is not all in the key
-    params = list(inspect.signature(fun).parameters.values())
+    params = list(sig.parameters.values())
     if any(p.kind not in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) or p.name == "self" for p in params):
         return None  # (Exported.call takes the arguments by name; its own first one is self)
     names = kwargs.get("static_argnames", ())
@@ -217,14 +219,8 @@ def _canonical(v: Any) -> Any:
     raise _Uncacheable
 
 
-def _trace_context() -> tuple:
-    """The JAX settings a trace depends on (x64, PRNG implementation, matmul precision, rank promotion, …):
-    the context :func:`jax.jit` keys its own cache on."""
-    return _jit_context()
-
-
 def _context_text(context: tuple) -> str:
-    """:func:`_trace_context` as text that is the same in every process: values, with objects that have
+    """JAX's trace context (``_jit_context()``) as text that is the same in every process: values, with objects that have
     no value-like repr (the axis environment, empty at top level) by their type."""
     return repr(tuple(type(x).__qualname__ if " at 0x" in repr(x) else x for x in context))
 
@@ -232,9 +228,15 @@ def _context_text(context: tuple) -> str:
 def _source_hash(fun: Callable) -> str:
     """Hash of the file that defines ``fun`` (the package's own files are in :func:`_fingerprint`)."""
     try:
-        return hashlib.sha256(pathlib.Path(inspect.getsourcefile(fun)).read_bytes()).hexdigest()
+        return _file_hash(inspect.getsourcefile(fun))
     except (TypeError, OSError):
         raise _Uncacheable from None
+
+
+@functools.cache
+def _file_hash(path: str) -> str:
+    """sha256 of one source file, read once per process (as :func:`_fingerprint` reads the package)."""
+    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
 
 
 def _fingerprint() -> str:
