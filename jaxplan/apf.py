@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import ConfigError
-from .geometry import FAR, KIND_ID, is_free, obstacle_table, near_distances, near_obstacles, obstacle_distances, per_link_min, self_distances, within_limits
+from .geometry import FAR, KIND_ID, is_free, obstacle_table, near_distances, near_obstacles, obstacle_distances, per_link_min, self_contact, within_limits
 from .kinematics import Arm, fk, sphere_centers
 from .potentials import REPULSIVE_FORMS, APFParams, potential, potential_terms
 from .scene import Scene
@@ -206,12 +206,11 @@ def apf_advance(arm: Arm, scene: Scene, c: _Carry, q_goal: Array, params: APFPar
         frames = fk(arm, cands)
         sc = sphere_centers(arm, cands, frames)
         d_link = per_link_min(arm, near_distances(near, sc, arm.sphere_radius))  # [K, n+1], shared by field and test
-        d_self = jnp.min(self_distances(arm, sc), axis=-1)
-        free = within_limits(arm, cands) & (jnp.min(d_link, -1) > margin) & (d_self > 0.0) & ~near.overflow
+        free = within_limits(arm, cands) & (jnp.min(d_link, -1) > margin) & ~self_contact(arm, sc) & ~near.overflow
         for k in range(1, config.edge_checks + 1):
             t = k / (config.edge_checks + 1)
             mid = sphere_centers(arm, c.q[None] + t * (cands - c.q[None]))
-            free &= (jnp.min(near_distances(near, mid, arm.sphere_radius), -1) > margin) & (jnp.min(self_distances(arm, mid), -1) > 0.0)
+            free &= (jnp.min(near_distances(near, mid, arm.sphere_radius), -1) > margin) & ~self_contact(arm, mid)
         U_att, U_rep, U_q = potential_terms(
             arm, scene, cands, jnp.broadcast_to(q_goal, cands.shape), params, config.repulsive, frames=frames, d_link=d_link
         )

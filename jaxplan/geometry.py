@@ -270,18 +270,55 @@ def within_limits(arm: Arm, q: Array) -> Array:
     return jnp.all((q >= lo) & (q <= hi), axis=-1)
 
 
+def obstacle_contact(scene: Scene, centers: Array, radii: Array, margin: Array | float = 0.0) -> Array:
+    """[...] bool: some sphere comes within ``margin`` of an obstacle (``obstacle_distances <= margin``).
+
+    The yes/no of ``min(nearest_obstacle_distances) <= margin``, the same comparisons without the
+    minima: any-reductions of each kind's [..., S, N] comparisons, which XLA fuses with the distance
+    kernels (masked slots never count). ``margin`` broadcasts against the leading axes ``...``.
+    """
+    cols = _distance_columns(scene, centers)
+    lead = (1,) * (centers.ndim - 2)
+    r = radii.reshape(lead + radii.shape + (1,))
+    m = jnp.asarray(margin, centers.dtype)
+    m = m.reshape((1,) * (centers.ndim - 2 - m.ndim) + m.shape + (1, 1))  # [..., 1, 1] at the distances' rank
+    hits = [jnp.any(mask & (dist - r <= m), axis=(-2, -1)) for dist, mask in cols]
+    return functools.reduce(jnp.logical_or, hits)
+
+
+def self_contact(arm: Arm, centers: Array) -> Array:
+    """[...] bool: some self-collision pair (``arm.self_pair``) touches, ``|c_i − c_j|² <= (r_i + r_j)²``.
+
+    The yes/no of ``min(self_distances) <= 0``, computed as a dense S × S table of squared distances
+    from the centres' coordinate arrays against a table of squared radius sums (−1 off the pairs): one
+    elementwise fusion and a reduction, with no per-pair gathers and no square roots. On the 2-core CPU
+    (40-sphere UR5, 383 pairs, centres given) 4,096 configurations took 4.8 ms through the pair gathers.
+    """
+    if arm.self_pair.shape[0] == 0:
+        return jnp.zeros(centers.shape[:-2], bool)
+    i, j = arm.self_pair[:, 0], arm.self_pair[:, 1]
+    S = centers.shape[-2]
+    r = (arm.sphere_radius[i] + arm.sphere_radius[j]).astype(centers.dtype)
+    R2 = jnp.full((S, S), -1.0, centers.dtype).at[i, j].set(r * r).reshape((1,) * (centers.ndim - 2) + (S, S))
+    d2 = sum((a[..., :, None] - a[..., None, :]) ** 2 for a in _xyz(centers))  # [..., S, S]
+    return jnp.any(d2 <= R2, axis=(-2, -1))
+
+
 def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Array:
     """[...] bool: inside joint limits, obstacle clearance ``> margin`` (m) and no self-contact.
 
     The margin guards against obstacles (whose pose and the arm's motion between checks are
     uncertain); self-collision is checked against 0, since some built-in link pairs of real arms sit
     a few millimetres apart in every pose (the UR5's wrists, MotionBenchMaker's base sphere).
+
+    The same answer as ``clearance > margin`` with self-distances above 0 (up to rounding at the
+    boundary), from yes/no tests (:func:`obstacle_contact`, :func:`self_contact`) instead of the
+    minimum distances: the 40-sphere UR5 against 20 spheres on a 2-core CPU, 4,096 configurations,
+    14.0 → 5.3 ms (640: 2.4 → 1.3 ms) with :func:`jaxplan.kinematics.sphere_centers`' matrix product.
     """
     c = sphere_centers(arm, q)
-    d_obs = jnp.min(nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)), axis=-1)
-    d_self = jnp.min(self_distances(arm, c), axis=-1)
-    return within_limits(arm, q) & (d_obs > margin) & (d_self > 0.0)
-
+    hit = obstacle_contact(scene, c, arm.sphere_radius.astype(c.dtype), margin) | self_contact(arm, c)
+    return within_limits(arm, q) & ~hit
 
 
 # ---------------------------------------------------------------------------------------------

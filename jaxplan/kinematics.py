@@ -236,13 +236,24 @@ def sphere_centers(arm: Arm, q: Array, frames: Array | None = None) -> Array:
 
     Returns:
       [..., S, 3] m.
+
+    One matrix product places every sphere at once: ``c[..., r, s] = Σ_(l, j) T_l[r, j] · W[(l, j), s]``
+    with ``W`` the spheres' homogeneous local centres ``(c_s, 1)`` in the rows of their own link (zeros
+    elsewhere). It replaces a gather of each sphere's 4×4 frame, which XLA fused into every consumer
+    of the centres: :func:`jaxplan.geometry.is_free` of the 40-sphere UR5 against 20 spheres, 4,096
+    configurations, 14.0 → 5.3 ms on a 2-core CPU together with that function's own changes (the
+    optimisation log in BENCHMARKS.md). ``HIGHEST`` precision keeps the product in float32 on GPUs
+    (whose default for float32 products may be TF32).
     """
     if frames is None:
         frames = fk(arm, q)
-    T = jnp.take(frames, arm.sphere_link, axis=-3)  # [..., S, 4, 4]
-    c = arm.sphere_center.astype(T.dtype)
-    c = c.reshape((1,) * (T.ndim - 3) + (c.shape[0], 1, 3))
-    return jnp.sum(T[..., :3, :3] * c, axis=-1) + T[..., :3, 3]  # elementwise (see _mm)
+    L, S = frames.shape[-3], arm.sphere_center.shape[0]
+    dtype = frames.dtype
+    local = jnp.concatenate([arm.sphere_center.astype(dtype), jnp.ones((S, 1), dtype)], axis=-1)  # [S, 4]
+    on_link = (arm.sphere_link[None, :] == jnp.arange(L)[:, None]).astype(dtype)  # [L, S]
+    W = (on_link[:, None, :] * local.T[None, :, :]).reshape(L * 4, S)  # [(l, j), S]
+    T = jnp.swapaxes(frames[..., :3, :], -3, -2).reshape(frames.shape[:-3] + (3, L * 4))  # [..., r, (l, j)]
+    return jnp.swapaxes(jnp.matmul(T, W, precision=jax.lax.Precision.HIGHEST), -1, -2)
 
 
 # ---------------------------------------------------------------------------------------------

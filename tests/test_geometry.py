@@ -130,6 +130,36 @@ def test_self_pair_layouts_agree_in_value_and_gradient(ur5, rng):
     assert float(jnp.max(jnp.abs(g_rows))) > 0.1
 
 
+def test_contact_tests_agree_with_the_minimum_distances(ur5, rng):
+    """is_free's yes/no tests (obstacle_contact, self_contact) answer what the minimum distances say,
+    for every primitive kind, per-configuration margins and scenes batched under vmap."""
+    scenes = [_random_scene(rng) for _ in range(3)]
+    q = jnp.asarray(rng.uniform(-3, 3, (3, 300, 6)), jnp.float32)
+    margin = jnp.asarray(rng.uniform(0.0, 0.05, (3, 300)), jnp.float32)
+    r = ur5.sphere_radius
+
+    def both(s, qq, m):
+        c = jp.kinematics.sphere_centers(ur5, qq)
+        d_obs = jnp.min(G.nearest_obstacle_distances(s, c, r), -1)
+        d_self = jnp.min(G.self_distances(ur5, c), -1)
+        reference = G.within_limits(ur5, qq) & (d_obs > m) & (d_self > 0.0)
+        return G.obstacle_contact(s, c, r, m), d_obs <= m, G.self_contact(ur5, c), d_self <= 0.0, G.is_free(ur5, s, qq, m), reference
+
+    looped = [jax.jit(both)(s, q[i], margin[i]) for i, s in enumerate(scenes)]
+    batched = jax.jit(jax.vmap(both))(jp.scenes.stack(scenes), q, margin)
+    for i, (obs, obs_ref, slf, slf_ref, free, free_ref) in enumerate(looped):
+        np.testing.assert_array_equal(obs, obs_ref)
+        np.testing.assert_array_equal(slf, slf_ref)
+        np.testing.assert_array_equal(free, free_ref)
+        for a, b in zip(batched, (obs, obs_ref, slf, slf_ref, free, free_ref)):
+            np.testing.assert_array_equal(a[i], b)
+    obs, _, slf, _, free, _ = (np.concatenate([x[k] for x in looped]) for k in range(6))
+    assert 50 < obs.sum() < 850 and 20 < slf.sum() < 880 and 20 < free.sum(), "both answers must occur"
+    # An arm without self-collision pairs never self-collides.
+    no_pairs = ur5.replace(self_pair=jnp.zeros((0, 2), jnp.int32))
+    assert not np.any(G.self_contact(no_pairs, jp.kinematics.sphere_centers(no_pairs, q[0])))
+
+
 def test_link_clearance_and_vmap_over_scenes(ur5, rng):
     scenes = [_random_scene(rng) for _ in range(3)]
     batch = jp.scenes.stack(scenes)
