@@ -1,4 +1,8 @@
-"""Collision-checking throughput of ``jaxplan.clearance``: configurations per second vs batch size.
+"""Collision-checking throughput of ``jaxplan.is_free`` and ``jaxplan.clearance``: configurations per second vs batch size.
+
+Two checks (``--checks``): ``is_free`` (the yes/no test every planner stage runs, with a 0.01 m
+obstacle margin) and ``clearance`` (the signed minimum distance, what the field and a user's
+``jax.grad`` need).
 
 Arm: the MotionBenchMaker UR5 sphere model (``arms.from_urdf(ur5_spherized.urdf, srdf=ur5.srdf)``,
 40 spheres, SRDF self-collision pairs) when the file is found (``$JAXPLAN_MBM_DIR``,
@@ -47,7 +51,7 @@ def random_scene(arm: jp.Arm, n_obstacles: int, seed: int) -> jp.Scene:
 
 
 def analytic_flops(arm: jp.Arm, n_obstacles: int) -> int:
-    """FLOPs of one clearance evaluation against ``n_obstacles`` spheres (useful arithmetic only).
+    """FLOPs of one check (either; the same distances decide both) against ``n_obstacles`` spheres (useful arithmetic only).
 
     FK: per joint a Rodrigues rotation (~25, sin/cos as one each) and two 4×4 products (2 × 112),
     plus the tool product (112); sphere centres: 18 per sphere (3×3 rotation + translation);
@@ -67,9 +71,12 @@ def _xla_flops(compiled) -> float | None:
         return None
 
 
-def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0) -> dict:
+CHECKS = {"is_free": lambda arm, s, q: jp.is_free(arm, s, q, 0.01), "clearance": lambda arm, s, q: jp.clearance(arm, s, q)}
+
+
+def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, check: str = "clearance") -> dict:
     def one(s, q):
-        return jp.clearance(arm, s, q)
+        return CHECKS[check](arm, s, q)
 
     f = jax.jit(one if batch <= chunk else lambda s, q: jax.lax.map(lambda x: one(s, x), q, batch_size=chunk))
     q = jax.random.uniform(jax.random.PRNGKey(seed), (batch, arm.n_joints), minval=arm.lower, maxval=arm.upper)
@@ -83,7 +90,7 @@ def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0) -> 
     _, times = _bench.timed(lambda: jax.block_until_ready(compiled(scene, q)), reps)
     med = float(np.median(times))
     xla = _xla_flops(compiled) if batch <= chunk else None
-    return {"batch": batch, "compile_s": compile_s, "median_s": med, "min_s": float(min(times)), "repeats": reps,
+    return {"check": check, "batch": batch, "compile_s": compile_s, "median_s": med, "min_s": float(min(times)), "repeats": reps,
             "configs_per_s": batch / med, "xla_flops_per_config": xla / batch if xla else None}
 
 
@@ -95,6 +102,7 @@ def main(argv=None) -> dict:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--chunk", type=int, default=1 << 16, help="configurations per fused call (lax.map past it)")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
+    p.add_argument("--checks", nargs="+", choices=list(CHECKS), default=list(CHECKS))
     p.add_argument("--urdf", default=None)
     p.add_argument("--srdf", default=None)
     p.add_argument("--peak-tflops", type=float, default=None, help="FP32 peak to use for the roofline fraction")
@@ -108,17 +116,17 @@ def main(argv=None) -> dict:
     batches = [b for b in BATCHES if b <= args.max_batch]
     rows = []
     print(f"{arm.name}: {arm.n_spheres} spheres, {int(arm.self_pair.shape[0])} self pairs; {dev['device']}")
-    print(f"{'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>10} {'configs/s':>12} {'FLOP/cfg':>9} {'% peak':>7}")
+    print(f"{'check':>9} {'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>10} {'configs/s':>12} {'FLOP/cfg':>9} {'% peak':>7}")
     for n_obs in args.obstacles:
         scene = random_scene(arm, n_obs, seed=n_obs)
         fl = analytic_flops(arm, n_obs)
-        for b in batches:
-            r = measure(arm, scene, b, args.repeats, args.chunk)
+        for check, b in ((c, b) for c in args.checks for b in batches):
+            r = measure(arm, scene, b, args.repeats, args.chunk, check=check)
             r.update(obstacles=n_obs, flops_per_config=fl, achieved_flops=fl * r["configs_per_s"])
             r["roofline_fraction"] = r["achieved_flops"] / peak if peak else None
             rows.append(r)
             pct = f"{100 * r['roofline_fraction']:.2f}" if peak else "-"
-            print(f"{n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {fl:>9} {pct:>7}")
+            print(f"{check:>9} {n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {fl:>9} {pct:>7}")
             _write(args, arm, arm_label, peak, dev, rows)  # after every batch: a run cut short keeps what it measured
     return _write(args, arm, arm_label, peak, dev, rows)
 

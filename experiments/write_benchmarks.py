@@ -113,16 +113,17 @@ def is_gpu(r: dict[str, Any]) -> bool:
 
 
 def section_01(r: dict[str, Any]) -> str:
-    rows = [[x["obstacles"], num(x["batch"]), num(x["compile_s"]), ms(x["median_s"]), num(x["configs_per_s"]), num(x.get("flops_per_config")),
+    rows = [[x.get("check", "clearance"), x["obstacles"], num(x["batch"]), num(x["compile_s"]), ms(x["median_s"]), num(x["configs_per_s"]), num(x.get("flops_per_config")),
              num(x.get("xla_flops_per_config")), num(x["achieved_flops"] / 1e9 if x.get("achieved_flops") else None),
              pct(x.get("roofline_fraction"))] for x in r["rows"]]
     return head(r) + "\n".join([
         f"Arm: `{r['arm']}` ({r.get('arm_source', '')}), {r.get('n_spheres')} spheres, {r.get('self_pairs')} self-collision pairs; "
         f"obstacles: random spheres; configurations uniform within the joint limits; fused chunk {num(r.get('chunk'))} configurations. "
         "Compile time is measured apart (`lower().compile()`); run time is the median of warm calls. FLOP/config: the analytic count "
-        "of useful arithmetic (FK, sphere centres, sphere–obstacle and self distances) and XLA's count of the compiled HLO.",
+        "of useful arithmetic (FK, sphere centres, sphere–obstacle and self distances) and XLA's count of the compiled HLO. "
+        "Checks: `is_free` (yes/no with a 0.01 m margin, what the planner runs) and `clearance` (the signed minimum distance).",
         "",
-        table(["obstacles", "batch", "compile s", "run (median)", "configs/s", "FLOP/config", "XLA FLOP/config", "GFLOP/s", "of FP32 peak"], rows),
+        table(["check", "obstacles", "batch", "compile s", "run (median)", "configs/s", "FLOP/config", "XLA FLOP/config", "GFLOP/s", "of FP32 peak"], rows),
     ])
 
 
@@ -248,7 +249,8 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
     if c:
         x, r = max(c, key=lambda t: t[0]["configs_per_s"])
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s",
-            f"{num(x['configs_per_s'])} configs/s at batch {num(x['batch'])} ({pct(x.get('roofline_fraction'))} of FP32 peak)", r["device"],
+            f"{num(x['configs_per_s'])} configs/s at batch {num(x['batch'])}, `{x.get('check', 'clearance')}` "
+            f"({pct(x.get('roofline_fraction'))} of FP32 peak)", r["device"],
             x["configs_per_s"] >= 2e9)
     else:
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s", "-", "-", None)
