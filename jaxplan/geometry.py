@@ -212,7 +212,8 @@ def self_distances(arm: Arm, centers: Array) -> Array:
 
     The pair gathers take the layout each backend runs fastest (``lax.platform_dependent``; same
     values): per-coordinate [..., P] gathers on the CPU, [..., P, 3] rows elsewhere. On the 2-core CPU,
-    the 40-sphere UR5's :func:`is_free` (383 pairs) took 10.7 against 13.1 ms at 4,096 configurations
+    the 40-sphere UR5's :func:`is_free` (383 pairs; it used these distances until it took
+    :func:`self_contact`) took 10.7 against 13.1 ms at 4,096 configurations
     and 50 against 87 ms at 16,384 (0.37 against 0.32 ms at 64); on an H200 per-coordinate gathers ran
     3.5x slower at 2^20 configurations (XLA laid them out pair-major).
     """
