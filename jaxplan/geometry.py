@@ -212,8 +212,8 @@ def self_distances(arm: Arm, centers: Array) -> Array:
 
     The pair gathers take the layout each backend runs fastest (``lax.platform_dependent``; same
     values): per-coordinate [..., P] gathers on the CPU, [..., P, 3] rows elsewhere. On the 2-core CPU,
-    the 40-sphere UR5's :func:`is_free` (383 pairs; it used these distances until it took
-    :func:`self_contact`) took 10.7 against 13.1 ms at 4,096 configurations
+    the 40-sphere UR5's :func:`is_free` (383 pairs; before it took :func:`self_contact`) took 10.7
+    against 13.1 ms at 4,096 configurations
     and 50 against 87 ms at 16,384 (0.37 against 0.32 ms at 64); on an H200 per-coordinate gathers ran
     3.5x slower at 2^20 configurations (XLA laid them out pair-major).
     """
@@ -314,8 +314,9 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Ar
 
     The same answer as ``clearance > margin`` with self-distances above 0 (up to rounding at the
     boundary), from yes/no tests (:func:`obstacle_contact`, :func:`self_contact`) instead of the
-    minimum distances: the 40-sphere UR5 against 20 spheres on a 2-core CPU, 4,096 configurations,
-    14.0 → 5.3 ms (640: 2.4 → 1.3 ms) with :func:`jaxplan.kinematics.sphere_centers`' matrix product.
+    minimum distances: the 40-sphere UR5 against the tabletop20 scene on a 2-core CPU, 4,096
+    configurations, 12.6 → 3.7 ms (640: 2.4 → 1.0 ms) with :func:`jaxplan.kinematics.sphere_centers`'
+    matrix product (the optimisation log in BENCHMARKS.md).
     """
     c = sphere_centers(arm, q)
     hit = obstacle_contact(scene, c, arm.sphere_radius.astype(c.dtype), margin) | self_contact(arm, c)

@@ -241,7 +241,7 @@ def sphere_centers(arm: Arm, q: Array, frames: Array | None = None) -> Array:
     with ``W`` the spheres' homogeneous local centres ``(c_s, 1)`` in the rows of their own link (zeros
     elsewhere). It replaces a gather of each sphere's 4×4 frame, which XLA fused into every consumer
     of the centres: :func:`jaxplan.geometry.is_free` of the 40-sphere UR5 against 20 spheres, 4,096
-    configurations, 14.0 → 5.3 ms on a 2-core CPU together with that function's own changes (the
+    configurations, 12.6 → 3.7 ms on a 2-core CPU together with that function's own changes (the
     optimisation log in BENCHMARKS.md). ``HIGHEST`` precision keeps the product in float32 on GPUs
     (whose default for float32 products may be TF32).
     """
