@@ -197,12 +197,20 @@ def config(args) -> jp.PlannerConfig:
 
 
 def single_latency(ps: dict, name: str, args) -> dict:
-    """Single-problem latency: ``plan()`` on ``args.latency_n`` distinct problems one at a time, warm
-    (one call first compiles the B = 1 bucket); run before the big batches, so a run cut short keeps it."""
-    times, ok, qlen = [], [], []
+    """Single-problem latency: ``plan()`` on ``args.latency_n`` distinct problems one at a time, warm.
+
+    Every problem is planned once untimed first: problems take different branches of the pipeline
+    (an escape, the goal segment, a retry), and a branch's first call compiles its programs, so a
+    single warm-up problem left compilations of 1–1.6 s inside the timed calls of later ones. The
+    untimed pass's times are kept (``first_times_s``). Run before the big batches, so a run cut short
+    keeps it."""
+    times, first, ok, qlen = [], [], [], []
     one = lambda i: jp.plan(ps["arm"], _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
                             key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status", config=config(args))
-    one(0)
+    for i in range(args.latency_n):
+        t0 = time.perf_counter()
+        one(i)
+        first.append(time.perf_counter() - t0)
     for i in range(args.latency_n):
         t0 = time.perf_counter()
         r = one(i)
@@ -212,7 +220,8 @@ def single_latency(ps: dict, name: str, args) -> dict:
     st = _bench.stats(times)
     print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
     return {"set": name, "n": args.latency_n, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
-            "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"], "times_s": times}
+            "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"], "times_s": times,
+            "first_times_s": first}
 
 
 def combined(kept: dict, rows: list, latency: list, sets: dict) -> dict:
