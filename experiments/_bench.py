@@ -7,9 +7,12 @@ can read them all.
 
 from __future__ import annotations
 
+import datetime
+import hashlib
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -94,8 +97,42 @@ def cpu_fp32_peak() -> float:
     return (os.cpu_count() or 1) * mhz * 1e6 * 2 * wide * 2
 
 
+def code_version(root: str = ROOT) -> dict[str, Any]:
+    """When a run measured, and on what code.
+
+    ``measured_at``: the UTC time. ``git_commit``: the commit checked out at ``root``, and
+    ``git_dirty``: whether the package or the experiment scripts differ from it (results files do not
+    count); both None outside a git checkout, as on the device machine, which gets a copy of the
+    working tree without its history. ``source_sha``: a hash of the package's source files, the same
+    on every copy of the same code, so a device result can still be matched to a commit.
+    """
+    import jaxplan
+
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", root, *args], check=False, capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    commit = git("rev-parse", "--short=12", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no", "--", "jaxplan", "experiments/*.py", "experiments/*.sh") if commit else None
+    h = hashlib.sha256()
+    pkg = os.path.dirname(os.path.abspath(jaxplan.__file__))
+    for name in sorted(f for f in os.listdir(pkg) if f.endswith(".py")):
+        with open(os.path.join(pkg, name), "rb") as f:
+            h.update(name.encode() + f.read())
+    return {
+        "measured_at": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%MZ"),
+        "git_commit": commit,
+        "git_dirty": None if status is None else bool(status),
+        "source_sha": h.hexdigest()[:12],
+    }
+
+
 def device_info() -> dict[str, Any]:
-    """Platform, device kind, count, host CPU, JAX version and the FP32 peak used for roofline fractions."""
+    """Platform, device kind, count, host CPU, JAX version, the FP32 peak used for roofline fractions and
+    :func:`code_version`."""
     import jax
 
     from jaxplan import compiling
@@ -124,6 +161,7 @@ def device_info() -> dict[str, Any]:
         "contended": os.environ.get("JAXPLAN_BENCH_CONTENDED", "1" if (os.cpu_count() or 1) <= 2 else "0") == "1",
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "compiler_options": compiling.compiler_options(),
+        **code_version(),
     }
 
 

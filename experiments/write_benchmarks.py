@@ -95,9 +95,27 @@ def machine(r: dict[str, Any]) -> str:
             f"JAX {r.get('jax', '?')}"]
     if peak:
         bits.append(f"FP32 peak used {num(peak / 1e12)} TFLOP/s ({r.get('fp32_peak_source', '')})")
+    bits.append(code(r))
     if r.get("contended"):
         bits.append("**shared machine: other jobs ran at the same time, so times are pessimistic and noisy**")
     return "; ".join(bits)
+
+
+def code(r: dict[str, Any]) -> str:
+    """When and on what code a result was measured (``_bench.code_version``), as far as it was recorded."""
+    if not r.get("measured_at"):
+        return "date and code not recorded (written before the JSON kept them)"
+    commit = r.get("git_commit")
+    what = f"on commit {commit}{' + local changes' if r.get('git_dirty') else ''}" if commit else "outside a git checkout"
+    return f"measured {r['measured_at']} {what}, package source {r.get('source_sha', '?')}"
+
+
+def where(r: dict[str, Any], device: str | None = None) -> str:
+    """The targets table's ``where``: the device, and the date and commit when recorded."""
+    out = device or r["device"]
+    if r.get("measured_at"):
+        out += f", {r['measured_at'][:10]}" + (f", {r['git_commit'][:7]}" if r.get("git_commit") else "")
+    return out
 
 
 def head(r: dict[str, Any]) -> str:
@@ -236,13 +254,13 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
         x, r = max(g, key=lambda t: t[0]["B"])
         ok = x["plans_per_s"] >= 40_000 and (cpu_success is None or x["success"] >= cpu_success)
         add("GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's",
-            f"{num(x['plans_per_s'])} plans/s at B = {num(x['B'])}, success {pct(x['success'])} (CPU {pct(cpu_success)})", r["device"], ok)
+            f"{num(x['plans_per_s'])} plans/s at B = {num(x['B'])}, success {pct(x['success'])} (CPU {pct(cpu_success)})", where(r), ok)
     else:
         add("GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's", "-", "-", None)
     lat_g = [(x, r) for r in _get(results, "02_planning", True) for x in r.get("latency", []) if x["set"] == "tabletop20"]
     if lat_g:
         x, r = lat_g[0]
-        add("GPU single problem: median ≤ 10 ms", f"{ms(x['median_s'])} (p95 {ms(x['p95_s'])}), tabletop20", r["device"], x["median_s"] <= 0.010)
+        add("GPU single problem: median ≤ 10 ms", f"{ms(x['median_s'])} (p95 {ms(x['p95_s'])}), tabletop20", where(r), x["median_s"] <= 0.010)
     else:
         add("GPU single problem: median ≤ 10 ms", "-", "-", None)
     c = [(x, r) for r in _get(results, "01_collision_throughput", True) for x in r["rows"] if x["obstacles"] == 20 and r.get("n_spheres") == 40]
@@ -250,7 +268,7 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
         x, r = max(c, key=lambda t: t[0]["configs_per_s"])
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s",
             f"{num(x['configs_per_s'])} configs/s at batch {num(x['batch'])}, `{x.get('check', 'clearance')}` "
-            f"({pct(x.get('roofline_fraction'))} of FP32 peak)", r["device"],
+            f"({pct(x.get('roofline_fraction'))} of FP32 peak)", where(r),
             x["configs_per_s"] >= 2e9)
     else:
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s", "-", "-", None)
@@ -258,38 +276,38 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
     if lat_c:
         best = {x["set"]: ms(x["median_s"]) for x, _ in lat_c}
         x, r = min(lat_c, key=lambda t: t[0]["median_s"])
-        add("CPU single problem: median ≤ 5 ms warm", ", ".join(f"{k} {v}" for k, v in best.items()), r["device"] + f" ({r['cpu_count']} cores)",
+        add("CPU single problem: median ≤ 5 ms warm", ", ".join(f"{k} {v}" for k, v in best.items()), where(r, r["device"] + f" ({r['cpu_count']} cores)"),
             x["median_s"] <= 0.005)
     else:
         add("CPU single problem: median ≤ 5 ms warm", "-", "-", None)
     b256 = [(x, r) for r in _get(results, "02_planning", False) for x in r["rows"] if x["B"] == 256]
     if b256:
-        add("CPU batch of 256: ≥ 1,000 plans/s", ", ".join(f"{x['set']} {num(x['plans_per_s'])}/s" for x, _ in b256), b256[0][1]["device"],
+        add("CPU batch of 256: ≥ 1,000 plans/s", ", ".join(f"{x['set']} {num(x['plans_per_s'])}/s" for x, _ in b256), where(b256[0][1]),
             all(x["plans_per_s"] >= 1000 for x, _ in b256))
     else:
         big = [(x, r) for r in _get(results, "02_planning", False) for x in r["rows"]]
         if big:
             x, r = max(big, key=lambda t: t[0]["B"])
             add("CPU batch of 256: ≥ 1,000 plans/s", f"B = 256 not run; largest B = {x['B']}: {num(x['plans_per_s'])} plans/s ({x['set']})",
-                r["device"], None)
+                where(r), None)
         else:
             add("CPU batch of 256: ≥ 1,000 plans/s", "-", "-", None)
     peers = [(r["ratios"]["ompl"], r) for r in results if r["experiment"] == "03_peers" and "ompl" in r.get("ratios", {})]
     if peers:
         v, r = peers[0]
         add("Median joint-space path length ≤ OMPL RRTConnect + simplifier", f"jaxplan / OMPL = {num(v['path_length'])} on {v['common_solved']} "
-            "problems both solved", r["device"], v["path_length"] <= 1.0)
+            "problems both solved", where(r), v["path_length"] <= 1.0)
     else:
         add("Median joint-space path length ≤ OMPL RRTConnect + simplifier", "-", "-", None)
     cw = _get(results, "05_cold_warm", False)
     if cw:
         r = cw[0]
-        add("CPU cold compile of `plan_batch` ≤ 30 s", f"{num(r['cold_compile_s'])} s (method {r['method']}, B = {r['B']})", r["device"],
+        add("CPU cold compile of `plan_batch` ≤ 30 s", f"{num(r['cold_compile_s'])} s (method {r['method']}, B = {r['B']})", where(r),
             r["cold_compile_s"] <= 30 if r["method"] == "research" else None)
         w = r["rows"][-1]
         over = w["first_call_s"] - w["second_call_s"]  # what the first call costs beyond planning itself
         add("Warm start with the persistent cache ≤ 3 s", f"first call {num(w['first_call_s'])} s = planning {num(w['second_call_s'])} s + "
-            f"load/trace {num(over)} s; process {num(r['warm_start_process_s'])} s", r["device"], over <= 3 if r["method"] == "research" else None)
+            f"load/trace {num(over)} s; process {num(r['warm_start_process_s'])} s", where(r), over <= 3 if r["method"] == "research" else None)
     else:
         add("CPU cold compile of `plan_batch` ≤ 30 s", "-", "-", None)
         add("Warm start with the persistent cache ≤ 3 s", "-", "-", None)

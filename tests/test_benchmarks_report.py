@@ -105,6 +105,45 @@ def test_every_section_and_target(tmp_path):
     assert "50,000 plans/s" in text and "3.00e+09 configs/s" in text  # measured values appear as written by the scripts
 
 
+def test_report_names_when_and_on_what_code(tmp_path):
+    """A result that recorded its date and commit shows them (machine line and targets table); one
+    written before the JSON kept them says so instead of showing nothing."""
+    wb = _load()
+    _write(tmp_path / "cpu", _outputs(False, plans_per_s=2.0, configs_per_s=5e4, latency_s=2.0))
+    gpu = _outputs(True, plans_per_s=5e4, configs_per_s=3e9, latency_s=0.008)
+    for d in gpu.values():
+        d.update(measured_at="2026-12-17T23:05Z", git_commit=None, git_dirty=None, source_sha="8358effc6ebc")
+    gpu["02_planning"].update(git_commit="ee06f79abcde", git_dirty=True)
+    _write(tmp_path / "gpu", gpu)
+    out = tmp_path / "BENCHMARKS.md"
+    assert wb.main(["--results", str(tmp_path / "cpu"), str(tmp_path / "gpu"), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "measured 2026-12-17T23:05Z on commit ee06f79abcde + local changes, package source 8358effc6ebc" in text
+    assert "measured 2026-12-17T23:05Z on outside a git checkout" not in text
+    assert "measured 2026-12-17T23:05Z outside a git checkout, package source 8358effc6ebc" in text  # the device copy has no .git
+    assert "date and code not recorded" in text  # the CPU outputs carry neither
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ") and "verdict" not in line}
+    assert "gpu:NVIDIA H100 80GB HBM3, 2026-12-17, ee06f79 |" in rows["GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's"]
+    assert "gpu:NVIDIA H100 80GB HBM3, 2026-12-17 |" in rows["GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s"]
+    assert "| cpu:cpu (2 cores) |" in rows["CPU single problem: median ≤ 5 ms warm"]
+
+
+def test_code_version_reads_the_checkout(tmp_path):
+    """The commit is git's own HEAD in a checkout, None outside one; the source hash is the package's,
+    wherever the run starts."""
+    spec = importlib.util.spec_from_file_location("_bench", os.path.join(EXP, "_bench.py"))
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    root = os.path.dirname(EXP)
+    head = subprocess.run(["git", "-C", root, "rev-parse", "--short=12", "HEAD"], check=False, capture_output=True, text=True)
+    here, outside = bench.code_version(root), bench.code_version(str(tmp_path))
+    if head.returncode == 0:  # CI and development run in a checkout
+        assert here["git_commit"] == head.stdout.strip() and isinstance(here["git_dirty"], bool)
+    assert outside["git_commit"] is None and outside["git_dirty"] is None
+    assert here["source_sha"] == outside["source_sha"] and len(here["source_sha"]) == 12
+    assert here["measured_at"].endswith("Z") and here["measured_at"][:4].isdigit()
+
+
 def test_missing_outputs_say_not_run(tmp_path):
     wb = _load()
     outs = _outputs(False, 2.0, 5e4, 2.0)
