@@ -7,6 +7,7 @@ checks the report; the slow one runs every script in --small mode first (the rea
 import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -135,9 +136,10 @@ def test_code_version_reads_the_checkout(tmp_path):
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
     root = os.path.dirname(EXP)
-    head = subprocess.run(["git", "-C", root, "rev-parse", "--short=12", "HEAD"], check=False, capture_output=True, text=True)
+    git = shutil.which("git")
+    head = subprocess.run([git, "-C", root, "rev-parse", "--short=12", "HEAD"], check=False, capture_output=True, text=True) if git else None
     here, outside = bench.code_version(root), bench.code_version(str(tmp_path))
-    if head.returncode == 0:  # CI and development run in a checkout
+    if head is not None and head.returncode == 0:  # CI and development run in a checkout
         assert here["git_commit"] == head.stdout.strip() and isinstance(here["git_dirty"], bool)
     assert outside["git_commit"] is None and outside["git_dirty"] is None
     assert here["source_sha"] == outside["source_sha"] and len(here["source_sha"]) == 12
