@@ -9,8 +9,9 @@
 #   SUITE_COLLISION_MAX_BATCH [1048576]   SUITE_BATCHES ["1 1024 16384"]
 #   SUITE_SETS ["tabletop20 orchard0.25 orchard0.15 orchard0.35"] (orchards share one compile; run in this order)
 #   SUITE_PEERS_N [8]   SUITE_COLD_B [16]   SUITE_HOST_ASTAR_BATCHES ["256"]   SUITE_SKIP ["" or e.g. "03 05"]
-# 02h re-runs 02's table-top set with the host A* backend ($OUT/host_astar), the device backend's baseline.
-# Each step has its own time limit (seconds: T01 [75], T02 [240], T02H [200], T03 [60], T05 [120]), so one slow
+# 02h re-runs 02's table-top set with the host A* backend ($OUT/host_astar), the device backend's baseline;
+# 02c times the single problem with XLA command buffers for whole loops ($OUT/cmdbuf).
+# Each step has its own time limit (seconds: T01 [75], T02 [240], T02H [200], T02C [90], T03 [60], T05 [120]), so one slow
 # step cannot take the others' time; 01 and 02 write their JSON after every scene / problem set, so
 # a step cut short keeps what it measured.
 set -u
@@ -50,6 +51,12 @@ step 02 "${T02:-240}" python3 experiments/02_planning.py --out "$OUT" --batches 
 # shellcheck disable=SC2086
 step 02h "${T02H:-200}" python3 experiments/02_planning.py --out "$OUT/host_astar" --batches ${SUITE_HOST_ASTAR_BATCHES:-256} \
   --sets tabletop20 --repeats 2 --latency-n 0 --astar-backend host
+# The single-problem latency once more with XLA:GPU command buffers for loops and conditionals
+# (CUDA graphs of whole while loops): a tree's pass is hundreds of small kernels, launched one by
+# one by default. Outputs in $OUT/cmdbuf, apart from the default-flag results.
+# shellcheck disable=SC2086
+XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
+  step 02c "${T02C:-90}" python3 experiments/02_planning.py --out "$OUT/cmdbuf" --batches 1 --sets tabletop20 --repeats 2 --latency-n 10
 if ls wheels/ompl-*.whl >/dev/null 2>&1; then
   step 03 "${T03:-60}" python3 experiments/03_peers.py --out "$OUT" --tabletop "${SUITE_PEERS_N:-8}" --mbm-per-family 0 --timeout 5
 else
