@@ -8,7 +8,6 @@ can read them all.
 from __future__ import annotations
 
 import datetime
-import hashlib
 import json
 import os
 import platform
@@ -103,10 +102,10 @@ def code_version(root: str = ROOT) -> dict[str, Any]:
     ``measured_at``: the UTC time. ``git_commit``: the commit checked out at ``root``, and
     ``git_dirty``: whether the package or the experiment scripts differ from it (results files do not
     count); both None outside a git checkout, as on the device machine, which gets a copy of the
-    working tree without its history. ``source_sha``: a hash of the package's source files, the same
+    working tree without its history. ``source_sha``: :func:`jaxplan.compiling.source_hash`, the same
     on every copy of the same code, so a device result can still be matched to a commit.
     """
-    import jaxplan
+    from jaxplan import compiling
 
     def git(*args: str) -> str | None:
         try:
@@ -117,16 +116,11 @@ def code_version(root: str = ROOT) -> dict[str, Any]:
 
     commit = git("rev-parse", "--short=12", "HEAD")
     status = git("status", "--porcelain", "--untracked-files=no", "--", "jaxplan", "experiments/*.py", "experiments/*.sh") if commit else None
-    h = hashlib.sha256()
-    pkg = os.path.dirname(os.path.abspath(jaxplan.__file__))
-    for name in sorted(f for f in os.listdir(pkg) if f.endswith(".py")):
-        with open(os.path.join(pkg, name), "rb") as f:
-            h.update(name.encode() + f.read())
     return {
         "measured_at": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%MZ"),
         "git_commit": commit,
         "git_dirty": None if status is None else bool(status),
-        "source_sha": h.hexdigest()[:12],
+        "source_sha": compiling.source_hash()[:12],
     }
 
 

@@ -239,12 +239,19 @@ def _file_hash(path: str) -> str:
     return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
 
 
+def source_hash() -> str:
+    """sha256 (hex) of the package's source files, names and contents: the same on every copy of the
+    same code (the program cache keys on it; the experiments record it beside their results)."""
+    h = hashlib.sha256()
+    for p in sorted(pathlib.Path(__file__).parent.glob("*.py")):
+        h.update(p.name.encode() + p.read_bytes())
+    return h.hexdigest()
+
+
 def _fingerprint() -> str:
     """Hash of everything a traced program depends on beyond its arguments: source, versions, platform."""
     if _FINGERPRINT[0] is None:
-        h = hashlib.sha256()
-        for p in sorted(pathlib.Path(__file__).parent.glob("*.py")):
-            h.update(p.name.encode() + p.read_bytes())
+        h = hashlib.sha256(source_hash().encode())
         import jaxlib
 
         dev = jax.devices()[0]
