@@ -13,7 +13,7 @@ with Q per stage:
 stage       Q (configurations checked at once per problem)
 ==========  ==========================================================================
 APF         candidates of the neighbourhood + the goal step (paper36: 37)
-IRRT        ``edge_samples + connect_samples`` of :class:`jaxplan.rrt.RRTConfig` (default 80)
+IRRT        ``rows_per_pass`` of :class:`jaxplan.rrt.RRTConfig` (default 40)
 finish      dense samples of the re-check / smoothed curve: ``max(1024, 8 · capacity)``
 A*          host backend: ``chunk`` rows of :class:`jaxplan.astar.AStarConfig`, whatever B;
             device backend: a round's rows per problem (:func:`jaxplan.astar.device_rows`: 240
@@ -95,7 +95,7 @@ def estimate(arm: Any, scene: Any, batch_size: int, config: Any) -> MemoryEstima
         q["apf"] = len(neighbourhood_offsets(arm.n_joints, config.apf.neighbourhood)) + int(config.apf.goal_step)
     if method in ("research", "rrt", "irrt"):
         trees = [getattr(config, "rrt_program", config.rrt)] + ([config.fallback_tree] if getattr(config, "fallback_tree", None) else [])
-        q["irrt"] = max(int(t.edge_samples) + int(t.connect_samples) for t in trees)
+        q["irrt"] = max(int(t.rows_per_pass) for t in trees)
     q["finish"] = max(1024, 8 * int(config.capacity))
     stages = {k: P * v * per for k, v in q.items()}
     host_astar = False
