@@ -356,15 +356,15 @@ def rrt_grow(
         key, k_goal, k_rand = jax.random.split(c.key, 3)
         s = jnp.where(two, (c.it + 1) % 2, 0)  # the side this pass grows
         target = jnp.where(s == 0, q_goal, q_start)  # the other tree's root: goal bias and attraction
-        q_unif = jax.random.uniform(k_rand, (K, n), dtype, lo, hi)  # K = 1 draws the bits of an [n] sample
+        q_unif = jax.random.uniform(k_rand, (K, n), dtype, lo[None], hi[None])  # K = 1 draws the bits of an [n] sample
         use_goal = jax.random.uniform(k_goal, (K,), dtype) < p.goal_bias
-        q_rand = jnp.where(use_goal[:, None], target, jax.vmap(lambda q: _effect_push(arm, scene, q, p))(q_unif))
+        q_rand = jnp.where(use_goal[:, None], target[None], jax.vmap(lambda q: _effect_push(arm, scene, q, p))(q_unif))
         i_near = jax.vmap(lambda q: _nearest(c.nodes, c.count, c.side == s, q))(q_rand)  # [K]
         q_near = c.nodes[i_near]
         att, rep = jax.vmap(lambda q: _field_directions(arm, scene, q, target, p, config, C_root[s]))(q_near)
         diff = q_rand - q_near
         u = _unit(_unit(diff) + p.w_att * att + p.w_rep * rep)
-        q_new = jnp.clip(q_near + jnp.minimum(step, jnp.sqrt(jnp.sum(diff * diff, -1, keepdims=True))) * u, lo, hi)  # [K, n]
+        q_new = jnp.clip(q_near + jnp.minimum(step, jnp.sqrt(jnp.sum(diff * diff, -1, keepdims=True))) * u, lo[None], hi[None])  # [K, n]
         first = c.it == 0  # iteration 0 only tries the straight start -> goal segment
         if config.bidirectional:  # each new node's nearest in the other tree (the goal root for a single tree)
             j_all = jnp.where(two, jax.vmap(lambda q: _nearest(c.nodes, c.count, c.side != s, q))(q_new), 1)

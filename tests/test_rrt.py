@@ -356,3 +356,28 @@ def test_bidirectional_trees_meet_on_a_collision_free_path(arm, clutter, problem
     assert np.asarray(both.success).all() and np.asarray(one_tree.success).all()
     with pytest.raises(jp.ConfigError, match="bidirectional"):
         R.RRTConfig(bidirectional=1)
+
+
+@pytest.mark.parametrize("bidirectional", [False, True])
+def test_several_extensions_per_pass(arm, clutter, problems, bidirectional):
+    """K = 4 extensions a pass (one collision call): rrt_batch equals a loop of rrt calls, every path is
+    free at the 0.01 rad re-check, a pass adds at most K nodes (+1 CONNECT move with two trees), and the
+    8 trees' median pass count is below that of one extension a pass."""
+    one_ext = dataclasses.replace(CONFIG, bidirectional=bidirectional)
+    cfg = dataclasses.replace(one_ext, extensions=4)
+    assert cfg.rows_per_pass == 4 * CONFIG.edge_samples + CONFIG.connect_samples
+    qs, qg = problems[0][:8], problems[1][:8]
+    key = jax.random.key(3)
+    many = R.rrt_batch(arm, clutter, qs, qg, key, PARAMS, config=cfg)
+    single = R.rrt_batch(arm, clutter, qs, qg, key, PARAMS, config=one_ext)
+    for b, k in enumerate(jax.random.split(key, 8)):
+        one = R.rrt(arm, clutter, qs[b], qg[b], k, PARAMS, config=cfg)
+        for name in R.RRTResult._fields:
+            np.testing.assert_allclose(getattr(many, name)[b], getattr(one, name), rtol=0, atol=1e-6, err_msg=name)
+        _check_path(arm, clutter, one, qs[b], qg[b], bidirectional=bidirectional)
+    it, size = np.asarray(many.iterations), np.asarray(many.tree_size)
+    added = size - 1 - bidirectional  # tree_size counts the roots (the goal's only with two trees)
+    assert np.all(added <= (cfg.extensions + bidirectional) * np.maximum(it - 1, 0)) and np.any(added > it), (size, it)
+    assert np.median(it) < np.median(np.asarray(single.iterations)), (it, np.asarray(single.iterations))
+    with pytest.raises(jp.ConfigError, match="extensions"):
+        R.RRTConfig(extensions=0)
