@@ -52,6 +52,22 @@ def check_positive(a: np.ndarray, name: str, *, strict: bool = True, max_value: 
         raise InputError(f"{name} must be <= {max_value} (absurd size), got {v}")
 
 
+def check_arm(arm: Any) -> Any:
+    """Returns ``arm`` if it is a jaxplan :class:`~jaxplan.kinematics.Arm`, else raises :class:`InputError`."""
+    from .kinematics import Arm
+
+    if not isinstance(arm, Arm):
+        raise InputError(f"arm must be a jaxplan Arm (e.g. jp.arms.ur5()), got {type(arm).__name__}")
+    return arm
+
+
+def check_count(x: Any, name: str, minimum: int) -> int:
+    """Returns ``int(x)`` for an int (not a bool) >= ``minimum``, else raises :class:`InputError`."""
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < minimum:
+        raise InputError(f"{name} must be an int >= {minimum}, got {x!r}")
+    return int(x)
+
+
 def check_plan_call(arm: Any, scene: Any, q_starts: Any, *, key: Any, config: Any, margin: Any) -> None:
     """Host checks of a :func:`jaxplan.plan_batch` / :func:`jaxplan.plan` call before anything is traced.
 
@@ -67,12 +83,10 @@ def check_plan_call(arm: Any, scene: Any, q_starts: Any, *, key: Any, config: An
     """
     from .batch import PlannerConfig
     from .errors import ConfigError
-    from .kinematics import Arm
     from .memory import check_batch
     from .scene import Scene
 
-    if not isinstance(arm, Arm):
-        raise InputError(f"arm must be a jaxplan Arm (e.g. jp.arms.ur5()), got {type(arm).__name__}")
+    check_arm(arm)
     if not isinstance(scene, Scene):
         raise InputError(f"scene must be a jaxplan Scene (e.g. jp.scenes.load(path)), got {type(scene).__name__}")
     if not isinstance(config, PlannerConfig):

@@ -62,7 +62,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import geometry
-from ._checks import as_float_array
+from ._checks import as_float_array, check_arm
 from .compiling import jit
 from .errors import ConfigError, InputError
 from .kinematics import Arm
@@ -237,8 +237,7 @@ class _Search:
 
 
 def _validate(arm, scenes, q_from, q_target, margin):
-    if not isinstance(arm, Arm):
-        raise InputError(f"arm must be a jaxplan Arm, got {type(arm).__name__}")
+    check_arm(arm)
     if not isinstance(scenes, Scene):
         raise InputError(f"scenes must be a jaxplan Scene, got {type(scenes).__name__}")
     n = arm.n_joints

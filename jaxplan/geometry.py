@@ -17,7 +17,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from .errors import InputError
 from .kinematics import Arm, fk, sphere_centers
 from .scene import Scene
 
@@ -317,7 +319,12 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Ar
     minimum distances: the 40-sphere UR5 against the tabletop20 scene on a 2-core CPU, 4,096
     configurations, 12.6 → 3.7 ms (640: 2.4 → 1.0 ms) with :func:`jaxplan.kinematics.sphere_centers`'
     matrix product (the optimisation log in BENCHMARKS.md).
+
+    Raises:
+      InputError: a Python or numpy ``margin`` below 0 or NaN (a traced margin is not checked).
     """
+    if isinstance(margin, (int, float, np.number)) and not margin >= 0:
+        raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
     c = sphere_centers(arm, q)
     hit = obstacle_contact(scene, c, arm.sphere_radius.astype(c.dtype), margin) | self_contact(arm, c)
     return within_limits(arm, q) & ~hit

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import as_float_array
+from ._checks import as_float_array, check_arm, check_count
 from .compiling import jit
 from .errors import InputError
 from .geometry import clearance, within_limits
@@ -224,12 +224,6 @@ _solve_core = jit(_solve, static_argnames=("mode", "max_iters"))
 # Host side: validation, padding, keys.
 
 
-def _check_arm(arm: Any) -> Arm:
-    if not isinstance(arm, Arm):
-        raise InputError(f"arm must be a jaxplan Arm, got {type(arm).__name__}")
-    return arm
-
-
 def _batched(x: np.ndarray, name: str, batch_shape: tuple[int, ...], tail: tuple[int, ...]) -> np.ndarray:
     try:
         return np.broadcast_to(x, batch_shape + tail)
@@ -243,12 +237,6 @@ def _unit(approach: Any, batch_shape: tuple[int, ...]) -> np.ndarray:
     if np.any(norm < 1e-9):
         raise InputError(f"approach must be non-zero, got {a.reshape(-1, 3)[np.argmin(norm.reshape(-1))]}")
     return a / norm
-
-
-def _count(x: Any, name: str, minimum: int) -> int:
-    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < minimum:
-        raise InputError(f"{name} must be an int >= {minimum}, got {x!r}")
-    return int(x)
 
 
 def _tolerances(dtype, **kw: Any) -> list[Array]:
@@ -327,7 +315,7 @@ def solve_ik(arm: Arm, target: Any, *, key: Any = None, approach: Any = None, q_
       >>> res = solve_ik(arm, xyz, key=jax.random.key(0), n_seeds=16)   # xyz [100, 3]
       >>> res.q.shape, res.converged.any(-1).mean()                      # (100, 16, 6)
     """
-    arm = _check_arm(arm)
+    arm = check_arm(arm)
     n = arm.n_joints
     t = as_float_array(target, "target", allow_empty=False)
     if t.ndim >= 2 and t.shape[-2:] == (4, 4):
@@ -351,11 +339,11 @@ def solve_ik(arm: Arm, target: Any, *, key: Any = None, approach: Any = None, q_
         if qs.ndim < 2 or qs.shape[-1] != n:
             raise InputError(f"q_seed must have shape [..., m, {n}], got {qs.shape}")
         qs = _batched(qs, "q_seed", batch_shape, qs.shape[-2:]).reshape(B, -1, n)
-    n_seeds = _count(n_seeds, "n_seeds", 0 if qs.shape[1] else 1)
+    n_seeds = check_count(n_seeds, "n_seeds", 0 if qs.shape[1] else 1)
     tols = _tolerances(arm.T_parent_joint.dtype, pos_tol=pos_tol, ang_tol=ang_tol, damping=damping,
                        rot_weight=rot_weight, max_step=max_step)
     res = _run(arm, key, batch_shape, qs, p_t.reshape(B, 3), R_t.reshape(B, 3, 3), n_seeds, tols, mode,
-               _count(max_iters, "max_iters", 1))
+               check_count(max_iters, "max_iters", 1))
     return IKResult(*(x[:B].reshape(batch_shape + x.shape[1:]) for x in res))
 
 
@@ -445,7 +433,7 @@ def ik(arm: Arm, scene: Scene, fruit_xyz: Any, *, key: Any = None, approach: Any
     Example:
       >>> q_goal, ok = jp.ik(arm, scene, fruit_xyz, key=jax.random.key(0))   # fruit_xyz [B, 3]
     """
-    arm = _check_arm(arm)
+    arm = check_arm(arm)
     if not isinstance(scene, Scene) or np.ndim(scene.sphere_mask) != 1:
         raise InputError(f"scene must be one unbatched jaxplan Scene, got {type(scene).__name__}")
     n, dtype = arm.n_joints, arm.T_parent_joint.dtype
@@ -464,7 +452,7 @@ def ik(arm: Arm, scene: Scene, fruit_xyz: Any, *, key: Any = None, approach: Any
     R_t = np.zeros((B, 3, 3))
     R_t[:, :, 2] = a.reshape(B, 3)
     p_t = (fruit - standoff[..., None] * a).reshape(B, 3)
-    res = _run(arm, key, batch_shape, qn[:, None], p_t, R_t, _count(n_seeds, "n_seeds", 1), tols, "approach",
-               _count(max_iters, "max_iters", 1))
+    res = _run(arm, key, batch_shape, qn[:, None], p_t, R_t, check_count(n_seeds, "n_seeds", 1), tols, "approach",
+               check_count(max_iters, "max_iters", 1))
     q, ok = _ik_core(arm, scene, res, jnp.asarray(_pad_rows(qn), dtype), tols[0], tols[1], margin)
     return q[:B].reshape(batch_shape + (n,)), ok[:B].reshape(batch_shape)

@@ -37,6 +37,7 @@ import functools
 import jax
 import jax.numpy as jnp
 
+from .errors import ConfigError, InputError
 from .geometry import link_clearance
 from .kinematics import Arm, fk
 from .scene import Scene
@@ -54,6 +55,8 @@ class TracedGains:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if isinstance(v, (str, bytes)):
+                raise InputError(f"{type(self).__name__}.{f.name} must be a number or an array, got {v!r}")
             if isinstance(v, (int, float)):
                 object.__setattr__(self, f.name, jnp.asarray(float(v)))
 
@@ -180,10 +183,18 @@ def potential_terms(
       ``(U_att, U_rep, U_q)`` each [...]: Σ_i eq. 6, Σ_i eq. 11 (or 7), and the joint-space term.
     """
     if repulsive not in REPULSIVE_FORMS:
-        from .errors import ConfigError
-
         raise ConfigError(f"repulsive must be one of {REPULSIVE_FORMS}, got {repulsive!r}")
-    q, q_goal = jnp.broadcast_arrays(jnp.asarray(q), jnp.asarray(q_goal))
+    if not isinstance(params, APFParams):
+        raise InputError(f"params must be a jaxplan APFParams (e.g. jp.APFParams()), got {type(params).__name__}")
+    q, q_goal = jnp.asarray(q), jnp.asarray(q_goal)
+    n = arm.n_joints
+    for name, x in (("q", q), ("q_goal", q_goal)):  # static shapes: raising is fine under jit and grad too
+        if x.ndim == 0 or x.shape[-1] != n:
+            raise InputError(f"{name} must be [..., {n}] rad (one angle per joint), got shape {x.shape}")
+    try:
+        q, q_goal = jnp.broadcast_arrays(q, q_goal)
+    except ValueError:
+        raise InputError(f"q {q.shape} and q_goal {q_goal.shape} must broadcast to one batch shape") from None
     if frames is None:
         frames = fk(arm, q)
     C = frames[..., 1:-1, :3, 3]  # [..., n, 3]
@@ -215,6 +226,12 @@ def potential(
 
     Returns:
       [...] potential (scalar for one configuration), differentiable in ``q`` and in ``params``.
+
+    Raises:
+      InputError: ``q`` or ``q_goal`` not ``[..., n]`` or not broadcasting together, ``params`` not
+        an :class:`APFParams`. Values are not checked (the function is traced under ``jit`` and
+        ``grad``): NaN in gives NaN out, and a negative gain gives the field it defines;
+        :func:`jaxplan.plan_batch` and :func:`jaxplan.sweep` validate the gains they plan with.
 
     Example:
       >>> g = jax.grad(jp.potential, argnums=2)(arm, scene, q, q_goal, jp.APFParams())

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._checks import _check_key, as_float_array, check_count
 from .compiling import jit
 from .errors import InputError, UnreachableError
 from .geometry import clearance
@@ -52,8 +53,11 @@ def random_starts(
     """``n`` collision-free start configurations drawn uniformly within ``center ± spread`` rad.
 
     Raises:
-      InputError: fewer than ``n`` free samples among 64·n draws (the region is blocked).
+      InputError: ``n`` not an int >= 1, ``key`` not a PRNG key, or fewer than ``n`` free samples
+        among 64·n draws (the region is blocked).
     """
+    n = check_count(n, "n", 1)
+    _check_key(key)
     lo = np.maximum(np.asarray(arm.lower), center - spread)
     hi = np.minimum(np.asarray(arm.upper), center + spread)
     q = np.asarray(jax.random.uniform(jnp.asarray(key), (64 * n, arm.n_joints), minval=lo, maxval=hi))
@@ -77,19 +81,28 @@ def orchard_problems(
     """``n`` picking problems in one scene: each scene target gets goals, starts are random.
 
     Goals: IK (:func:`jaxplan.ik.ik`) of every pick target of the scene, with ``approach`` [T, 3]
-    (e.g. the orchard's ``info["approach"]``; default: horizontal from the base), each with a few
-    seeds so that different problems on the same fruit may use different arm postures. Targets
-    without a collision-free goal are dropped. Problems cycle over the remaining targets.
+    (one direction per target, e.g. the orchard's ``info["approach"]``) or [3] (the same for every
+    target; default: horizontal from the base), each with a few seeds so that different problems on
+    the same fruit may use different arm postures. Targets without a collision-free goal are
+    dropped. Problems cycle over the remaining targets.
 
     Raises:
       UnreachableError: no target of the scene has a collision-free IK solution.
-      InputError: ``n < 1`` or the scene has no pick targets.
+      InputError: ``n`` not an int >= 1, ``key`` not a PRNG key, ``approach`` not finite or of
+        neither shape [3] nor [T, 3], or the scene has no pick targets.
     """
-    if n < 1:
-        raise InputError(f"n must be >= 1, got {n}")
+    n = check_count(n, "n", 1)
+    _check_key(key)
     targets = as_primitives(scene)["target"]["center"]
-    if len(targets) == 0:
+    T = len(targets)
+    if T == 0:
         raise InputError("the scene has no pick targets (scene.target is empty)")
+    if approach is not None:
+        a = as_float_array(approach, "approach")
+        if a.shape not in ((3,), (T, 3)):
+            raise InputError(f"approach must have shape (3,) (one direction for every target) or ({T}, 3) (one per "
+                             f"scene target), got shape {a.shape}")
+        approach = np.broadcast_to(a, (T, 3))
     center, reach = reach_sphere(arm)
     dist = np.linalg.norm(targets - center, axis=-1)
     if np.all(dist > reach):  # cheap: no IK needed to say so
@@ -98,7 +111,7 @@ def orchard_problems(
     k_goal, k_start = jax.random.split(jnp.asarray(key))
     n_var = 4  # goal variants per target, from different IK seeds
     fruit = np.repeat(targets, n_var, axis=0)
-    app = None if approach is None else np.repeat(np.asarray(approach, float), n_var, axis=0)
+    app = None if approach is None else np.repeat(approach, n_var, axis=0)
     q_goal, ok = ik(arm, scene, fruit, key=k_goal, approach=app, standoff=standoff, q_near=np.tile(READY, (len(fruit), 1)),
                     n_seeds=n_seeds, margin=margin)
     q_goal, ok = np.asarray(q_goal), np.asarray(ok)

@@ -36,6 +36,7 @@ import numpy as np
 
 from . import batch as _batch
 from . import sharding as _sh
+from ._checks import _check_key, check_count
 from .errors import InputError
 from .kinematics import Arm
 from .potentials import APFParams
@@ -58,7 +59,8 @@ class SweepResult:
     Attributes:
       rows: one dict per (setting, problem), ordered by ``id = setting·N + problem``: the setting's
         values, ``setting``, ``problem``, ``success``, ``status`` (a :class:`Status` name), ``stage``
-        (0 APF, 1 APF+A*, 2 IRRT, -1 failed), ``n_waypoints``, ``joint_path_length`` (rad),
+        (which stage solved it: 0 APF, 1 APF+A*, 2 IRRT, 3 the RRT-Connect fallback of
+        ``PlannerConfig.fallback``, -1 failed), ``n_waypoints``, ``joint_path_length`` (rad),
         ``ee_path_length`` (m), ``execution_time`` (s; ``None`` where failed), ``planning_time``,
         ``batch_time`` (s, per chunk), ``apf_steps``, ``escapes``, ``astar_nodes``, ``rrt_iterations``.
       settings: the S settings, dicts ``{field: value}``.
@@ -95,7 +97,7 @@ def settings_of(grid: Mapping[str, Sequence[float]], *, mode: str = "grid", n_sa
         product of the values, in dict order (last field fastest). ``mode="random"``: ``n_samples``
         settings, each field drawn uniformly in ``[min(values), max(values)]``.
       mode: ``"grid"`` or ``"random"``.
-      n_samples: settings to draw (random mode only).
+      n_samples: settings to draw, an int >= 1 (random mode only).
       key: PRNG key of the random draw (random mode; the sweep passes ``fold_in(its key, 2**32 - 1)``).
 
     Returns:
@@ -124,11 +126,12 @@ def settings_of(grid: Mapping[str, Sequence[float]], *, mode: str = "grid", n_sa
             raise InputError("n_samples is for mode='random'; a grid sweep evaluates every combination")
         names = list(vals)
         return [dict(zip(names, map(float, combo))) for combo in itertools.product(*(vals[k] for k in names))]
-    if n_samples is None or int(n_samples) < 1:
-        raise InputError(f"mode='random' needs n_samples >= 1, got {n_samples!r}")
+    if n_samples is None:
+        raise InputError("mode='random' needs n_samples, an int >= 1 (settings to draw)")
+    n_samples = check_count(n_samples, "n_samples", 1)  # no silent int() of 2.7 or True
     if key is None:
         raise InputError("mode='random' needs a key")
-    u = np.asarray(jax.random.uniform(jnp.asarray(key), (int(n_samples), len(vals))), np.float64)
+    u = np.asarray(jax.random.uniform(jnp.asarray(key), (n_samples, len(vals))), np.float64)
     lo = np.array([v.min() for v in vals.values()])
     hi = np.array([v.max() for v in vals.values()])
     x = (lo + u * (hi - lo)).astype(np.float32)  # the planner runs in float32; keep exactly those values
@@ -333,7 +336,7 @@ def sweep(
       key: PRNG key; problem i uses ``fold_in(key, i)`` under every setting (random settings are
         drawn with ``fold_in(key, 2**32 - 1)``).
       mode: ``"grid"`` (every combination) or ``"random"`` (``n_samples`` uniform draws).
-      n_samples: settings to draw in random mode.
+      n_samples: settings to draw in random mode, an int >= 1.
       params: values of the fields not swept (default :class:`APFParams`). rrt_params: IRRT gains.
       config: static planner configuration (shared by every setting).
       margin: clearance every path keeps, m.
@@ -357,6 +360,7 @@ def sweep(
       >>> r.best["k_r"], r.best["success_rate"]
     """
     qs, qg = _batch._check_problems(arm, scene, q_starts, q_goals)
+    _check_key(key)  # before fold_in below turns a bad key into a raw traceback
     key = _batch._check_key(key)
     base = APFParams() if params is None else params
     for name in GAINS:

@@ -41,6 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._checks import check_arm, check_count
 from .compiling import jit
 from .errors import InputError, SceneError
 from .geometry import clearance, is_free
@@ -233,9 +234,10 @@ def tabletop(
     """A table-top scene and ``n_problems`` non-trivial planning problems in it (module docstring).
 
     Args:
-      seed: seed of ``numpy.random.default_rng``; the result is a deterministic function of the arguments.
+      seed: seed of ``numpy.random.default_rng``, an int >= 0; the result is a deterministic function
+        of the arguments.
       n_obstacles: obstacles above the table (the table itself is one more box), >= 0.
-      arm: the arm (default :func:`jaxplan.arms.ur5`). The MotionBenchMaker sphere model
+      arm: a jaxplan :class:`Arm` (default :func:`jaxplan.arms.ur5`). The MotionBenchMaker sphere model
         (``arms.from_urdf(".../ur5_spherized.urdf", srdf=".../ur5.srdf")``) is the benchmarks' arm.
       n_problems: number of (start, goal) pairs, >= 1.
       kinds: obstacle kinds drawn round-robin, from ``("sphere", "box", "capsule")``.
@@ -253,7 +255,7 @@ def tabletop(
       ``scene_index`` (zeros).
 
     Raises:
-      InputError: bad counts, kinds or distances.
+      InputError: a bad seed, arm, count, kind or distance (naming the value and what is allowed).
       SceneError: fewer than ``n_problems`` problems found within ``max_rounds`` (too crowded a
         scene, or too strict conditions); the message says how many were found.
 
@@ -263,11 +265,10 @@ def tabletop(
     """
     from .arms import ur5
 
-    arm = ur5() if arm is None else arm
-    if not isinstance(n_obstacles, (int, np.integer)) or n_obstacles < 0:
-        raise InputError(f"n_obstacles must be an int >= 0, got {n_obstacles!r}")
-    if not isinstance(n_problems, (int, np.integer)) or n_problems < 1:
-        raise InputError(f"n_problems must be an int >= 1, got {n_problems!r}")
+    check_count(seed, "seed", 0)  # numpy's default_rng would raise its own TypeError/ValueError
+    arm = ur5() if arm is None else check_arm(arm)
+    check_count(n_obstacles, "n_obstacles", 0)
+    check_count(n_problems, "n_problems", 1)
     kinds = tuple(kinds)
     if not kinds or any(k not in KINDS for k in kinds):
         raise InputError(f"kinds must be a non-empty subset of {KINDS}, got {kinds!r}")
@@ -318,8 +319,9 @@ def tabletop_set(
     """A problem set over several table-top scenes: ``tabletop(seed + s, ...)`` for s < ``n_scenes``.
 
     Args:
-      n_scenes: number of scenes (seeds ``seed … seed + n_scenes − 1``).
+      n_scenes: number of scenes (seeds ``seed … seed + n_scenes − 1``), an int >= 1.
       n_per_scene: problems per scene.
+      seed: the first scene's seed, an int >= 0.
       kw: passed to :func:`tabletop` (``arm``, ``kinds``, ``margin``, ...).
 
     Returns:
@@ -327,8 +329,8 @@ def tabletop_set(
       P = n_scenes · n_per_scene, for :func:`jaxplan.plan_batch`), ``problems.scene_index`` [P]
       indexes ``scenes`` (the list of the n_scenes unbatched scenes).
     """
-    if not isinstance(n_scenes, (int, np.integer)) or n_scenes < 1:
-        raise InputError(f"n_scenes must be an int >= 1, got {n_scenes!r}")
+    check_count(n_scenes, "n_scenes", 1)
+    check_count(seed, "seed", 0)  # before seed + s, which would hide a bad seed's type
     scenes, qs, qg, idx = [], [], [], []
     for s in range(n_scenes):
         sc, p = tabletop(seed + s, n_obstacles, n_problems=n_per_scene, **kw)

@@ -40,6 +40,7 @@ ellipsoids 57 vs 15k/s. There, prefer ``backend="native"`` unless a GPU runs MJX
 from __future__ import annotations
 
 import functools
+import inspect
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -49,9 +50,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from ._checks import as_float_array
+from ._checks import as_float_array, check_arm, check_positive
 from .compiling import jit
-from .errors import InputError, JaxplanError
+from .errors import ConfigError, InputError, JaxplanError
 from .kinematics import Arm
 from .mjcf import ARM_GEOM, to_mjcf
 from .scene import Scene
@@ -243,8 +244,25 @@ def _collide_mjx(checker: _MjxChecker, m: mujoco.MjModel, q: np.ndarray, budget:
     return code == 1
 
 
+def _scalar(x: Any, name: str, *, strict: bool) -> float:
+    """``x`` as a float: one finite real number, > 0 (``strict``) or >= 0."""
+    a = as_float_array(x, name)
+    if a.shape != ():
+        raise InputError(f"{name} must be a single number, got shape {a.shape}")
+    check_positive(a, name, strict=strict)
+    return float(a)
+
+
+def _per_problem(x: Any, name: str, B: int, n: int) -> np.ndarray:
+    """``x`` [n] (shared) or [B, n] (one per path) rad, as [B, n]."""
+    a = as_float_array(x, name, (n,))
+    if a.shape not in ((n,), (B, n)):
+        raise InputError(f"{name} must be [{n}] or [B, {n}] rad with B = {B} (one row per path), got shape {a.shape}")
+    return np.broadcast_to(a, (B, n))
+
+
 def _as_inputs(arm: Arm, path, n_waypoints, q_start, q_goal):
-    """Host ``path [B, W, n]``, ``nw [B]``, ``qs, qg [B, n]``; a non-finite path is data (invalid)."""
+    """Host ``path [B, W, n]``, ``nw [B]`` in [1, W], ``qs, qg [B, n]``; a non-finite path is data (invalid)."""
     n = arm.n_joints
     try:
         path = np.asarray(path, np.float64)  # NaN is allowed: a non-finite path is invalid, not an error
@@ -254,33 +272,45 @@ def _as_inputs(arm: Arm, path, n_waypoints, q_start, q_goal):
     if path.ndim != 3 or path.shape[-1] != n or 0 in path.shape:
         raise InputError(f"path must be [B, W, {n}] rad with B, W >= 1, got shape {path.shape}")
     B, W, _ = path.shape
-    nw = np.full(B, W) if n_waypoints is None else np.broadcast_to(np.asarray(n_waypoints), (B,)).astype(np.int64)
-    if np.any(nw > W):
-        raise InputError(f"n_waypoints must be <= the path capacity W = {W}, got {int(nw.max())}")
+    if n_waypoints is None:
+        nw = np.full(B, W)
+    else:
+        c = as_float_array(n_waypoints, "n_waypoints")
+        if c.shape not in ((), (B,)):
+            raise InputError(f"n_waypoints must be one count or [B] counts with B = {B} paths, got shape {c.shape}")
+        # A path holds at least its start (one waypoint: q_start == q_goal) and at most W rows.
+        bad = (c != np.round(c)) | (c < 1) | (c > W)
+        if np.any(bad):
+            raise InputError(f"n_waypoints must be whole numbers in [1, W = {W}], got {c[bad].ravel()[0]:g}")
+        nw = np.broadcast_to(c, (B,)).astype(np.int64)
     if q_start is None or q_goal is None:
         raise InputError("validation needs q_start and q_goal ([n] or [B, n] rad)")
-    qs = np.broadcast_to(as_float_array(q_start, "q_start", (n,)), (B, n))
-    qg = np.broadcast_to(as_float_array(q_goal, "q_goal", (n,)), (B, n))
-    return path, nw, qs, qg
+    return path, nw, _per_problem(q_start, "q_start", B, n), _per_problem(q_goal, "q_goal", B, n)
 
 
 def _endpoints_ok(arm: Arm, path, nw, qs, qg, goal_tol: float) -> np.ndarray:
-    """[B] bool: count ≥ 1, starts at qs, ends at qg, every waypoint finite and within the limits."""
+    """[B] bool: starts at qs, ends at qg (``nw`` in [1, W]), every waypoint finite and within the limits."""
     B, W, _ = path.shape
     rows = np.arange(W)[None] < nw[:, None]
     lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
     inside = np.all(np.all((path >= lo) & (path <= hi), -1) | ~rows, -1)  # NaN fails both comparisons
-    last = path[np.arange(B), np.clip(nw - 1, 0, W - 1)]
+    last = path[np.arange(B), nw - 1]
     start_ok = np.max(np.abs(path[:, 0] - qs), -1) <= goal_tol
-    return (nw >= 1) & inside & start_ok & (np.max(np.abs(last - qg), -1) <= goal_tol)
+    return inside & start_ok & (np.max(np.abs(last - qg), -1) <= goal_tol)
 
 
 def _scene_groups(scene: Scene | Sequence[Scene], B: int) -> list[tuple[Scene, np.ndarray]]:
     """Problems grouped by distinct scene (MJCF string): one scene for all, a batched Scene or a list."""
     if isinstance(scene, Scene) and np.ndim(scene.ground_z) == 0:
         return [(scene, np.arange(B))]
-    is_batch = isinstance(scene, Scene)
-    scenes = [jax.tree.map(lambda x, i=i: x[i], scene) for i in range(len(scene.ground_z))] if is_batch else list(scene)
+    if isinstance(scene, Scene):
+        scenes = [jax.tree.map(lambda x, i=i: x[i], scene) for i in range(len(scene.ground_z))]
+    elif isinstance(scene, Sequence) and all(isinstance(s, Scene) for s in scene):
+        scenes = list(scene)
+    else:
+        got = type(scene).__name__
+        got += f" of {sorted({type(s).__name__ for s in scene})}" if isinstance(scene, (list, tuple)) else ""
+        raise InputError(f"scene must be a jaxplan Scene, a batched Scene or a list of Scenes (one per problem), got {got}")
     if len(scenes) != B:
         raise InputError(f"need one scene per problem ({B}) or a single scene, got {len(scenes)}")
     groups: dict[str, tuple[Scene, list[int]]] = {}
@@ -290,13 +320,17 @@ def _scene_groups(scene: Scene | Sequence[Scene], B: int) -> list[tuple[Scene, n
 
 
 def _validate(arm, scene, path, n_waypoints, q_start, q_goal, resolution, goal_tol, backend, on_unsupported, budget, sdf_band):
-    if not resolution > 0 or not goal_tol >= 0:
-        raise InputError(f"resolution must be > 0 and goal_tol >= 0, got {resolution}, {goal_tol}")
-    if on_unsupported not in ("native", "raise"):
-        raise InputError(f"on_unsupported must be 'native' or 'raise', got {on_unsupported!r}")
+    check_arm(arm)
+    resolution = _scalar(resolution, "resolution", strict=True)
+    goal_tol = _scalar(goal_tol, "goal_tol", strict=False)
+    if backend == "mjx":
+        if on_unsupported not in ("native", "raise"):
+            raise InputError(f"on_unsupported must be 'native' or 'raise', got {on_unsupported!r}")
+        budget, sdf_band = _scalar(budget, "memory_budget", strict=True), _scalar(sdf_band, "sdf_band", strict=False)
     path, nw, qs, qg = _as_inputs(arm, path, n_waypoints, q_start, q_goal)
+    groups = _scene_groups(scene, len(path))
     ok = _endpoints_ok(arm, path, nw, qs, qg, goal_tol)
-    for sc, idx in _scene_groups(scene, len(path)):
+    for sc, idx in groups:
         idx = idx[ok[idx]]  # only problems still valid need the collision check
         if len(idx) == 0:
             continue
@@ -333,18 +367,21 @@ def validate_mjx(
 
     Args:
       arm: the arm. scene: one scene, a batched Scene or a list (one per problem; one model each).
-      path: [B, W, n] (or [W, n]) rad. n_waypoints: [B] int (None: W).
-      q_start, q_goal: [n] or [B, n] rad. goal_tol: their ∞-norm tolerance, rad.
-      resolution: dense step, rad (in metres: :func:`validation_resolution`).
+      path: [B, W, n] (or [W, n]: B = 1) rad. n_waypoints: [B] (or one for all) whole numbers in
+        [1, W] (None: W); a single waypoint is a valid path when ``q_start`` = ``q_goal``.
+      q_start, q_goal: [n] or [B, n] rad. goal_tol: their ∞-norm tolerance, rad (finite, ≥ 0).
+      resolution: dense step, rad (finite, > 0; in metres: :func:`validation_resolution`).
       on_unsupported: ``"native"`` (warn, use native MuJoCo) or ``"raise"`` where MJX cannot collide.
-      sdf_band: samples whose MJX sphere–cylinder/ellipsoid distance is below it (m) are re-checked
-        with native MuJoCo (module docstring).
+      memory_budget: bytes of XLA temporaries per chunk (> 0).
+      sdf_band: samples whose MJX sphere–cylinder/ellipsoid distance is below it (m, ≥ 0) are
+        re-checked with native MuJoCo (module docstring).
 
     Returns:
       [B] bool numpy array.
 
     Raises:
-      InputError: malformed inputs. JaxplanError: unsupported pair with ``on_unsupported="raise"``.
+      InputError: malformed inputs (a wrong type, shape or value, named with what is allowed).
+      JaxplanError: unsupported pair with ``on_unsupported="raise"``.
     """
     args = (resolution, goal_tol, "mjx", on_unsupported, memory_budget, sdf_band)
     return _validate(arm, scene, path, n_waypoints, q_start, q_goal, *args)
@@ -376,7 +413,8 @@ def validate(
       [B] bool numpy array.
 
     Raises:
-      InputError: no q_start/q_goal, unknown backend, malformed inputs.
+      InputError: no q_start/q_goal, unknown backend, malformed inputs (:func:`validate_mjx`).
+      ConfigError: a keyword the backend does not take (the message says which backend does).
 
     Example:
       >>> ok = jp.validate(arm, scene, res, q_start=q0, q_goal=q1)   # [B] bool
@@ -395,7 +433,17 @@ def validate(
     if backend not in ("mjx", "native"):
         raise InputError(f"backend must be 'mjx' or 'native', got {backend!r}")
     fn = validate_mjx if backend == "mjx" else validate_native
+    allowed = _options(fn)
+    for k in kw:
+        if k not in allowed:
+            who = "backend='mjx'" if k in _options(validate_mjx) else "no backend"
+            raise ConfigError(f"{k!r} is not an option of backend={backend!r} ({who} takes it); it takes {', '.join(allowed)}")
     return fn(arm, scene, path, n_waypoints, q_start, q_goal, **kw)
+
+
+def _options(fn) -> list[str]:
+    """The keyword-only options of ``fn`` (``resolution``, ...): the one list of what a backend takes."""
+    return [p.name for p in inspect.signature(fn).parameters.values() if p.kind is p.KEYWORD_ONLY]
 
 
 def first_contact(arm: Arm, scene: Scene, q: Array) -> tuple[str, str] | None:

@@ -103,6 +103,12 @@ def _run_api(case: dict, tmp_path) -> None:
         jp.fk(arm, np.asarray(a["q"]))
     elif call == "clearance":
         jp.clearance(arm, a["scene"], np.asarray(a["q"]))
+    elif call == "potential":
+        jp.potential(arm, a["scene"], np.asarray(a["q"]), np.asarray(a["q_goal"]), a["params_raw"] if "params_raw" in a else jp.APFParams())
+    elif call == "APFParams":
+        jp.APFParams(**a)
+    elif call == "is_free":
+        jp.is_free(arm, a["scene"], np.asarray(a["q"]), margin=a["margin"])
     elif call == "ik":
         jp.ik(arm, a["scene"], np.asarray(a["fruit_xyz"]), key=a["key"])
     elif call == "validate":

@@ -96,3 +96,23 @@ def test_bad_dh_input_raises():
         jp.from_dh(bad)
     with pytest.raises(jp.RobotModelError, match="lower limit"):
         jp.from_dh(jp.arms.UR5_DH, lower=1.0, upper=-1.0)
+
+
+@pytest.mark.parametrize("make", [jp.arms.ur5, jp.arms.paper_arm])
+@pytest.mark.parametrize("offset, needle", [
+    (float("nan"), r"tool_offset \(m\) must be finite, got nan"),  # was an arm with an all-NaN tool transform
+    (float("inf"), r"tool_offset \(m\) must be finite, got inf"),
+    (-1.0, r"tool_offset \(m\) must be >= 0, got -1.0"),  # a gripper length: negative put the tool inside the flange
+    ("long", r"tool_offset \(m\) must be numeric"),
+    ([0.1, 0.2], r"tool_offset must be a scalar length >= 0 m, got shape \(2,\)"),
+])
+def test_bad_tool_offset_raises(make, offset, needle):
+    with pytest.raises(jp.InputError, match=needle):
+        make(tool_offset=offset)
+
+
+def test_valid_tool_offsets_still_build():
+    """An int offset is the same arm as the float one (the check converts, valid input unchanged)."""
+    a, b = jp.arms.ur5(tool_offset=0), jp.arms.ur5(tool_offset=0.0)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

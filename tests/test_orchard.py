@@ -231,3 +231,50 @@ def test_u_trap_start_goal(ur5):
     c, h = np.asarray(ms.TRAP_BOXES["center"][0]), np.asarray(ms.TRAP_BOXES["half"][0])
     t = np.asarray(meta["target"])
     assert t[0] > c[0] + h[0] and np.all(np.abs(t[1:] - c[1:]) < h[1:])
+
+
+# ---------------------------------------------------------------------------------------------
+# Problem sets (jaxplan.problems): bad arguments raise before any IK.
+
+
+def _two_target_scene():
+    return from_primitives(spheres=([[0.6, 0.0, 0.6]], [0.05]), targets=([[0.5, 0.0, 0.3], [0.45, 0.2, 0.35]], [0.04, 0.04]),
+                           ground_z=-0.5)
+
+
+@pytest.mark.parametrize(
+    "n, key, approach, needle",
+    [
+        ("4", 0, None, r"n must be an int >= 1, got '4'"),  # was a TypeError from n < 1
+        (0, 0, None, r"n must be an int >= 1, got 0"),
+        (2.5, 0, None, r"n must be an int >= 1, got 2.5"),
+        (True, 0, None, r"n must be an int >= 1, got True"),
+        (4, None, None, r"key is required \(a jax.random.PRNGKey"),  # was a ValueError from jnp.array
+        (4, "k", None, r"key must be a jax.random.PRNGKey.*got str"),
+        (4, 0, np.zeros((3, 3)), r"approach must have shape \(3,\) .* or \(2, 3\) .*got shape \(3, 3\)"),  # named (8, 3) and (20, 3)
+        (4, 0, np.zeros((1, 2, 3)), r"or \(2, 3\) .*got shape \(1, 2, 3\)"),
+        (4, 0, [[1.0, 0.0, np.nan]] * 2, r"approach must be finite, got nan"),
+        (4, 0, "down", r"approach must be numeric"),
+    ],
+)
+def test_orchard_problems_bad_inputs_raise(n, key, approach, needle):
+    arm = jp.problems.orchard_arm()
+    k = jax.random.PRNGKey(key) if isinstance(key, int) else key
+    with pytest.raises(jp.InputError, match=needle):
+        jp.problems.orchard_problems(arm, _two_target_scene(), n, key=k, approach=approach)
+
+
+def test_orchard_problems_one_approach_for_every_target():
+    arm, scene, key = jp.problems.orchard_arm(), _two_target_scene(), jax.random.PRNGKey(0)
+    d = np.array([-1.0, 0.0, 0.0])
+    one = jp.problems.orchard_problems(arm, scene, 3, key=key, approach=d, n_seeds=8)
+    each = jp.problems.orchard_problems(arm, scene, 3, key=key, approach=np.tile(d, (2, 1)), n_seeds=8)
+    for a, b in zip(one, each):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("n, key, needle", [("4", 0, "n must be an int >= 1, got '4'"), (4, None, "key is required")])
+def test_random_starts_bad_inputs_raise(n, key, needle):
+    k = None if key is None else jax.random.PRNGKey(key)
+    with pytest.raises(jp.InputError, match=needle):
+        jp.problems.random_starts(jp.problems.orchard_arm(), _two_target_scene(), n, k)

@@ -216,3 +216,24 @@ def test_cli_sweep_killed_with_sigkill_resumes(tmp_path):
     assert _outcome(sorted(a[1:], key=lambda r: r["id"])) == _outcome(sorted(b[1:], key=lambda r: r["id"]))
     assert sorted(r["id"] for r in a[1:]) == list(range(24))
     assert (full / "sweep_success_rate.png").is_file() and (full / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("n_samples, needle", [
+    ("a", "n_samples must be an int >= 1, got 'a'"),  # was a ValueError from int()
+    (2.7, "n_samples must be an int >= 1, got 2.7"),  # was silently 2
+    (True, "n_samples must be an int >= 1, got True"),  # was silently 1
+    (0, "n_samples must be an int >= 1, got 0"),
+    (None, "mode='random' needs n_samples, an int >= 1"),
+])
+def test_bad_n_samples_raises_before_planning(ur5, n_samples, needle):
+    scene, qs, qg = _problems()
+    with pytest.raises(jp.InputError, match=needle):
+        jp.sweep(ur5, scene, qs, qg, {"k_r": [1e-3, 2e-3]}, key=KEY, mode="random", n_samples=n_samples, config=CFG)
+    with pytest.raises(jp.InputError, match=needle):
+        settings_of({"k_r": [1e-3, 2e-3]}, mode="random", n_samples=n_samples, key=KEY)
+
+
+def test_bad_sweep_key_raises(ur5):
+    scene, qs, qg = _problems()
+    with pytest.raises(jp.InputError, match="key must be a jax.random.PRNGKey.*got str"):
+        jp.sweep(ur5, scene, qs, qg, {"k_r": [1e-3, 2e-3]}, key="k", mode="random", n_samples=2, config=CFG)

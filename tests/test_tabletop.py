@@ -142,3 +142,28 @@ def test_bad_input(arm, kw, match):
 def test_impossible_raises_scene_error(arm):
     with pytest.raises(jp.SceneError, match="found 0 of 1"):
         jp.scenes.tabletop(0, 6, arm=arm, min_separation=100.0, max_rounds=1)
+
+
+@pytest.mark.parametrize(
+    "args, kw, needle, allowed",
+    [
+        ((-1, 5), {}, "got -1", "seed must be an int >= 0"),  # was numpy's ValueError
+        ((1.5, 5), {}, "got 1.5", "seed must be an int >= 0"),  # was numpy's TypeError
+        ((True, 5), {}, "got True", "seed must be an int >= 0"),
+        (("0", 5), {}, "got '0'", "seed must be an int >= 0"),
+        ((0, 5), {"arm": "ur5"}, "got str", "arm must be a jaxplan Arm"),  # was an AttributeError
+        ((0, True), {}, "got True", "n_obstacles must be an int >= 0"),
+    ],
+)
+def test_bad_seed_arm_and_counts_raise_before_generating(args, kw, needle, allowed):
+    with pytest.raises(jp.InputError) as e:
+        jp.scenes.tabletop(*args, **kw)
+    assert allowed in str(e.value) and needle in str(e.value)
+
+
+@pytest.mark.parametrize("kw, needle", [({"seed": -1}, "seed must be an int >= 0, got -1"),
+                                        ({"seed": "a"}, "seed must be an int >= 0, got 'a'"),
+                                        ({"n_scenes": 0}, "n_scenes must be an int >= 1, got 0")])
+def test_set_bad_seed_raises(kw, needle):
+    with pytest.raises(jp.InputError, match=needle):
+        jp.scenes.tabletop_set(**{"n_scenes": 2, "n_obstacles": 4, **kw})

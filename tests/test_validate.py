@@ -16,7 +16,7 @@ import jaxplan as jp
 import importlib
 
 V = importlib.import_module("jaxplan.validate")  # jp.validate is the function; this is its module
-from jaxplan.errors import InputError, JaxplanError
+from jaxplan.errors import ConfigError, InputError, JaxplanError
 from jaxplan.geometry import self_distances
 from jaxplan.kinematics import sphere_centers
 from jaxplan.types import Path, PlanResult, Status
@@ -115,13 +115,12 @@ def test_endpoints_limits_and_counts(ur5, scenes):
             np.stack([Q0, mid, Q1 - 0.01]),  # misses the goal
             np.stack([Q0, mid, Q1]),  # n_waypoints = 2: ends at mid
             np.stack([Q0, far, Q1]),  # out of limits
-            np.stack([Q0, mid, Q1]),  # n_waypoints = 0
             nan,  # non-finite waypoint
             np.stack([Q0, Q1, np.full(6, np.nan)]),  # non-finite padding past the count is ignored
         ]
     )
-    nw = [3, 3, 3, 2, 3, 0, 3, 2]
-    want = [True, False, False, False, False, False, False, True]
+    nw = [3, 3, 3, 2, 3, 3, 2]  # a count of 0 is an error (test_validate_rejects_bad_input)
+    want = [True, False, False, False, False, False, True]
     for b, ok in _both(ur5, scenes["empty"], paths, nw, Q0, Q1).items():
         assert ok.tolist() == want, b
     # goal_tol is the ∞-norm tolerance: 0.01 rad passes with goal_tol = 0.02.
@@ -243,6 +242,57 @@ def test_validate_api(ur5, scenes):
         V.validate(ur5, scenes["empty"], path[..., :5], q_start=Q0, q_goal=Q1)
     with pytest.raises(InputError, match="n_waypoints"):
         V.validate(ur5, scenes["empty"], path, [3, 3], q_start=Q0, q_goal=Q1)
+
+
+PATHS = np.stack([np.stack([Q0, Q1])] * 2)  # B = 2 valid paths of W = 2 waypoints in the empty scene
+# Each case changes one argument of jp.validate(ur5, empty, PATHS, [2, 2], q_start=Q0, q_goal=Q1,
+# backend="native"): the error class and what its message must say (the bad value, what is allowed).
+BAD_INPUTS = {
+    "arm_none": ({"arm": None}, InputError, "arm must be a jaxplan Arm .*got NoneType"),
+    "scene_none": ({"scene": None}, InputError, "scene must be a jaxplan Scene.*got NoneType"),
+    "scene_list_of_none": ({"scene": [None, None]}, InputError, r"list of Scenes .*got list of \['NoneType'\]"),
+    "counts_vs_batch": ({"nw": np.array([2, 2, 2])}, InputError, r"one count or \[B\] counts with B = 2 paths, got shape \(3,\)"),
+    "counts_negative": ({"nw": np.array([-2, -2])}, InputError, r"n_waypoints must be whole numbers in \[1, W = 2\], got -2"),
+    "counts_zero": ({"nw": np.array([0, 0])}, InputError, r"in \[1, W = 2\], got 0"),
+    "counts_fraction": ({"nw": np.array([1.5, 1.5])}, InputError, r"whole numbers in \[1, W = 2\], got 1.5"),
+    "counts_over_capacity": ({"nw": 3}, InputError, r"in \[1, W = 2\], got 3"),
+    "counts_text": ({"nw": "two"}, InputError, "n_waypoints must be numeric"),
+    "q_start_batch": ({"q_start": np.stack([Q0] * 3)}, InputError, r"q_start must be \[6\] or \[B, 6\] .*B = 2 .*\(3, 6\)"),
+    "q_goal_joints": ({"q_goal": Q1[:5]}, InputError, r"q_goal must have shape \[\.\.\., 6\]"),
+    "resolution_text": ({"resolution": "a"}, InputError, "resolution must be numeric"),
+    "resolution_zero": ({"resolution": 0.0}, InputError, "resolution must be > 0, got 0.0"),
+    "resolution_inf": ({"resolution": np.inf}, InputError, "resolution must be finite"),
+    "resolution_array": ({"resolution": [0.01, 0.02]}, InputError, r"resolution must be a single number, got shape \(2,\)"),
+    "goal_tol_negative": ({"goal_tol": -1e-3}, InputError, "goal_tol must be >= 0"),
+    "mjx_option_on_native": ({"sdf_band": 0.01}, ConfigError, r"'sdf_band' .* backend='native' \(backend='mjx' takes it\)"),
+    "unknown_option": ({"resolutoin": 0.01}, ConfigError, r"\(no backend takes it\); it takes resolution, goal_tol"),
+    # MJX options are checked before any model is built or kernel compiled.
+    "sdf_band_negative": ({"backend": "mjx", "sdf_band": -0.01}, InputError, "sdf_band must be >= 0"),
+    "memory_budget_text": ({"backend": "mjx", "memory_budget": "1GB"}, InputError, "memory_budget must be numeric"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_INPUTS)
+def test_validate_rejects_bad_input(ur5, scenes, case):
+    change, error, match = BAD_INPUTS[case]
+    a = {"arm": ur5, "scene": scenes["empty"], "nw": np.array([2, 2]), "q_start": Q0, "q_goal": Q1, "backend": "native"} | change
+    # Unchanged, the call is valid: only `change` can make it raise.
+    assert jp.validate(ur5, scenes["empty"], PATHS, [2, 2], q_start=Q0, q_goal=Q1, backend="native").tolist() == [True, True]
+    with pytest.raises(error, match=match):
+        jp.validate(a.pop("arm"), a.pop("scene"), PATHS, a.pop("nw"), **a)
+
+
+def test_validate_single_path_and_shared_inputs(ur5, scenes):
+    """An unbatched path [W, n] is a batch of one; one count / one q_start [n] is shared by every path."""
+    empty, mid = scenes["empty"], (Q0 + Q1) / 2
+    one = np.stack([Q0, mid, Q1])  # [W = 3, 6]
+    for nw in (None, 3, [3], np.int32(3), 3.0):
+        assert jp.validate(ur5, empty, one, nw, q_start=Q0, q_goal=Q1, backend="native").tolist() == [True], nw
+    assert jp.validate(ur5, empty, one, 3, q_start=Q0[None], q_goal=Q1[None], backend="native").tolist() == [True]
+    assert V.validate_native(ur5, empty, np.stack([one, one]), 2, Q0, np.stack([mid, Q1])).tolist() == [True, False]
+    # One waypoint is the smallest valid path (start = goal), and it is still collision-checked.
+    assert V.validate_native(ur5, empty, Q0[None], 1, Q0, Q0).tolist() == [True]
+    assert V.validate_native(ur5, empty, Q_SELF[None], 1, Q_SELF, Q_SELF).tolist() == [False]
 
 
 def test_unsupported_mjx_model_falls_back_or_raises(ur5, monkeypatch):
