@@ -1,4 +1,30 @@
-"""jaxplan: batched, differentiable obstacle-avoiding motion planning for fruit-picking arms in JAX."""
+"""jaxplan: batched, differentiable obstacle-avoiding motion planning for fruit-picking arms in JAX.
+
+The method of "Obstacle Avoidance Path Planning for Apple Picking Robotic Arm Incorporating
+Artificial Potential Field and A* Algorithm": D-H kinematics (:func:`fk`), an artificial potential field
+(:func:`potential`, eq. 6–12) stepping through joint space, a local-minimum test and an A* escape
+to a temporary target, the improved RRT-APF re-planner, and a 4th-degree B-spline smoother; every
+path re-checked densely, and checked by MuJoCo on request (:func:`validate`).
+
+Main entry points:
+  plan, plan_batch     one problem, or B problems in one call (:class:`PlannerConfig`, :class:`PlanResult`)
+  sweep, monte_carlo   gain sweeps and Monte-Carlo runs over many problems, resumable row logs
+  potential, APFParams the field of eq. 12, differentiable (``jax.grad``) in q and in the gains
+  fk, clearance, is_free, ik   kinematics, distances, collision and pick-pose IK, all broadcasting
+  validate             an independent MuJoCo (native or MJX) check of planned paths
+  arms, scenes, problems       the UR5 and URDF arms; orchard, table-top and MotionBenchMaker scenes
+
+Example:
+  >>> import jax, jaxplan as jp
+  >>> arm = jp.problems.orchard_arm()
+  >>> scene, info = jp.scenes.orchard(seed=0, obstacle_ratio=0.25, return_info=True)
+  >>> probs = jp.problems.orchard_problems(arm, scene, 64, key=jax.random.PRNGKey(0), approach=-info["approach"])
+  >>> res = jp.plan_batch(arm, scene, probs.q_start, probs.q_goal, key=jax.random.PRNGKey(1))
+  >>> jp.validate(arm, scene, res, backend="native").all()
+
+Errors on bad input are :class:`JaxplanError` subclasses naming the value and what is allowed.
+The command line: ``jaxplan demo | plan | mbm | bench | sweep | mc`` (``jaxplan --help``).
+"""
 
 import os as _os
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import sharding as _sh
 from . import smoothing
-from ._checks import as_float_array, check_plan_call
+from ._checks import as_float_array, check_arm, check_plan_call
 from .apf import APFConfig, apf_advance, apf_init, apf_result, apf_running, temporary_target
 from .astar import AStarConfig, astar_batch
 from .compiling import jit
@@ -102,10 +102,12 @@ class PlannerConfig:
             raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.validate not in ("none", "native", "mjx"):
             raise ConfigError(f"validate must be 'none', 'native' or 'mjx', got {self.validate!r}")
-        if not isinstance(self.rrt_retries, int) or self.rrt_retries < 0:
-            raise ConfigError(f"rrt_retries must be an int >= 0, got {self.rrt_retries!r}")
-        if self.capacity < 2:
-            raise ConfigError(f"capacity must be >= 2, got {self.capacity}")
+        for name, lo in (("rrt_retries", 0), ("capacity", 2)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ConfigError(f"{name} must be an int >= {lo}, got {v!r}")
+        if not isinstance(self.smooth, (bool, np.bool_)):
+            raise ConfigError(f"smooth must be True or False, got {self.smooth!r}")
         if self.fallback is not None and not isinstance(self.fallback, RRTConfig):
             raise ConfigError(f"fallback must be an RRTConfig or None, got {type(self.fallback).__name__}")
         if not isinstance(self.fallback_params, RRTParams):
@@ -276,7 +278,7 @@ def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, 
 
 
 def _check_problems(arm: Arm, scene: Scene, q_starts: Any, q_goals: Any) -> tuple[np.ndarray, np.ndarray]:
-    n = arm.n_joints
+    n = check_arm(arm).n_joints
     qs = as_float_array(q_starts, "q_starts", (n,))
     qg = as_float_array(q_goals, "q_goals", (n,))
     if qs.ndim != 2 or qg.ndim != 2 or len(qs) != len(qg) or len(qs) == 0:
@@ -428,8 +430,10 @@ def plan_batch(
       arm: the arm.
       scene: one scene shared by all problems, or a batched scene (leading axis B, :func:`jaxplan.scenes.stack`).
       q_starts, q_goals: [B, n] rad.
-      key: PRNG key; problem i uses ``jax.random.fold_in(key, i)``, so
-        ``plan_batch(...)[i] == plan(..., key=fold_in(key, i))``.
+      key: PRNG key; problem i uses ``jax.random.fold_in(key, i)``, so ``plan(..., key=fold_in(key, i))``
+        plans row i with the same random numbers. Its result equals row i up to float32 rounding
+        (a few µrad): XLA vectorises a batch of another size differently, and a last-bit difference
+        can, rarely, flip a comparison after which the paths part (README, "determinism").
       params: APF gains (traced; default :class:`APFParams`); each leaf a scalar (shared) or a [B]
         array (one value per problem). rrt_params: IRRT gains, likewise.
       config: static pipeline configuration.
@@ -439,7 +443,10 @@ def plan_batch(
       on_invalid: ``"raise"`` (default: a start/goal out of limits or in collision raises
         :class:`~jaxplan.errors.InputError` / :class:`~jaxplan.errors.CollisionError`) or
         ``"status"`` (mark those problems with a :class:`Status` and plan the rest).
-      progress: optional callback ``progress(stage, done, total)``.
+      progress: optional callback ``progress(stage, done, total)``, called as each stage starts
+        (``done`` 0) and ends (``done == total``, the problems it took): ``apf``, ``escape`` (once per
+        round), ``astar``, ``irrt``, ``connect`` (the fallback), ``smooth``, ``retry``, ``validate``;
+        :class:`jaxplan.cli.ProgressBar` draws them.
       devices: where the device stages run: ``None`` (all of :func:`jax.devices`; the batch axis is
         split over them when there are several), an int k (the first k) or a list of devices
         (:func:`jaxplan.sharding.batch_mesh`). Results do not depend on it.
@@ -614,6 +621,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             stuck = np.where(status == Status.LOCAL_MINIMUM)[0]
             if not len(stuck) or round_ == config.max_escapes or method == "apf":
                 break
+            tick("escape", 0, len(stuck))  # a round: temporary targets, A* (or the field), APF from the escape points
             q_here = last[stuck]
             s, pidx = sub(stuck)
             P = len(pidx)
@@ -645,7 +653,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 for j, i in enumerate(go):
                     segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
                 status[go] = r.status
-            tick("escape", int(escaped.sum()), len(stuck))  # after the round's APF from the escape points
+            tick("escape", len(stuck), len(stuck))
         status[(status == Status.REACHED) & np.any(np.abs(np.stack([np.concatenate(g)[-1] for g in segments]) - qg) > 1e-6, axis=1)] = Status.LOCAL_MINIMUM
         stats["stage"][status == Status.REACHED] = np.where(stats["escapes"][status == Status.REACHED] > 0, 1, 0)
     elif method == "astar":
@@ -688,7 +696,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         if len(left):  # the trees that ran out of passes: both ends, no field biases
             tick("connect", 0, len(left))
             run_rrt(left, 3)
-            tick("connect", int(np.sum(status[left] == Status.REACHED)), len(left))
+            tick("connect", len(left), len(left))
 
     # Stage 4: dense re-check, smoothing, statistics; an IRRT path the re-check rejects is re-planned
     # with a fresh tree (config.rrt_retries times).
@@ -768,16 +776,20 @@ def plan(
 ) -> PlanResult:
     """Plans one problem (q_start, q_goal [n] rad); the result has no batch axis.
 
-    Same pipeline and arguments as :func:`plan_batch`; ``plan(..., key=k)`` equals row i of
-    ``plan_batch(..., key=key)`` when ``k = jax.random.fold_in(key, i)``.
+    Same pipeline and arguments as :func:`plan_batch`; ``plan(..., key=k)`` plans row i of
+    ``plan_batch(..., key=key)`` with its random numbers when ``k = jax.random.fold_in(key, i)``
+    (equal up to float32 rounding: see ``key`` in :func:`plan_batch`).
 
     Example:
       >>> res = jp.plan(arm, scene, q0, q1, key=jax.random.PRNGKey(0)); res.success
     """
     check_plan_call(arm, scene, None, key=key, config=config, margin=margin)  # types, key, margin
     n = arm.n_joints
-    qs = as_float_array(q_start, "q_start", (n,)).reshape(1, n)
-    qg = as_float_array(q_goal, "q_goal", (n,)).reshape(1, n)
+    qs, qg = as_float_array(q_start, "q_start", (n,)), as_float_array(q_goal, "q_goal", (n,))
+    for name, a in (("q_start", qs), ("q_goal", qg)):
+        if a.shape != (n,):
+            raise InputError(f"plan takes one problem: {name} must be [{n}] rad, got shape {a.shape} (plan_batch takes [B, {n}])")
+    qs, qg = qs.reshape(1, n), qg.reshape(1, n)
     if _scene_batched(scene):
         raise InputError("plan takes one scene; use plan_batch for a batch of scenes")
     res = _plan_batch(arm, scene, qs, qg, _check_key(key)[None], params=params, rrt_params=rrt_params, config=config,

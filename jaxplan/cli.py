@@ -124,9 +124,9 @@ def _demo(args: argparse.Namespace) -> int:
     if args.n < 1:
         raise InputError(f"--n must be >= 1, got {args.n}")
     os.makedirs(args.out, exist_ok=True)
-    print(f"jaxplan demo: {args.n} picks in a generated {args.fruit} orchard (obstacle ratio {args.ratio}), UR5, {jax.default_backend().upper()}")
     t0 = time.perf_counter()
     scene, info = orchard.orchard(seed=args.seed, obstacle_ratio=args.ratio, fruit=args.fruit, n_targets=args.targets, return_info=True)
+    print(f"jaxplan demo: {args.n} picks in a generated {args.fruit} orchard (obstacle ratio {args.ratio}), UR5, {jax.default_backend().upper()}")
     arm = problems.orchard_arm()
     counts = ", ".join(f"{k} {v}" for k, v in info["primitives"].items() if v)
     print(f"  scene: {counts}; {info['counts'].get('target', 0)} targets; measured obstacle ratio {info['obstacle_ratio']:.3f}")
@@ -254,7 +254,7 @@ def _grid_of(items: list[str]) -> dict[str, list[float]]:
             raise InputError(f"--grid must look like NAME=V1,V2,..., got {item!r}")
         if name.strip() in grid:
             raise InputError(f"--grid {name.strip()} given twice")
-        grid[name.strip()] = list(_floats(vals, len(vals.split(",")), f"--grid {name.strip()}"))
+        grid[name.strip()] = list(_floats(vals, None, f"--grid {name.strip()}"))
     if not grid:
         raise InputError("give at least one --grid NAME=V1,V2,... (e.g. --grid k_r=0.001,0.002,0.004)")
     return grid
@@ -372,13 +372,15 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _floats(text: str, n: int, name: str) -> np.ndarray:
+def _floats(text: str, n: int | None, name: str) -> np.ndarray:
+    """Comma-separated finite numbers: exactly ``n``, or any count >= 1 with ``n=None``."""
+    count = f"{n} " if n is not None else ""
     try:
         v = np.array([float(t) for t in text.split(",")])
     except ValueError:
-        raise InputError(f"{name} must be {n} comma-separated numbers, got {text!r}") from None
-    if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise InputError(f"{name} must be {n} finite comma-separated numbers, got {text!r}")
+        raise InputError(f"{name} must be {count}comma-separated numbers, got {text!r}") from None
+    if (n is not None and v.shape != (n,)) or not np.all(np.isfinite(v)):
+        raise InputError(f"{name} must be {count}finite comma-separated numbers, got {text!r}")
     return v
 
 

@@ -422,7 +422,9 @@ def smooth(
     polyline is re-checked with :func:`path_free` (joint limits and ``clearance > margin``, each
     segment at ``curve_samples`` samples, at most ``resolution`` apart). Where it fails, the
     shortcut path itself, padded to ``n_out`` rows, is returned instead (``used_smoothed = False``;
-    its shortcut segments were checked, the rest are the input's). Start and goal are exact.
+    its shortcut segments were checked, the rest are the input's). A path that shortcuts to one
+    straight segment (start = goal included) is returned as that segment: a curve would only
+    resample the line (with rounding jitter). Start and goal are exact.
 
     Args:
       path: [W, n] rad; n_waypoints: [] int; key: PRNG key for shortcutting.
@@ -447,7 +449,7 @@ def smooth(
     ctrl = fit_bspline_lsq(resample(pr, cr, n_fit), n_control, degree)
     curve = bspline(ctrl, degree, n_out)
     curve = curve.at[0].set(ps[0]).at[-1].set(ps[cs - 1])
-    ok = path_free(arm, scene, curve, jnp.int32(n_out), resolution, margin, max_samples=max(curve_samples * n_out, 1024))
+    ok = (cs > 2) & path_free(arm, scene, curve, jnp.int32(n_out), resolution, margin, max_samples=max(curve_samples * n_out, 1024))
     fallback = ps[jnp.minimum(jnp.arange(n_out), cs - 1)]
     out = jnp.where(ok, curve, fallback)
     return SmoothResult(out, jnp.where(ok, jnp.int32(n_out), cs).astype(jnp.int32), ok)

@@ -9,8 +9,8 @@
 * A goal inside the repulsive range ``d0``: the improved repulsion (eq. 11, continuous reading)
   vanishes at the goal (``d_goal = 0``), so the goal stays the field's minimum; eq. 11 as printed
   vanishes only in its inner band, and the classic one (eq. 7) not at all.
-* Coincident start and goal: a success with a path that stays at the start (within 1e-6 rad),
-  lengths and execution time ~0 (float32 noise of the smoother), never NaN.
+* Coincident start and goal: a success with a path of at most two waypoints, both the start; lengths
+  and execution time exactly 0 (the smoother keeps a path that shortcuts to one straight segment).
 * Obstacles at distance 0 (and penetration) in eq. 7/8/11: finite potentials and gradients (the
   distance is clamped below at ``d_min``), no NaN.
 """
@@ -181,12 +181,10 @@ def test_planner_edge_cases(ur5):
     assert st[3] == Status.START_IN_COLLISION and not res.success[3]
     assert st[0] != Status.OUT_OF_LIMITS  # exactly at the limit is inside
     assert st[1] == Status.SUCCESS  # coincident start and goal
-    assert np.allclose(np.asarray(res.path[1])[: int(res.n_waypoints[1])], goal, atol=1e-6)
-    # the smoother resamples the still path, so float32 noise (~1e-6 rad a waypoint) adds up to ~3e-5 rad:
-    # lengths and time are ~0, finite, never NaN
-    assert 0.0 <= float(res.stats["joint_path_length"][1]) < 1e-4
-    assert 0.0 <= float(res.stats["ee_path_length"][1]) < 1e-4
-    assert 0.0 <= float(res.stats["execution_time"][1]) < 0.05
+    assert 1 <= int(res.n_waypoints[1]) <= 2 and not bool(res.stats["smoothed"][1])  # no curve through one point
+    np.testing.assert_array_equal(np.asarray(res.path[1]), np.broadcast_to(goal.astype(np.float32), res.path[1].shape))
+    for k in ("joint_path_length", "ee_path_length", "execution_time"):
+        assert float(res.stats[k][1]) == 0.0, k
     assert st[2] not in (Status.START_IN_COLLISION, Status.OUT_OF_LIMITS)  # inside the margin is not an input error
     assert not any(E21.audit(ur5, scene_touch, res, qs, qg, margin)), st
     for k in ("path", "n_waypoints", "status"):

@@ -26,9 +26,16 @@ def test_classic_apf_is_trapped_and_research_method_escapes(trap, ur5):
     classic = jp.plan(ur5, scene, qs, qg, key=key, config=batch.for_method("apf"))
     assert int(classic.status) in (Status.LOCAL_MINIMUM, Status.MAX_STEPS)
     assert not bool(classic.success)
-    res = jp.plan(ur5, scene, qs, qg, key=key)
+    ticks = []
+    res = jp.plan(ur5, scene, qs, qg, key=key, progress=lambda *a: ticks.append(a))
     assert bool(res.success), Status(int(res.status)).name
     assert int(res.stats["stage"]) in (1, 2)  # solved by an escape (A*) or the IRRT re-planner, not plain APF
+    # progress: every stage reports its start (done 0) and then its end (done == total), escape rounds included
+    stages = [t[0] for t in ticks]
+    assert "escape" in stages and stages[0] == "apf", stages
+    for i in range(0, len(ticks), 2):
+        (s0, d0, n0), (s1, d1, n1) = ticks[i], ticks[i + 1]
+        assert s0 == s1 and d0 == 0 and d1 == n1 == n0, ticks
     ok = jp.validate(ur5, scene, jax.tree.map(lambda x: np.asarray(x)[None], res.path), np.array([res.n_waypoints]),
                      q_start=qs[None], q_goal=qg[None], backend="native")
     assert ok.all()
