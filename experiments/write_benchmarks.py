@@ -28,6 +28,7 @@ SCRIPTS = {
     "03_peers": "Peers on identical problems",
     "04_mbm": "MotionBenchMaker UR5",
     "05_cold_warm": "Cold and warm start",
+    "17_rrt_extensions": "IRRT with several extensions per pass",
 }
 
 
@@ -227,8 +228,26 @@ def section_05(r: dict[str, Any]) -> str:
     ])
 
 
+def section_17(r: dict[str, Any]) -> str:
+    rows = [[x["extensions"], x["rows_per_pass"], pct(x["solved"]), num(x["passes_median"]), num(x["passes_median_solved"]), num(x["passes_p90"]),
+             num(x["batch_median_s"]), num(x["batch_first_s"]), num(x["tree_pass_ms"]), num(_ms(x["plan_latency_s"]["median"])),
+             num(_ms(x["plan_latency_s"]["p95"])), pct(x["plan_solved"])] for x in r["rows"]]
+    return head(r) + "\n".join([
+        f"`rrt_batch` with the planner's IRRT program on {r['rows'][0]['problems']} table-top problems ({r['scenes']} scenes × "
+        f"{r['per_scene']}, 20 spheres; arm {r['arm_source']}), K samples extended per pass (`RRTConfig.extensions`), 1,500 passes; "
+        "warm batch wall time (median of the repeats) apart from the first call; one tree's warm time per pass; `plan` with the IRRT "
+        "and fallback stages at K on the first problems, one at a time, each planned once untimed and then timed.", "",
+        table(["K", "rows a pass", "solved", "passes median", "median of solved", "p90", "batch s", "first call s", "ms a pass (1 tree)",
+               "plan median ms", "plan p95 ms", "plan solved"], rows),
+    ])
+
+
+def _ms(x: float | None) -> float | None:
+    return None if x is None else 1e3 * x
+
+
 SECTIONS = {"01_collision_throughput": section_01, "02_planning": section_02, "03_peers": section_03, "04_mbm": section_04,
-            "05_cold_warm": section_05}
+            "05_cold_warm": section_05, "17_rrt_extensions": section_17}
 
 
 # ---------------------------------------------------------------------------------------------

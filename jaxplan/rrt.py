@@ -37,9 +37,11 @@ certificate.
 pass draws K samples, biases and extends each from its own nearest node as above, checks the K edges
 in one collision call and adds every free one; the straight connection is tried from the new node
 nearest (∞-norm) to the other tree, so a pass checks ``K · edge_samples + connect_samples``
-configurations. On a GPU, where a pass's cost is its launches rather than its rows, K = 16 needs a
-third of the passes of K = 1 to reach the goal (median over 128 table-top trees) and solves more of
-them within the budget. K = 1 grows exactly the paper's one-sample tree.
+configurations. On 64 table-top trees (``experiments/17_rrt_extensions.py``, 1,500 passes) K = 1 /
+4 / 16 solved 75 / 83 / 80 % with a median of 54 / 29 / 17 passes over the solved ones; on a 2-core
+CPU a pass of one tree costs 0.16 / 0.26 / 0.66 ms and the batch 6.3 / 17 / 53 s, since there a pass
+costs its rows. K > 1 is meant for machines where a pass costs its launches (a GPU). K = 1 grows
+exactly the paper's one-sample tree.
 
 **Bidirectional** (``RRTConfig(bidirectional=True)``, the RRT-Connect idea, Kuffner & LaValle 2000):
 a second tree grows from the goal, the two taking turns (pass 1, 3, … the start tree, 2, 4, … the
