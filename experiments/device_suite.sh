@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The GPU benchmark suite, for the device machine (one H100): installs the wheels, runs 01, 02,
-# 03 (when the ompl wheel is in wheels/) and 05 at GPU sizes within about 8 minutes, writes every
+# 17, 03 (when the ompl wheel is in wheels/) and 05 at GPU sizes within about 10 minutes, writes every
 # JSON into $OUT and prints the targets table. Run from the repository root:
 #
 #   bash experiments/device_suite.sh
@@ -10,8 +10,9 @@
 #   SUITE_SETS ["tabletop20 orchard0.25 orchard0.15 orchard0.35"] (orchards share one compile; run in this order)
 #   SUITE_PEERS_N [8]   SUITE_COLD_B [16]   SUITE_HOST_ASTAR_BATCHES ["256"]   SUITE_SKIP ["" or e.g. "03 05"]
 # 02h re-runs 02's table-top set with the host A* backend ($OUT/host_astar), the device backend's baseline;
-# 02c times the single problem with XLA command buffers for whole loops ($OUT/cmdbuf).
-# Each step has its own time limit (seconds: T01 [75], T02 [240], T02H [200], T02C [90], T03 [60], T05 [120]), so one slow
+# 02c times the single problem with XLA command buffers for whole loops ($OUT/cmdbuf); 17 compares
+# K extensions per IRRT pass (SUITE_KS ["1 16 64"]).
+# Each step has its own time limit (seconds: T01 [75], T02 [240], T02H [200], T02C [90], T17 [150], T03 [60], T05 [120]), so one slow
 # step cannot take the others' time; 01 and 02 write their JSON after every scene / problem set, so
 # a step cut short keeps what it measured.
 set -u
@@ -57,6 +58,9 @@ step 02h "${T02H:-200}" python3 experiments/02_planning.py --out "$OUT/host_asta
 # shellcheck disable=SC2086
 XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE" \
   step 02c "${T02C:-90}" python3 experiments/02_planning.py --out "$OUT/cmdbuf" --batches 1 --sets tabletop20 --repeats 2 --latency-n 10
+# K extensions per IRRT pass, where a pass costs its launches: passes, per-pass time, plan() latency.
+# shellcheck disable=SC2086
+step 17 "${T17:-150}" python3 experiments/17_rrt_extensions.py --out "$OUT" --ks ${SUITE_KS:-1 16 64} --latency-n 8 --repeats 2
 if ls wheels/ompl-*.whl >/dev/null 2>&1; then
   step 03 "${T03:-60}" python3 experiments/03_peers.py --out "$OUT" --tabletop "${SUITE_PEERS_N:-8}" --mbm-per-family 0 --timeout 5
 else

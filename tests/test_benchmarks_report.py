@@ -70,6 +70,12 @@ def _outputs(gpu: bool, plans_per_s: float, configs_per_s: float, latency_s: flo
                                    "cache_files": c, "process_wall_s": f + 5} for run, f, c in (("no cache", 40.0, 0), ("cache, cold", 41.0, 30),
                                                                                                  ("cache, warm", 2.5, 30))],
                          "cold_compile_s": 39.0, "warm_start_first_call_s": 2.5, "warm_start_process_s": 7.5},
+        "17_rrt_extensions": {"experiment": "17_rrt_extensions", "command": "python experiments/17_rrt_extensions.py", "arm_source": "mbm",
+                              "n_obstacles": 20, "scenes": 1, "per_scene": 2, "repeats": 1, **d,
+                              "rows": [{"extensions": K, "problems": 2, "rows_per_pass": 10 * K + 30, "solved": 0.5, "passes_median": 40.0 / K,
+                                        "passes_median_solved": 20.0 / K, "passes_p90": 40.0, "passes_mean": 30.0, "batch_median_s": 0.1 * K,
+                                        "batch_first_s": 15.0, "tree_pass_ms": 0.15 * K, "tree_passes_timed": 20,
+                                        "plan_latency_s": {"median": 0.2, "p95": 0.3, "min": 0.2, "n": 2}, "plan_solved": 1.0} for K in (1, 4)]},
     }
 
 
