@@ -105,6 +105,17 @@ def _check_path(arm, scene, res, q_start, q_goal, params=PARAMS, bidirectional=F
     return d.min()
 
 
+def _batch_equals_loop_on_free_paths(arm, scene, qs, qg, key, config):
+    """rrt_batch of the problems; asserts each row equals its rrt call (split keys) and is a checked path."""
+    batch = R.rrt_batch(arm, scene, qs, qg, key, PARAMS, config=config)
+    for b, k in enumerate(jax.random.split(key, len(qs))):
+        one = R.rrt(arm, scene, qs[b], qg[b], k, PARAMS, config=config)
+        for name in R.RRTResult._fields:
+            np.testing.assert_allclose(getattr(batch, name)[b], getattr(one, name), rtol=0, atol=1e-6, err_msg=name)
+        _check_path(arm, scene, one, qs[b], qg[b], bidirectional=config.bidirectional)
+    return batch
+
+
 def test_empty_scene_far_goal(arm, empty):
     q_start = np.array([0.0, -1.5, 1.2, -1.2, -1.5, 0.0])
     q_goal = np.array([2.2, -1.0, -1.0, 0.8, 1.5, 2.0])  # 2.2 rad away in ∞-norm: beyond connect_range
@@ -342,13 +353,8 @@ def test_bidirectional_trees_meet_on_a_collision_free_path(arm, clutter, problem
     bi = dataclasses.replace(CONFIG, bidirectional=True)
     qs, qg = problems[0][:8], problems[1][:8]
     key = jax.random.key(5)
-    both = R.rrt_batch(arm, clutter, qs, qg, key, PARAMS, config=bi)
+    both = _batch_equals_loop_on_free_paths(arm, clutter, qs, qg, key, bi)
     one_tree = R.rrt_batch(arm, clutter, qs, qg, key, PARAMS, config=CONFIG)
-    for b, k in enumerate(jax.random.split(key, 8)):
-        one = R.rrt(arm, clutter, qs[b], qg[b], k, PARAMS, config=bi)
-        for name in R.RRTResult._fields:
-            np.testing.assert_allclose(getattr(both, name)[b], getattr(one, name), rtol=0, atol=1e-6, err_msg=name)
-        _check_path(arm, clutter, one, qs[b], qg[b], bidirectional=True)
     st = jax.vmap(lambda a, b, k: R.rrt_grow(arm, clutter, a, b, PARAMS, bi, R.rrt_init(arm, clutter, a, b, k, PARAMS, bi)))(
         jnp.asarray(qs, jnp.float32), jnp.asarray(qg, jnp.float32), jax.random.split(key, 8))
     goal_side = ((np.asarray(st.carry.side) == 1) & (np.arange(bi.capacity)[None, :] < np.asarray(st.carry.count)[:, None])).sum(1)
@@ -368,13 +374,8 @@ def test_several_extensions_per_pass(arm, clutter, problems, bidirectional):
     assert cfg.rows_per_pass == 4 * CONFIG.edge_samples + CONFIG.connect_samples
     qs, qg = problems[0][:8], problems[1][:8]
     key = jax.random.key(3)
-    many = R.rrt_batch(arm, clutter, qs, qg, key, PARAMS, config=cfg)
+    many = _batch_equals_loop_on_free_paths(arm, clutter, qs, qg, key, cfg)
     single = R.rrt_batch(arm, clutter, qs, qg, key, PARAMS, config=one_ext)
-    for b, k in enumerate(jax.random.split(key, 8)):
-        one = R.rrt(arm, clutter, qs[b], qg[b], k, PARAMS, config=cfg)
-        for name in R.RRTResult._fields:
-            np.testing.assert_allclose(getattr(many, name)[b], getattr(one, name), rtol=0, atol=1e-6, err_msg=name)
-        _check_path(arm, clutter, one, qs[b], qg[b], bidirectional=bidirectional)
     it, size = np.asarray(many.iterations), np.asarray(many.tree_size)
     added = size - 1 - bidirectional  # tree_size counts the roots (the goal's only with two trees)
     assert np.all(added <= (cfg.extensions + bidirectional) * np.maximum(it - 1, 0)) and np.any(added > it), (size, it)
