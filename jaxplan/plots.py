@@ -79,8 +79,8 @@ def paths_3d(arm: Arm, scene: Scene, paths: list[np.ndarray], path: str, title: 
     for i, q in enumerate(paths[:max_paths]):
         x = np.asarray(tool_pose(arm, jnp.asarray(q, jnp.float32))[..., :3, 3])
         ax.plot(*x.T, lw=1.0, color=cmap(i / max(1, min(len(paths), max_paths) - 1)))
-        ax.scatter(*x[0], s=8, c="k")
-        ax.scatter(*x[-1], s=25, c="tab:blue", marker="*")
+        ax.scatter(*x[0], s=8, c="k", label="tool at the start" if i == 0 else None)
+        ax.scatter(*x[-1], s=25, c="tab:blue", marker="*", label="tool at the goal" if i == 0 else None)
     ax.scatter([0], [0], [0], s=80, c="k", marker="s", label="arm base")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
