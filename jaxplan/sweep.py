@@ -328,6 +328,11 @@ def sweep(
 ) -> SweepResult:
     """Evaluates settings of the APF gains on a problem set, as one vmapped computation per chunk.
 
+    The gains act on the field: the APF stage and its A* escapes. A problem the field leaves goes to
+    IRRT and the RRT-Connect fallback, whose knobs are ``rrt_params`` (the same for every setting),
+    so its row changes with the gains only through where the field left it; on problems that only
+    the trees solve (``stage`` 2 or 3 in every setting) the gains barely matter.
+
     Args:
       arm: the arm.
       scene: one scene, or a batched scene with one scene per problem (leading axis N).
