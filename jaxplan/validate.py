@@ -402,7 +402,8 @@ def validate(
     """``jp.validate(arm, scene, res)``: checks planned paths on the MJCF model (DESIGN §3).
 
     Takes a :class:`PlanResult` (``path``, ``n_waypoints``), a :class:`jaxplan.types.Path` or a path
-    array [B, W, n], checked as given whatever ``res.success`` says. ``q_start``/``q_goal`` come from
+    array [B, W, n] (or one path [W, n], e.g. :func:`jaxplan.plan`'s result), checked as given
+    whatever ``res.success`` says. ``q_start``/``q_goal`` come from
     the arguments, else from ``res.stats["q_start"]``/``["q_goal"]``; never from the path itself.
 
     Args:
@@ -410,7 +411,7 @@ def validate(
       **kw: ``resolution``, ``goal_tol`` (MJX also ``on_unsupported``, ``memory_budget``, ``sdf_band``).
 
     Returns:
-      [B] bool numpy array.
+      [B] bool numpy array; one ``numpy.bool_`` for one path [W, n].
 
     Raises:
       InputError: no q_start/q_goal, unknown backend, malformed inputs (:func:`validate_mjx`).
@@ -438,7 +439,8 @@ def validate(
         if k not in allowed:
             who = "backend='mjx'" if k in _options(validate_mjx) else "no backend"
             raise ConfigError(f"{k!r} is not an option of backend={backend!r} ({who} takes it); it takes {', '.join(allowed)}")
-    return fn(arm, scene, path, n_waypoints, q_start, q_goal, **kw)
+    ok = fn(arm, scene, path, n_waypoints, q_start, q_goal, **kw)
+    return ok[0] if np.ndim(path) == 2 else ok  # one path in, one answer out
 
 
 def _options(fn) -> list[str]:

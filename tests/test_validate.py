@@ -283,12 +283,16 @@ def test_validate_rejects_bad_input(ur5, scenes, case):
 
 
 def test_validate_single_path_and_shared_inputs(ur5, scenes):
-    """An unbatched path [W, n] is a batch of one; one count / one q_start [n] is shared by every path."""
+    """An unbatched path [W, n] is a batch of one (validate answers with one bool, the backends with [1]);
+    one count / one q_start [n] is shared by every path."""
     empty, mid = scenes["empty"], (Q0 + Q1) / 2
     one = np.stack([Q0, mid, Q1])  # [W = 3, 6]
     for nw in (None, 3, [3], np.int32(3), 3.0):
-        assert jp.validate(ur5, empty, one, nw, q_start=Q0, q_goal=Q1, backend="native").tolist() == [True], nw
-    assert jp.validate(ur5, empty, one, 3, q_start=Q0[None], q_goal=Q1[None], backend="native").tolist() == [True]
+        ok = jp.validate(ur5, empty, one, nw, q_start=Q0, q_goal=Q1, backend="native")
+        assert np.shape(ok) == () and bool(ok), nw
+    assert bool(jp.validate(ur5, empty, one, 3, q_start=Q0[None], q_goal=Q1[None], backend="native"))
+    assert not bool(jp.validate(ur5, empty, one, 3, q_start=Q0, q_goal=mid, backend="native"))  # a wrong goal: one False
+    assert V.validate_native(ur5, empty, one, 3, Q0, Q1).tolist() == [True]
     assert V.validate_native(ur5, empty, np.stack([one, one]), 2, Q0, np.stack([mid, Q1])).tolist() == [True, False]
     # One waypoint is the smallest valid path (start = goal), and it is still collision-checked.
     assert V.validate_native(ur5, empty, Q0[None], 1, Q0, Q0).tolist() == [True]
