@@ -61,11 +61,20 @@ def check_arm(arm: Any) -> Any:
     return arm
 
 
-def check_count(x: Any, name: str, minimum: int) -> int:
-    """Returns ``int(x)`` for an int (not a bool) >= ``minimum``, else raises :class:`InputError`."""
+def check_count(x: Any, name: str, minimum: int, error: type[InputError] = InputError) -> int:
+    """Returns ``int(x)`` for an int (not a bool) >= ``minimum``, else raises ``error``."""
     if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < minimum:
-        raise InputError(f"{name} must be an int >= {minimum}, got {x!r}")
+        raise error(f"{name} must be an int >= {minimum}, got {x!r}")
     return int(x)
+
+
+def check_scalar(x: Any, name: str, *, strict: bool) -> float:
+    """Returns ``x`` as a float: one finite real number, > 0 (``strict``) or >= 0; else :class:`InputError`."""
+    a = as_float_array(x, name)
+    if a.shape != ():
+        raise InputError(f"{name} must be a single number, got shape {a.shape}")
+    check_positive(a, name, strict=strict)
+    return float(a)
 
 
 def check_plan_call(arm: Any, scene: Any, q_starts: Any, *, key: Any, config: Any, margin: Any) -> None:

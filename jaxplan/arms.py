@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import as_float_array, check_positive
-from .errors import InputError
+from ._checks import check_scalar
 from .kinematics import Arm, from_dh
 
 __all__ = ["ur5", "paper_arm", "from_urdf", "UR5_DH", "paper_dh"]
@@ -30,15 +29,6 @@ UR5_DH = np.array(
 _UR5_LINK_RADIUS = (0.075, 0.065, 0.055, 0.048, 0.045, 0.045)
 
 
-def _tool_offset(tool_offset: object) -> float:
-    """A gripper length, m: a finite scalar >= 0 (a negative one would put the picking point inside the flange)."""
-    a = as_float_array(tool_offset, "tool_offset (m)")
-    if a.shape != ():
-        raise InputError(f"tool_offset must be a scalar length >= 0 m, got shape {a.shape}")
-    check_positive(a, "tool_offset (m)", strict=False)
-    return float(a)
-
-
 def ur5(*, tool_offset: float = 0.12, T_world_base: np.ndarray | None = None) -> Arm:
     """The UR5 from its standard D-H table, joint limits ±2π → clipped to ±π (as MoveIt's UR5).
 
@@ -51,7 +41,7 @@ def ur5(*, tool_offset: float = 0.12, T_world_base: np.ndarray | None = None) ->
     Raises:
       InputError: ``tool_offset`` not a finite scalar >= 0.
     """
-    tool_offset = _tool_offset(tool_offset)
+    tool_offset = check_scalar(tool_offset, "tool_offset (m)", strict=False)  # < 0: the picking point inside the flange
     return from_dh(
         UR5_DH,
         "standard",
@@ -100,7 +90,7 @@ def paper_arm(lengths: dict[str, float] | None = None, *, tool_offset: float = 0
     Raises:
       InputError: ``tool_offset`` not a finite scalar >= 0.
     """
-    tool_offset = _tool_offset(tool_offset)
+    tool_offset = check_scalar(tool_offset, "tool_offset (m)", strict=False)  # < 0: the picking point inside the flange
     return from_dh(
         paper_dh(lengths),
         "modified",

@@ -34,7 +34,8 @@ import numpy as np
 
 from . import sharding as _sh
 from . import smoothing
-from ._checks import as_float_array, check_arm, check_plan_call
+from ._checks import _check_key as _valid_key
+from ._checks import as_float_array, check_arm, check_count, check_plan_call
 from .apf import APFConfig, apf_advance, apf_init, apf_result, apf_running, temporary_target
 from .astar import AStarConfig, astar_batch
 from .compiling import jit
@@ -103,9 +104,7 @@ class PlannerConfig:
         if self.validate not in ("none", "native", "mjx"):
             raise ConfigError(f"validate must be 'none', 'native' or 'mjx', got {self.validate!r}")
         for name, lo in (("rrt_retries", 0), ("capacity", 2)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise ConfigError(f"{name} must be an int >= {lo}, got {v!r}")
+            check_count(getattr(self, name), name, lo, ConfigError)
         if not isinstance(self.smooth, (bool, np.bool_)):
             raise ConfigError(f"smooth must be True or False, got {self.smooth!r}")
         if self.fallback is not None and not isinstance(self.fallback, RRTConfig):
@@ -387,8 +386,8 @@ def _check_apf_params(params: Any, B: int) -> APFParams:
 
 
 def _check_key(key: Any) -> jax.Array:
-    if key is None:
-        raise InputError("key is required (a jax.random.PRNGKey): planning uses randomness (IRRT, shortcutting)")
+    """The validated key (:func:`jaxplan._checks._check_key`) as an array."""
+    _valid_key(key)
     return jnp.asarray(key)
 
 

@@ -72,7 +72,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import as_float_array
+from ._checks import as_float_array, check_count
 from .compiling import jit
 from .errors import ConfigError, InputError
 from .geometry import is_free, link_clearance, safe_norm, within_limits
@@ -167,9 +167,7 @@ class RRTConfig:
 
     def __post_init__(self):
         for name, lo in (("capacity", 2), ("max_iters", 1), ("max_path", 2), ("extensions", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise ConfigError(f"RRTConfig.{name} must be an int >= {lo}, got {v!r}")
+            check_count(getattr(self, name), f"RRTConfig.{name}", lo, ConfigError)
         for name in ("max_step", "connect_range", "min_resolution"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):

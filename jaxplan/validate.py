@@ -50,7 +50,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from ._checks import as_float_array, check_arm, check_positive
+from ._checks import as_float_array, check_arm, check_scalar
 from .compiling import jit
 from .errors import ConfigError, InputError, JaxplanError
 from .kinematics import Arm
@@ -244,15 +244,6 @@ def _collide_mjx(checker: _MjxChecker, m: mujoco.MjModel, q: np.ndarray, budget:
     return code == 1
 
 
-def _scalar(x: Any, name: str, *, strict: bool) -> float:
-    """``x`` as a float: one finite real number, > 0 (``strict``) or >= 0."""
-    a = as_float_array(x, name)
-    if a.shape != ():
-        raise InputError(f"{name} must be a single number, got shape {a.shape}")
-    check_positive(a, name, strict=strict)
-    return float(a)
-
-
 def _per_problem(x: Any, name: str, B: int, n: int) -> np.ndarray:
     """``x`` [n] (shared) or [B, n] (one per path) rad, as [B, n]."""
     a = as_float_array(x, name, (n,))
@@ -321,12 +312,12 @@ def _scene_groups(scene: Scene | Sequence[Scene], B: int) -> list[tuple[Scene, n
 
 def _validate(arm, scene, path, n_waypoints, q_start, q_goal, resolution, goal_tol, backend, on_unsupported, budget, sdf_band):
     check_arm(arm)
-    resolution = _scalar(resolution, "resolution", strict=True)
-    goal_tol = _scalar(goal_tol, "goal_tol", strict=False)
+    resolution = check_scalar(resolution, "resolution", strict=True)
+    goal_tol = check_scalar(goal_tol, "goal_tol", strict=False)
     if backend == "mjx":
         if on_unsupported not in ("native", "raise"):
             raise InputError(f"on_unsupported must be 'native' or 'raise', got {on_unsupported!r}")
-        budget, sdf_band = _scalar(budget, "memory_budget", strict=True), _scalar(sdf_band, "sdf_band", strict=False)
+        budget, sdf_band = check_scalar(budget, "memory_budget", strict=True), check_scalar(sdf_band, "sdf_band", strict=False)
     path, nw, qs, qg = _as_inputs(arm, path, n_waypoints, q_start, q_goal)
     groups = _scene_groups(scene, len(path))
     ok = _endpoints_ok(arm, path, nw, qs, qg, goal_tol)

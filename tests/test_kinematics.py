@@ -104,7 +104,7 @@ def test_bad_dh_input_raises():
     (float("inf"), r"tool_offset \(m\) must be finite, got inf"),
     (-1.0, r"tool_offset \(m\) must be >= 0, got -1.0"),  # a gripper length: negative put the tool inside the flange
     ("long", r"tool_offset \(m\) must be numeric"),
-    ([0.1, 0.2], r"tool_offset must be a scalar length >= 0 m, got shape \(2,\)"),
+    ([0.1, 0.2], r"tool_offset \(m\) must be a single number, got shape \(2,\)"),
 ])
 def test_bad_tool_offset_raises(make, offset, needle):
     with pytest.raises(jp.InputError, match=needle):
