@@ -114,8 +114,9 @@ def check_plan_call(arm: Any, scene: Any, q_starts: Any, *, key: Any, config: An
         check_batch(arm, scene, int(shape[0]), config)
 
 
-def _check_key(key: Any) -> None:
-    """A PRNG key: ``jax.random.key(seed)`` (typed, shape ()) or ``jax.random.PRNGKey(seed)`` (uint32 [2])."""
+def _check_key(key: Any) -> Any:
+    """A PRNG key: ``jax.random.key(seed)`` (typed, shape ()) or ``jax.random.PRNGKey(seed)`` (uint32 [2]);
+    returns it as a JAX array."""
     import jax
 
     allowed = "a jax.random.PRNGKey(seed) (uint32 [2]) or jax.random.key(seed)"
@@ -125,10 +126,11 @@ def _check_key(key: Any) -> None:
     if dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key):
         if np.shape(key) != ():
             raise InputError(f"key must be a single key, got a typed key array of shape {np.shape(key)}")
-        return
+        return jax.numpy.asarray(key)
     try:
         a = np.asarray(key)
     except (TypeError, ValueError, OverflowError):  # an object numpy cannot hold
         raise InputError(f"key must be {allowed}, got {type(key).__name__}") from None
     if a.dtype != np.uint32 or a.shape != (2,):
         raise InputError(f"key must be {allowed}, got {type(key).__name__} of dtype {a.dtype} and shape {a.shape}")
+    return jax.numpy.asarray(key)

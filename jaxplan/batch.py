@@ -34,8 +34,7 @@ import numpy as np
 
 from . import sharding as _sh
 from . import smoothing
-from ._checks import _check_key as _valid_key
-from ._checks import as_float_array, check_arm, check_count, check_plan_call
+from ._checks import _check_key, as_float_array, check_arm, check_count, check_plan_call
 from .apf import APFConfig, apf_advance, apf_init, apf_result, apf_running, temporary_target
 from .astar import AStarConfig, astar_batch
 from .compiling import jit
@@ -383,12 +382,6 @@ def _check_apf_params(params: Any, B: int) -> APFParams:
             raise InputError(f"params.{f.name} must be {'> 0' if f.name in _POSITIVE_GAINS else '>= 0'}, got {np.ravel(a)[np.ravel(bad)][0]}")
         out[f.name] = np.broadcast_to(a.astype(jnp.result_type(float)), (B,))
     return APFParams(**out)
-
-
-def _check_key(key: Any) -> jax.Array:
-    """The validated key (:func:`jaxplan._checks._check_key`) as an array."""
-    _valid_key(key)
-    return jnp.asarray(key)
 
 
 def _problem_keys(key: Any, B: int) -> jax.Array:

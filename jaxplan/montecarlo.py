@@ -28,6 +28,7 @@ import numpy as np
 
 from . import batch as _batch
 from . import sharding as _sh
+from ._checks import _check_key, check_count
 from .errors import InputError
 from .kinematics import Arm
 from .potentials import APFParams
@@ -94,11 +95,10 @@ def problem_set(arm: Arm, n: int, *, key: Any, obstacle_ratio: float = 0.25, fru
     from .scene import stack
 
     for name, v in (("n", n), ("n_trees", n_trees)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise InputError(f"{name} must be a positive int, got {v!r}")
+        check_count(v, name, 1)
     if n_trees > n:
         raise InputError(f"n_trees ({n_trees}) must not exceed n ({n}): every tree gets at least one problem")
-    key = _batch._check_key(key)
+    key = _check_key(key)
     k_tree, k_prob, k_plan = jax.random.split(key, 3)
     seeds = np.asarray(jax.random.randint(k_tree, (n_trees,), 0, np.iinfo(np.int32).max), np.int64)
     tree = np.arange(n) % n_trees

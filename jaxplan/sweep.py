@@ -36,7 +36,7 @@ import numpy as np
 
 from . import batch as _batch
 from . import sharding as _sh
-from ._checks import check_count
+from ._checks import _check_key, check_count
 from .errors import InputError
 from .kinematics import Arm
 from .potentials import APFParams
@@ -365,7 +365,7 @@ def sweep(
       >>> r.best["k_r"], r.best["success_rate"]
     """
     qs, qg = _batch._check_problems(arm, scene, q_starts, q_goals)
-    key = _batch._check_key(key)
+    key = _check_key(key)
     base = APFParams() if params is None else params
     for name in GAINS:
         if np.ndim(getattr(base, name)) != 0:

@@ -96,7 +96,7 @@ def test_monte_carlo_resumes_from_its_row_log(mc, tmp_path):
 
 def test_bad_monte_carlo_input_raises():
     arm = jp.problems.orchard_arm()
-    with pytest.raises(jp.InputError, match="n must be a positive int"):
+    with pytest.raises(jp.InputError, match=r"n must be an int >= 1"):
         jp.monte_carlo(arm, 0, key=jax.random.PRNGKey(0))
     with pytest.raises(jp.InputError, match="must not exceed n"):
         jp.monte_carlo(arm, 2, key=jax.random.PRNGKey(0), n_trees=3)
