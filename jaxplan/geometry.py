@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
-from .kinematics import Arm, fk, sphere_centers
+from .kinematics import Arm, fk, point_gradients, sphere_centers
 from .scene import Scene
 
 Array = jax.Array
@@ -247,6 +247,29 @@ def link_clearance(arm: Arm, scene: Scene, q: Array, frames: Array | None = None
         frames = fk(arm, q)
     c = sphere_centers(arm, q, frames)
     return per_link_min(arm, nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)))
+
+
+def link_clearance_gradient(arm: Arm, scene: Scene, q: Array, frames: Array | None = None) -> tuple[Array, Array]:
+    """:func:`link_clearance` and its gradient in q: ``d(C_i, C_obs)`` [..., n + 1] m and ∇_q [..., n + 1, n] m/rad.
+
+    Link i's clearance is that of its nearest sphere to that sphere's nearest obstacle, so (almost
+    everywhere) ``∇_q d_i = n̂ᵀ J_p(c)``: ``n̂`` the distance's gradient in the sphere centre c (autodiff
+    of the distance kernels at one point per link) and ``J_p`` the positional Jacobian
+    (:func:`jaxplan.kinematics.point_gradients`). The values of ``jax.jacfwd(link_clearance)``,
+    without differentiating the kinematics and every sphere: the IRRT biases' pass runs at less than
+    half the cost (module docstring of :mod:`jaxplan.rrt`). Links without spheres: FAR, a zero row.
+    """
+    if frames is None:
+        frames = fk(arm, q)
+    c = sphere_centers(arm, q, frames)
+    L = arm.n_joints + 1
+    onehot = arm.sphere_link[:, None] == jnp.arange(L)[None, :]  # [S, L]
+    lead = (1,) * (c.ndim - 2)
+    table = jnp.where(onehot.reshape(lead + onehot.shape), nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype))[..., :, None], FAR)
+    witness = jnp.take_along_axis(c, jnp.argmin(table, axis=-2)[..., :, None], axis=-2)  # [..., L, 3] each link's nearest sphere
+    normal = jax.grad(lambda p: jnp.sum(nearest_obstacle_distances(scene, p, jnp.zeros(L, p.dtype))))(witness)
+    g = point_gradients(arm, frames, witness, jnp.arange(L), normal)
+    return jnp.min(table, axis=-2), jnp.where(jnp.any(onehot, 0).reshape(lead + (L, 1)), g, 0.0)
 
 
 def clearance(arm: Arm, scene: Scene, q: Array) -> Array:

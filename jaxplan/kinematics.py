@@ -210,6 +210,32 @@ def joint_positions(arm: Arm, q: Array) -> Array:
     return fk(arm, q)[..., 1:-1, :3, 3]
 
 
+def point_gradients(arm: Arm, frames: Array, points: Array, links: Array, w: Array) -> Array:
+    """Gradients in q of ``w_m · p_m`` for points ``p_m`` fixed to links, from the joint axes (no autodiff).
+
+    Revolute joint j (world axis ``ω_j``, origin ``o_j``) moves a point p of link l ≥ j at
+    ``∂p/∂q_j = ω_j × (p − o_j)``, the columns of the positional geometric Jacobian ``J_p``, so
+    ``∂(w·p)/∂q_j = w · (ω_j × (p − o_j))`` for j ≤ l and 0 for the joints after l: the rows ``wᵀ J_p``.
+    The same values as differentiating :func:`fk`, from a few products of the frames instead.
+
+    Args:
+      frames: [..., n + 2, 4, 4] ``fk(arm, q)``.
+      points: [..., m, 3] world positions, m. links: [m] int, each point's link (0 = base … n).
+      w: [..., m, 3] directions.
+
+    Returns:
+      [..., m, n].
+    """
+    n = arm.n_joints
+    lead = (1,) * (frames.ndim - 3)
+    R, origin = frames[..., 1 : n + 1, :3, :3], frames[..., 1 : n + 1, :3, 3]  # link j's frame: joint j's axis through its origin
+    omega = jnp.sum(R * arm.axis.astype(R.dtype).reshape(lead + (n, 1, 3)), -1)  # [..., n, 3] world axes
+    r = points[..., :, None, :] - origin[..., None, :, :]  # [..., m, n, 3]
+    g = jnp.sum(omega[..., None, :, :] * jnp.cross(r, w[..., :, None, :]), -1)  # ω·(r × w) = w·(ω × r)
+    moves = jnp.arange(1, n + 1)[None, :] <= jnp.asarray(links)[:, None]  # [m, n]
+    return jnp.where(moves.reshape(lead + moves.shape), g, 0.0)
+
+
 def tool_pose(arm: Arm, q: Array) -> Array:
     """[..., 4, 4] ``T_world_tool`` (the picking point)."""
     return fk(arm, q)[..., -1, :, :]

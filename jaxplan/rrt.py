@@ -21,9 +21,17 @@ plain RRT, :func:`plain_rrt_params`):
    ``u = unit(q_rand − q_near) + w_att · unit(a) + w_rep · unit(−∇_q Σ_i U_rep(q_near))``. The
    attraction ``a`` is by default (``attraction="joint"``) the joint-space ``q_goal − q_near``: exact,
    free, and it sees the wrist roll that eq. 6's joint positions miss. ``attraction="workspace"``
-   uses ``−∇_q Σ_i U_att(C_i)`` (eq. 6 via ``jax.grad``) instead. ``U_rep`` is eq. 11 (or eq. 7,
+   uses ``−∇_q Σ_i U_att(C_i)`` (eq. 6) instead. ``U_rep`` is eq. 11 (or eq. 7,
    ``repulsive="classic"``) with radius ``d0``. Every term is normalised, so ``k_a, k_r`` drop out
    and only the weights ``w_*`` matter.
+
+The gradients in q of biases 2 and 3 are the chain rule through the joint axes: ``∂U/∂d`` of each
+link's distances (autodiff of the potentials' scalar formulas) times their ``∇_q d``
+(:func:`jaxplan.geometry.link_clearance_gradient`, :func:`jaxplan.kinematics.point_gradients`),
+the values of ``jax.grad`` through the kinematics and every sphere without differentiating them. On
+a 2-core CPU (one table-top tree, 600 passes) that cut a pass 0.196 → 0.179 ms and its compile
+6.8 → 6.0 s, and ``plan_batch`` of 16 table-top problems 5.37 → 4.70 s (the optimisation log in
+BENCHMARKS.md).
 
 Every edge is checked densely: ``⌈‖Δ‖∞/resolution⌉`` evenly spaced samples, each
 :func:`jaxplan.geometry.is_free` with ``margin``. The sample buffers are static
@@ -75,8 +83,8 @@ import numpy as np
 from ._checks import as_float_array, check_count
 from .compiling import jit
 from .errors import ConfigError, InputError
-from .geometry import is_free, link_clearance, safe_norm, within_limits
-from .kinematics import Arm, fk, joint_positions
+from .geometry import is_free, link_clearance_gradient, safe_norm, within_limits
+from .kinematics import Arm, fk, joint_positions, point_gradients
 from .potentials import REPULSIVE_FORMS, attractive_potential, repulsive_potential
 from .scene import Scene
 from .types import Status
@@ -253,7 +261,7 @@ def _effect_push(arm: Arm, scene: Scene, q: Array, p: RRTParams) -> Array:
     "Nearest" is over the links whose clearance changes with q (the Jacobian row is non-zero): the
     base, or a shoulder turning about its own axis above the ground, cannot move away and is skipped.
     """
-    J, d = jax.jacfwd(lambda x: (link_clearance(arm, scene, x)[1:],) * 2, has_aux=True)(q)  # [n, n], [n]
+    d, J = (x[1:] for x in link_clearance_gradient(arm, scene, q))  # [n], [n, n]
     d = jnp.where(jnp.sum(J * J, -1) > 1e-12, d, jnp.inf)
     i = jnp.argmin(d)
     depth = 1.0 - jnp.clip(d[i] / jnp.maximum(p.effect_radius, _EPS), 0.0, 1.0)  # 1 at contact, 0 at the edge
@@ -271,19 +279,18 @@ def _field_directions(
     ``C_goal`` [n, 3] m (the joints at q_goal) may be passed in to keep its FK out of the loop.
     """
     C_goal = joint_positions(arm, q_goal) if C_goal is None else C_goal
-
-    def energy(x: Array) -> Array:
-        frames = fk(arm, x)
-        d_obs = link_clearance(arm, scene, x, frames)[1:]  # [n], link i's body
-        d_goal = safe_norm(frames[1:-1, :3, 3] - C_goal)  # [n]
-        rep = repulsive_potential(d_obs, d_goal, 1.0, p.d0, form=config.repulsive)
-        return jnp.stack([jnp.sum(rep), jnp.sum(attractive_potential(d_goal, 1.0))])
-
+    n = arm.n_joints
+    frames = fk(arm, q)
+    d_obs, J_obs = (x[1:] for x in link_clearance_gradient(arm, scene, q, frames))  # [n], [n, n]: link i's body
+    C = frames[1:-1, :3, 3]  # [n, 3] the joints C_i (on their own axes)
+    d_goal = safe_norm(C - C_goal)  # [n]
+    J_goal = point_gradients(arm, frames, C, jnp.arange(1, n + 1), jax.grad(lambda x: jnp.sum(safe_norm(x)))(C - C_goal))  # ∇_q d_goal_i
+    chain = lambda dU_obs, dU_goal: jnp.sum(dU_obs[:, None] * J_obs + dU_goal[:, None] * J_goal, 0)  # Σ_i ∂U/∂d · ∇_q d
+    g_rep = chain(*jax.grad(lambda a, b: jnp.sum(repulsive_potential(a, b, 1.0, p.d0, form=config.repulsive)), (0, 1))(d_obs, d_goal))
     if config.attraction == "joint":
-        g_rep = jax.grad(lambda x: energy(x)[0])(q)
         return _unit(q_goal - q), _unit(-g_rep)
-    J = jax.jacrev(energy)(q)  # [2, n]
-    return _unit(-J[1]), _unit(-J[0])
+    g_att = chain(jnp.zeros_like(d_obs), jax.grad(lambda b: jnp.sum(attractive_potential(b, 1.0)))(d_goal))
+    return _unit(-g_att), _unit(-g_rep)
 
 
 class RRTState(NamedTuple):

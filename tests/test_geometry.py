@@ -182,3 +182,23 @@ def test_clearance_gradient_is_finite_and_matches_fd(ur5, rng):
         fd = np.array([(f(q0.at[k].add(eps)) - f(q0.at[k].add(-eps))) / (2 * eps) for k in range(6)])
         np.testing.assert_allclose(g, fd, atol=1e-5)
     assert np.all(np.isfinite(jax.grad(lambda p: G.point_sphere(p, jnp.zeros(3), 0.1))(jnp.zeros(3))))
+
+
+def test_link_clearance_gradient_matches_finite_differences(ur5, rng):
+    """The analytic ∇_q of each link's clearance (nearest sphere's normal through the joint axes) is
+    the finite-difference slope of :func:`link_clearance` against every primitive kind and the ground,
+    broadcasts over leading axes, and a link without spheres reads FAR with a zero row."""
+    scene = _random_scene(rng)
+    with jax.enable_x64(True):
+        q = jnp.asarray(rng.uniform(-2, 2, (3, 2, 6)), jnp.float64)
+        d, J = jax.jit(lambda x: G.link_clearance_gradient(ur5, scene, x))(q)
+        assert d.shape == (3, 2, 7) and J.shape == (3, 2, 7, 6)
+        f = jax.jit(lambda x: G.link_clearance(ur5, scene, x))
+        np.testing.assert_allclose(d, f(q), atol=1e-12)
+        eps = 1e-6
+        fd = np.stack([(f(q.at[..., k].add(eps)) - f(q.at[..., k].add(-eps))) / (2 * eps) for k in range(6)], -1)
+        np.testing.assert_allclose(J, fd, atol=1e-6)
+        assert np.abs(fd).max() > 0.1 and np.all(J[..., 0, :] == 0)  # the base never moves
+        bare = ur5.replace(sphere_link=jnp.where(ur5.sphere_link == 3, 4, ur5.sphere_link))  # link 3's spheres moved to link 4
+        d3, J3 = G.link_clearance_gradient(bare, scene, q[0, 0])
+        assert float(d3[3]) == G.FAR and np.all(J3[3] == 0)

@@ -116,3 +116,17 @@ def test_valid_tool_offsets_still_build():
     a, b = jp.arms.ur5(tool_offset=0), jp.arms.ur5(tool_offset=0.0)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_point_gradients_match_finite_differences(ur5, rng):
+    """``w · p`` for points fixed to links (the UR5's sphere centres, base to tool) has the gradient
+    :func:`point_gradients` gives from the joint axes, batched over leading axes."""
+    with jax.enable_x64(True):
+        q = jnp.asarray(rng.uniform(-2, 2, (2, 6)), jnp.float64)
+        w = jnp.asarray(rng.normal(size=(2, ur5.n_spheres, 3)), jnp.float64)
+        f = lambda x: jnp.sum(w * jp.kinematics.sphere_centers(ur5, x), -1)  # noqa: E731  [2, S]
+        g = jp.kinematics.point_gradients(ur5, jp.fk(ur5, q), jp.kinematics.sphere_centers(ur5, q), ur5.sphere_link, w)
+        eps = 1e-6
+        fd = np.stack([(f(q.at[..., k].add(eps)) - f(q.at[..., k].add(-eps))) / (2 * eps) for k in range(6)], -1)
+        np.testing.assert_allclose(g, fd, atol=1e-7)
+        assert np.all(g[:, np.asarray(ur5.sphere_link) == 0] == 0) and np.abs(fd).max() > 0.1
