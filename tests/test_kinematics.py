@@ -124,7 +124,7 @@ def test_point_gradients_match_finite_differences(ur5, rng):
     with jax.enable_x64(True):
         q = jnp.asarray(rng.uniform(-2, 2, (2, 6)), jnp.float64)
         w = jnp.asarray(rng.normal(size=(2, ur5.n_spheres, 3)), jnp.float64)
-        f = lambda x: jnp.sum(w * jp.kinematics.sphere_centers(ur5, x), -1)  # noqa: E731  [2, S]
+        f = lambda x: jnp.sum(w * jp.kinematics.sphere_centers(ur5, x), -1)  # [2, S]
         g = jp.kinematics.point_gradients(ur5, jp.fk(ur5, q), jp.kinematics.sphere_centers(ur5, q), ur5.sphere_link, w)
         eps = 1e-6
         fd = np.stack([(f(q.at[..., k].add(eps)) - f(q.at[..., k].add(-eps))) / (2 * eps) for k in range(6)], -1)
