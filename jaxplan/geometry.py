@@ -256,8 +256,8 @@ def link_clearance_gradient(arm: Arm, scene: Scene, q: Array, frames: Array | No
     everywhere) ``∇_q d_i = n̂ᵀ J_p(c)``: ``n̂`` the distance's gradient in the sphere centre c (autodiff
     of the distance kernels at one point per link) and ``J_p`` the positional Jacobian
     (:func:`jaxplan.kinematics.point_gradients`). The values of ``jax.jacfwd(link_clearance)``,
-    without differentiating the kinematics and every sphere: the IRRT biases' pass runs at less than
-    half the cost (module docstring of :mod:`jaxplan.rrt`). Links without spheres: FAR, a zero row.
+    without differentiating the kinematics and every sphere (the IRRT biases use it; module
+    docstring of :mod:`jaxplan.rrt`). Links without spheres: FAR, a zero row.
     """
     if frames is None:
         frames = fk(arm, q)
