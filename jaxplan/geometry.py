@@ -254,7 +254,7 @@ def link_clearance_gradient(arm: Arm, scene: Scene, q: Array, frames: Array | No
 
     Link i's clearance is that of its nearest sphere to that sphere's nearest obstacle, so (almost
     everywhere) ``∇_q d_i = n̂ᵀ J_p(c)``: ``n̂`` the distance's gradient in the sphere centre c (autodiff
-    of the distance kernels at one point per link) and ``J_p`` the positional Jacobian
+    of the distance kernels in the sphere centres, the same pass as the distances) and ``J_p`` the positional Jacobian
     (:func:`jaxplan.kinematics.point_gradients`). The values of ``jax.jacfwd(link_clearance)``,
     without differentiating the kinematics and every sphere (the IRRT biases use it; module
     docstring of :mod:`jaxplan.rrt`). Links without spheres: FAR, a zero row.
@@ -265,10 +265,12 @@ def link_clearance_gradient(arm: Arm, scene: Scene, q: Array, frames: Array | No
     L = arm.n_joints + 1
     onehot = arm.sphere_link[:, None] == jnp.arange(L)[None, :]  # [S, L]
     lead = (1,) * (c.ndim - 2)
-    table = jnp.where(onehot.reshape(lead + onehot.shape), nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype))[..., :, None], FAR)
-    witness = jnp.take_along_axis(c, jnp.argmin(table, axis=-2)[..., :, None], axis=-2)  # [..., L, 3] each link's nearest sphere
-    normal = jax.grad(lambda p: jnp.sum(nearest_obstacle_distances(scene, p, jnp.zeros(L, p.dtype))))(witness)
-    g = point_gradients(arm, frames, witness, jnp.arange(L), normal)
+    distances = lambda x: (lambda d: (jnp.sum(d), d))(nearest_obstacle_distances(scene, x, arm.sphere_radius.astype(x.dtype)))
+    (_, d_s), normals = jax.value_and_grad(distances, has_aux=True)(c)  # [..., S], [..., S, 3]: one distance pass for both
+    table = jnp.where(onehot.reshape(lead + onehot.shape), d_s[..., :, None], FAR)
+    k = jnp.argmin(table, axis=-2)[..., :, None]  # [..., L, 1] each link's nearest sphere
+    pick = lambda x: jnp.take_along_axis(x, k, axis=-2)
+    g = point_gradients(arm, frames, pick(c), jnp.arange(L), pick(normals))
     return jnp.min(table, axis=-2), jnp.where(jnp.any(onehot, 0).reshape(lead + (L, 1)), g, 0.0)
 
 

@@ -29,9 +29,8 @@ The gradients in q of biases 2 and 3 are the chain rule through the joint axes: 
 link's distances (autodiff of the potentials' scalar formulas) times their ``∇_q d``
 (:func:`jaxplan.geometry.link_clearance_gradient`, :func:`jaxplan.kinematics.point_gradients`),
 the values of ``jax.grad`` through the kinematics and every sphere without differentiating them. On
-a 2-core CPU (one table-top tree, 600 passes) that cut a pass 0.196 → 0.179 ms and its compile
-6.8 → 6.0 s, and ``plan_batch`` of 16 table-top problems 5.37 → 4.70 s (the optimisation log in
-BENCHMARKS.md).
+a 2-core CPU (one table-top tree, 600 passes, one process) that cut a pass 0.145 → 0.123 ms and its
+loop body 289 → 224 kernels (the optimisation log in BENCHMARKS.md).
 
 Every edge is checked densely: ``⌈‖Δ‖∞/resolution⌉`` evenly spaced samples, each
 :func:`jaxplan.geometry.is_free` with ``margin``. The sample buffers are static
