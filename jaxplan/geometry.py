@@ -262,16 +262,14 @@ def link_clearance_gradient(arm: Arm, scene: Scene, q: Array, frames: Array | No
     if frames is None:
         frames = fk(arm, q)
     c = sphere_centers(arm, q, frames)
-    L = arm.n_joints + 1
-    onehot = arm.sphere_link[:, None] == jnp.arange(L)[None, :]  # [S, L]
-    lead = (1,) * (c.ndim - 2)
     distances = lambda x: (lambda d: (jnp.sum(d), d))(nearest_obstacle_distances(scene, x, arm.sphere_radius.astype(x.dtype)))
     (_, d_s), normals = jax.value_and_grad(distances, has_aux=True)(c)  # [..., S], [..., S, 3]: one distance pass for both
-    table = jnp.where(onehot.reshape(lead + onehot.shape), d_s[..., :, None], FAR)
-    k = jnp.argmin(table, axis=-2)[..., :, None]  # [..., L, 1] each link's nearest sphere
+    table = _link_table(arm, d_s)
+    d = jnp.min(table, axis=-2)
+    k = jnp.argmin(table, axis=-2)[..., :, None]  # [..., n + 1, 1] each link's nearest sphere
     pick = lambda x: jnp.take_along_axis(x, k, axis=-2)
-    g = point_gradients(arm, frames, pick(c), jnp.arange(L), pick(normals))
-    return jnp.min(table, axis=-2), jnp.where(jnp.any(onehot, 0).reshape(lead + (L, 1)), g, 0.0)
+    g = point_gradients(arm, frames, pick(c), jnp.arange(arm.n_joints + 1), pick(normals))
+    return d, jnp.where((d < FAR)[..., None], g, 0.0)  # FAR: no spheres (or no obstacle slot, where the normal is 0 anyway)
 
 
 def clearance(arm: Arm, scene: Scene, q: Array) -> Array:
@@ -469,8 +467,13 @@ def near_distances(near: NearObstacles, centers: Array, radii: Array) -> Array:
     return d - radii.reshape(lead + radii.shape)
 
 
-def per_link_min(arm: Arm, d_sphere: Array) -> Array:
-    """[..., n + 1] the minimum of per-sphere values [..., S] over each link's spheres (FAR if none)."""
+def _link_table(arm: Arm, d_sphere: Array) -> Array:
+    """[..., S, n + 1]: per-sphere values [..., S] in their link's column, FAR elsewhere."""
     onehot = arm.sphere_link[:, None] == jnp.arange(arm.n_joints + 1)[None, :]  # [S, n+1]
     onehot = onehot.reshape((1,) * (d_sphere.ndim - 1) + onehot.shape)
-    return jnp.min(jnp.where(onehot, d_sphere[..., :, None], FAR), axis=-2)
+    return jnp.where(onehot, d_sphere[..., :, None], FAR)
+
+
+def per_link_min(arm: Arm, d_sphere: Array) -> Array:
+    """[..., n + 1] the minimum of per-sphere values [..., S] over each link's spheres (FAR if none)."""
+    return jnp.min(_link_table(arm, d_sphere), axis=-2)
