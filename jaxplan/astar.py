@@ -108,7 +108,7 @@ class AStarConfig:
     max_nodes: int = 3000
     max_path: int = 256
     expansions_per_round: int = 4
-    min_bucket: int = 64
+    min_bucket: int = 256
     chunk: int = 4096
     backend: str = "auto"
 
@@ -236,7 +236,7 @@ class _Search:
     finish_time: float = 0.0
 
 
-def _validate(arm, scenes, q_from, q_target, margin):
+def _validate(arm, scenes, q_from, q_target, margin, scene_index=None):
     check_arm(arm)
     if not isinstance(scenes, Scene):
         raise InputError(f"scenes must be a jaxplan Scene, got {type(scenes).__name__}")
@@ -251,12 +251,22 @@ def _validate(arm, scenes, q_from, q_target, margin):
         raise InputError(f"q_from {qs[0].shape} and q_target {qs[1].shape} must have the same shape [B, {n}]")
     B = qs[0].shape[0]
     gz = np.shape(scenes.ground_z)
-    if len(gz) > 1 or (len(gz) == 1 and gz[0] != B):
-        raise InputError(f"scenes must be unbatched or batched with leading axis B = {B}, got batch shape {gz}")
+    if scene_index is None:
+        if len(gz) > 1 or (len(gz) == 1 and gz[0] != B):
+            raise InputError(f"scenes must be unbatched or batched with leading axis B = {B}, got batch shape {gz}")
+    else:
+        if len(gz) != 1:
+            raise InputError(f"scene_index needs a batched scene (leading axis: the scenes indexed), got batch shape {gz}")
+        idx = np.asarray(scene_index)
+        if idx.shape != (B,) or not np.issubdtype(idx.dtype, np.integer):
+            raise InputError(f"scene_index must be [{B}] integers (one scene per problem), got {idx.dtype} of shape {idx.shape}")
+        if B and (idx.min() < 0 or idx.max() >= gz[0]):
+            raise InputError(f"scene_index values must lie in [0, {gz[0]}) (the scene batch), got {idx.min()} ... {idx.max()}")
+        scene_index = idx.astype(np.int32)
     m = as_float_array(margin, "margin")
     if m.ndim > 1 or (m.ndim == 1 and m.shape[0] != B):
         raise InputError(f"margin must be a scalar or [{B}] m, got shape {m.shape}")
-    return qs[0], qs[1], np.broadcast_to(m, (B,)).astype(np.float32)
+    return qs[0], qs[1], np.broadcast_to(m, (B,)).astype(np.float32), scene_index
 
 
 def _offsets(n: int, kind: str) -> np.ndarray:
@@ -295,6 +305,7 @@ def astar_batch(
     *,
     config: AStarConfig = AStarConfig(),
     margin: Array | float = 0.0,
+    scene_index: Array | None = None,
 ) -> AStarResult:
     """Plans B joint-space A* searches at once (eq. 13: ``g`` = Σ Euclidean step lengths, ``h`` = ‖q − q_target‖).
 
@@ -316,25 +327,31 @@ def astar_batch(
       q_target: [B, n] rad, targets (temporary targets of the escape, or the goals).
       config: static knobs, :class:`AStarConfig`.
       margin: scalar or [B] m, clearance every checked configuration must exceed.
+      scene_index: optional [B] ints: problem ``b`` searches in ``scenes[scene_index[b]]`` of a batched
+        scene of any size. A planner escaping a subset of its problems passes its whole scene batch
+        and the subset's indices: nothing is copied, and the host search's collision call keeps one
+        scene shape for every subset (one compile per row bucket, not per subset size).
 
     Returns:
       :class:`AStarResult`.
 
     Raises:
-      InputError: shapes not [B, n] with B >= 1, NaN/inf, scene batch size or margin shape not B.
+      InputError: shapes not [B, n] with B >= 1, NaN/inf, scene batch size or margin shape not B,
+        ``scene_index`` not [B] ints within the scene batch or given with an unbatched scene.
 
     Example:
       >>> res = astar_batch(arm, scene, q_stuck, q_temp, margin=0.02)   # escapes, [B, 6] each
       >>> res = astar_batch(arm, scene, q_start, q_goal)                # "joint-space A* alone" baseline
     """
     t0 = time.perf_counter()
-    q_from, q_target, margin = _validate(arm, scenes, q_from, q_target, margin)
+    q_from, q_target, margin, scene_index = _validate(arm, scenes, q_from, q_target, margin, scene_index)
     B = q_from.shape[0]
-    if np.ndim(scenes.ground_z) == 1:  # pad the scene batch to a power of two so the call compiles for few batch sizes
-        Bp = _next_pow2(B)
-        scenes = take_rows(scenes, np.minimum(np.arange(Bp), B - 1))
+    if np.ndim(scenes.ground_z) == 1 and scene_index is None:  # one scene per problem
+        scene_index = np.arange(B, dtype=np.int32)
+        if config.resolved_backend() == "host":  # padded to a power of two: few scene shapes, few compiles
+            scenes = take_rows(scenes, np.minimum(np.arange(_next_pow2(B)), B - 1))
     search = _device_run if config.resolved_backend() == "device" else _host_run
-    status, keys, expanded, finish, n_calls = search(arm, scenes, q_from, q_target, margin, config, t0)
+    status, keys, expanded, finish, n_calls = search(arm, scenes, scene_index, q_from, q_target, margin, config, t0)
 
     W = config.max_path
     path = np.repeat(q_from[:, None, :], W, axis=1)
@@ -356,8 +373,9 @@ def astar_batch(
     )
 
 
-def _host_run(arm, scenes, q_from, q_target, margin, cfg: AStarConfig, t0: float):
-    """The host search: per-problem heaps and dicts, one batched :func:`_rows_free` call per round.
+def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConfig, t0: float):
+    """The host search: per-problem heaps and dicts, one batched :func:`_rows_free` call per round
+    (``scene_index``: [B] scene of each problem in a batched ``scenes``, None for one shared scene).
 
     Returns (status [B] int32, lattice keys root→goal per problem (None unless SUCCESS), nodes
     expanded [B], finish times [B] s, device calls).
@@ -449,7 +467,8 @@ def _host_run(arm, scenes, q_from, q_target, margin, cfg: AStarConfig, t0: float
             q_rows[:R], b_rows[:R] = np.concatenate(rows), np.concatenate(row_b)
         n_chunks = max(1, Rp // cfg.chunk)
         free = np.asarray(
-            _rows_free(arm, scenes, q_rows, b_rows, np.asarray(margin[b_rows], np.float32), n_chunks=n_chunks)
+            _rows_free(arm, scenes, q_rows, b_rows if scene_index is None else scene_index[b_rows],
+                       np.asarray(margin[b_rows], np.float32), n_chunks=n_chunks)
         )
         n_calls += 1
 
@@ -500,15 +519,18 @@ def _host_run(arm, scenes, q_from, q_target, margin, cfg: AStarConfig, t0: float
     return status, keys, [s.expanded for s in searches], [s.finish_time for s in searches], n_calls
 
 
-def _device_run(arm, scenes, q_from, q_target, margin, cfg: AStarConfig, t0: float):
-    """The device search (:func:`_device_batch`) for B problems padded to a power of two; same returns
-    as :func:`_host_run` (every problem's finish time is the call's)."""
+def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConfig, t0: float):
+    """The device search (:func:`_device_batch`) for B problems padded to a power of two, each with
+    its own scene (one gather of ``scenes`` at ``scene_index``) or one shared scene (``scene_index``
+    None); same returns as :func:`_host_run` (every problem's finish time is the call's)."""
     B, n = q_from.shape
     Bp = _next_pow2(B)
     pad = lambda x: np.concatenate([x, np.repeat(x[:1], Bp - B, 0)])
     live = np.arange(Bp) < B
+    if scene_index is not None:
+        scenes = take_rows(scenes, pad(scene_index))
     out = _device_batch(arm, scenes, jnp.asarray(pad(q_from), jnp.float32), jnp.asarray(pad(q_target), jnp.float32),
-                        jnp.asarray(pad(margin)), jnp.asarray(live), scene_batched=np.ndim(scenes.ground_z) == 1,
+                        jnp.asarray(pad(margin)), jnp.asarray(live), scene_batched=scene_index is not None,
                         cfg=dataclasses.replace(cfg, max_path=2, min_bucket=1, chunk=1, backend="device"))  # only the search's knobs compile
     status, expanded, chain, on = (np.asarray(x)[:B] for x in out)
     keys = [chain[b, : on[b].sum()][::-1] if status[b] == Status.SUCCESS else None for b in range(B)]

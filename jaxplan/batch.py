@@ -628,7 +628,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                     segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
                 stats["apf_steps"][stuck] += r.steps
             else:
-                a = astar_batch(arm, _take(scene, stuck) if batched else scene, q_here, q_temp, config=config.astar, margin=m_b[stuck])
+                a = astar_batch(arm, scene, q_here, q_temp, config=config.astar, margin=m_b[stuck], scene_index=stuck if batched else None)
                 escaped, a_path, a_n = np.asarray(a.success), np.asarray(a.path), np.asarray(a.n_waypoints)
                 stats["astar_nodes"][stuck] += np.asarray(a.nodes_expanded)
                 for j, i in enumerate(stuck):
@@ -652,7 +652,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         idx = np.where(valid)[0]
         tick("astar", 0, len(idx))
         if len(idx):
-            a = astar_batch(arm, _take(scene, idx) if batched else scene, qs[idx], qg[idx], config=config.astar, margin=m_b[idx])
+            a = astar_batch(arm, scene, qs[idx], qg[idx], config=config.astar, margin=m_b[idx], scene_index=idx if batched else None)
             stats["astar_nodes"][idx] = np.asarray(a.nodes_expanded)
             ok = np.asarray(a.success)
             for j, i in enumerate(idx):

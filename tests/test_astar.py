@@ -166,6 +166,27 @@ def test_batched_scenes_match_single_scenes(ur5, backend):
     assert int(res.n_waypoints[0]) > int(res.n_waypoints[1])  # the wall forces a detour
 
 
+@BACKENDS
+def test_scene_index_picks_each_problems_scene_from_a_larger_batch(ur5, backend):
+    """Problems searched in scenes[scene_index[b]] of a batch of three equal the same problems with
+    their scenes gathered, and a subset of other sizes keeps the host search's one compiled call."""
+    wall, empty, high = _wall(), jp.scene.from_primitives(), _wall(theta=0.15, top=0.25)
+    scenes = jp.scene.stack([wall, empty, high])
+    idx = np.array([2, 0, 2, 1])
+    qa, qb = np.stack([HOME] * 4), np.stack([_pan(0.6)] * 4)
+    cfg = dataclasses.replace(CFG, backend=backend)
+    res = astar_batch(ur5, scenes, qa, qb, config=cfg, scene_index=idx)
+    ref = astar_batch(ur5, jp.scene.stack([(wall, empty, high)[i] for i in idx]), qa, qb, config=cfg)
+    for field in ("status", "nodes_expanded", "n_waypoints", "path"):
+        np.testing.assert_array_equal(np.asarray(getattr(res, field)), np.asarray(getattr(ref, field)), err_msg=field)
+    assert int(res.n_waypoints[1]) > int(res.n_waypoints[3])  # the wall (scene 0) forces a detour, the empty scene none
+    if backend == "host":
+        before = astar._TRACES[0]
+        sub = astar_batch(ur5, scenes, qa[:3], qb[:3], config=cfg, scene_index=idx[1:])  # 3 problems, same scenes
+        assert astar._TRACES[0] == before
+        np.testing.assert_array_equal(np.asarray(sub.path), np.asarray(res.path[1:]))
+
+
 def test_new_scene_or_margin_does_not_recompile(ur5):
     qa, qb = HOME[None], _pan(0.3)[None]
     astar_batch(ur5, _wall(), qa, qb, config=CFG)
@@ -236,6 +257,15 @@ def test_input_errors(ur5):
         astar_batch(ur5, scene, q, q, margin=np.zeros(3))
     with pytest.raises(InputError, match="scenes"):
         astar_batch(ur5, None, q, q)
+    pair = jp.scene.stack([scene, scene])
+    with pytest.raises(InputError, match=r"scene_index values must lie in \[0, 2\).*got 2"):
+        astar_batch(ur5, pair, q, q, scene_index=[2])
+    with pytest.raises(InputError, match=r"scene_index must be \[1\] integers.*shape \(2,\)"):
+        astar_batch(ur5, pair, q, q, scene_index=[0, 1])
+    with pytest.raises(InputError, match="scene_index must be .* integers.*float"):
+        astar_batch(ur5, pair, q, q, scene_index=[0.0])
+    with pytest.raises(InputError, match="scene_index needs a batched scene"):
+        astar_batch(ur5, scene, q, q, scene_index=[0])
     with pytest.raises(ConfigError, match="neighbours"):
         AStarConfig(neighbours="diag")
     with pytest.raises(ConfigError, match="step"):
