@@ -10,6 +10,10 @@ benchmark arm) with ``--method``:
 3. **cache, warm**: a new process with that folder: its first call loads the executables
    instead of compiling them (the warm start).
 
+Processes 1 and 3 run ``--repeats`` times (default 3; a 2-core CPU's compile times vary by a
+third within the hour); the reported cold compile (first − second call) and warm-start overhead
+are the medians, every run's value beside them.
+
 Each process reports its import time, problem set-up time, first-call and second-call times and its
 whole wall time. Writes ``<out>/05_cold_warm.json``.
 
@@ -26,6 +30,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _bench
@@ -89,6 +95,8 @@ def main(argv=None) -> dict:
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache-only", action="store_true", help="skip the no-cache process (the cache-cold one compiles too)")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="no-cache and cache-warm processes each run this many times; the figures are their medians")
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -102,19 +110,30 @@ def main(argv=None) -> dict:
     if args.small:
         args.B, args.method, args.arm = 1, "apf", "ur5"  # the cheapest pipeline: a smoke test of the mechanics
     passed = ["--B", str(args.B), "--method", args.method, "--arm", args.arm, "--seed", str(args.seed)]
+    if args.repeats < 1:
+        raise SystemExit(f"--repeats must be >= 1, got {args.repeats}")
+    reps = 1 if args.small else args.repeats
     rows = []
     with tempfile.TemporaryDirectory(prefix="jaxplan_cache_") as cache:
-        runs = (("no cache", None), ("cache, cold", cache), ("cache, warm", cache))
-        for label, c in runs[1:] if (args.small or args.cache_only) else runs:  # the two cache runs only
+        runs = ([] if (args.small or args.cache_only) else [("no cache", None)] * reps) + [("cache, cold", cache)] + [("cache, warm", cache)] * reps
+        for label, c in runs:
             r = run_child(passed, c)
             r["run"] = label
             rows.append(r)
             print(f"{label:>12}: first call {r['first_call_s']:7.2f} s, second {r['second_call_s']:6.2f} s, "
                   f"import {r['import_s']:.1f} s, process {r['process_wall_s']:.1f} s, cache files {r['cache_files']}")
+    over = lambda r: r["first_call_s"] - r["second_call_s"]  # what a first call costs beyond planning: compiling or loading
+    cold = [r for r in rows if r["run"] == "no cache"] or [r for r in rows if r["run"] == "cache, cold"]
+    warm = [r for r in rows if r["run"] == "cache, warm"]
+    med = lambda rs, f: float(np.median([f(r) for r in rs]))
     out = {"experiment": NAME, "command": _bench.command_line(), "B": args.B, "method": args.method,
-           "problems": "tabletop20 (1 scene)", **_bench.device_info(), "rows": rows,
-           "cold_compile_s": rows[0]["first_call_s"] - rows[0]["second_call_s"],
-           "warm_start_first_call_s": rows[-1]["first_call_s"], "warm_start_process_s": rows[-1]["process_wall_s"]}
+           "problems": "tabletop20 (1 scene)", **_bench.device_info(), "repeats": reps, "rows": rows,
+           "cold_compile_s": med(cold, over), "cold_compile_runs_s": [over(r) for r in cold],
+           "warm_start_over_s": med(warm, over), "warm_start_over_runs_s": [over(r) for r in warm],
+           "warm_start_first_call_s": med(warm, lambda r: r["first_call_s"]),
+           "warm_start_process_s": med(warm, lambda r: r["process_wall_s"])}
+    print(f"cold compile (median of {len(cold)}): {out['cold_compile_s']:.2f} s; warm start beyond a warm call "
+          f"(median of {len(warm)}): {out['warm_start_over_s']:.2f} s")
     _bench.write_json(args.out, NAME, out)
     return out
 

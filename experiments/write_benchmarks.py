@@ -215,15 +215,29 @@ def section_04(r: dict[str, Any]) -> str:
     ])
 
 
+def _warm_over(r: dict[str, Any]) -> float:
+    """05's warm-start overhead: the median over its cache-warm processes (older results: the last process)."""
+    if "warm_start_over_s" in r:
+        return r["warm_start_over_s"]
+    w = r["rows"][-1]
+    return w["first_call_s"] - w["second_call_s"]
+
+
+def _of_runs(r: dict[str, Any], key: str) -> str:
+    """' (median of 3: a, b, c s)' where 05 repeated the processes, else ''."""
+    v = r.get(key) or []
+    return f" (median of {len(v)}: {', '.join(num(x) for x in v)} s)" if len(v) > 1 else ""
+
+
 def section_05(r: dict[str, Any]) -> str:
     rows = [[x["run"], num(x["first_call_s"]), num(x["second_call_s"]), num(x["import_s"]), num(x["setup_s"]), num(x["process_wall_s"]),
              x["cache_files"]] for x in r["rows"]]
     return head(r) + "\n".join([
-        f"`plan_batch` (method `{r['method']}`) on B = {r['B']} problems ({r['problems']}), three fresh processes. "
-        f"Cold compile (first − second call of the first process): {num(r['cold_compile_s'])} s; warm start (first call of a process that "
-        f"finds the persistent cache): {num(r['warm_start_first_call_s'])} s, of which "
-        f"{num(r['rows'][-1]['first_call_s'] - r['rows'][-1]['second_call_s'])} s beyond a warm call (loading, tracing), whole process "
-        f"{num(r['warm_start_process_s'])} s.", "",
+        f"`plan_batch` (method `{r['method']}`) on B = {r['B']} problems ({r['problems']}), {len(r['rows'])} fresh processes. "
+        f"Cold compile (first − second call of a process without a cache): {num(r['cold_compile_s'])} s"
+        f"{_of_runs(r, 'cold_compile_runs_s')}; warm start (first call of a process that finds the persistent cache): "
+        f"{num(r['warm_start_first_call_s'])} s, of which {num(_warm_over(r))} s beyond a warm call (loading, tracing)"
+        f"{_of_runs(r, 'warm_start_over_runs_s')}, whole process {num(r['warm_start_process_s'])} s.", "",
         table(["process", "first call s", "second call s", "import s", "set-up s", "process s", "cache files"], rows),
     ])
 
@@ -321,12 +335,13 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
     cw = _get(results, "05_cold_warm", False)
     if cw:
         r = cw[0]
-        add("CPU cold compile of `plan_batch` ≤ 30 s", f"{num(r['cold_compile_s'])} s (method {r['method']}, B = {r['B']})", where(r),
+        add("CPU cold compile of `plan_batch` ≤ 30 s", f"{num(r['cold_compile_s'])} s{_of_runs(r, 'cold_compile_runs_s')} "
+            f"(method {r['method']}, B = {r['B']})", where(r),
             r["cold_compile_s"] <= 30 if r["method"] == "research" else None)
-        w = r["rows"][-1]
-        over = w["first_call_s"] - w["second_call_s"]  # what the first call costs beyond planning itself
-        add("Warm start with the persistent cache ≤ 3 s", f"first call {num(w['first_call_s'])} s = planning {num(w['second_call_s'])} s + "
-            f"load/trace {num(over)} s; process {num(r['warm_start_process_s'])} s", where(r), over <= 3 if r["method"] == "research" else None)
+        over = _warm_over(r)
+        add("Warm start with the persistent cache ≤ 3 s", f"first call {num(r['warm_start_first_call_s'])} s, of which load/trace "
+            f"{num(over)} s beyond planning{_of_runs(r, 'warm_start_over_runs_s')}; process {num(r['warm_start_process_s'])} s", where(r),
+            over <= 3 if r["method"] == "research" else None)
     else:
         add("CPU cold compile of `plan_batch` ≤ 30 s", "-", "-", None)
         add("Warm start with the persistent cache ≤ 3 s", "-", "-", None)

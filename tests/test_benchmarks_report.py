@@ -112,6 +112,29 @@ def test_every_section_and_target(tmp_path):
     assert "50,000 plans/s" in text and "3.00e+09 configs/s" in text  # measured values appear as written by the scripts
 
 
+def test_repeated_cold_warm_runs_report_their_medians(tmp_path):
+    """05 with --repeats: the verdicts read the medians of the repeated processes (not the last one),
+    and every run's value is listed beside them."""
+    wb = _load()
+    outs = _outputs(False, plans_per_s=2.0, configs_per_s=5e4, latency_s=2.0)
+    r = outs["05_cold_warm"]
+    row = lambda run, f: {"run": run, "import_s": 1.0, "setup_s": 2.0, "first_call_s": f, "second_call_s": 1.0, "success": 1.0,
+                          "cache_files": 30, "process_wall_s": f + 5}
+    r["rows"] = [row("no cache", 25.0), row("no cache", 41.0), row("no cache", 30.0), row("cache, cold", 40.0),
+                 row("cache, warm", 3.5), row("cache, warm", 5.5), row("cache, warm", 3.8)]  # the last warm run alone: 2.8 s
+    # warm_start_over_s is the script's median; 3.5 s (not met) differs from the last run's 2.8 s (met), so the verdict shows which is read
+    r.update(repeats=3, cold_compile_s=29.0, cold_compile_runs_s=[24.0, 40.0, 29.0], warm_start_over_s=3.5,
+             warm_start_over_runs_s=[2.5, 4.5, 2.8], warm_start_first_call_s=3.8, warm_start_process_s=8.8)
+    _write(tmp_path / "cpu", outs)
+    out = tmp_path / "BENCHMARKS.md"
+    assert wb.main(["--results", str(tmp_path / "cpu"), "--out", str(out)]) == 0
+    text = out.read_text()
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ") and "verdict" not in line}
+    assert "**met**" in rows["CPU cold compile of `plan_batch` ≤ 30 s"] and "(median of 3: 24, 40, 29 s)" in rows["CPU cold compile of `plan_batch` ≤ 30 s"]
+    assert "not met" in rows["Warm start with the persistent cache ≤ 3 s"] and "load/trace 3.5 s" in rows["Warm start with the persistent cache ≤ 3 s"]
+    assert "7 fresh processes" in text
+
+
 def test_report_names_when_and_on_what_code(tmp_path):
     """A result that recorded its date and commit shows them (machine line and targets table); one
     written before the JSON kept them says so instead of showing nothing."""
