@@ -260,7 +260,7 @@ def _validate(arm, scenes, q_from, q_target, margin, scene_index=None):
         idx = np.asarray(scene_index)
         if idx.shape != (B,) or not np.issubdtype(idx.dtype, np.integer):
             raise InputError(f"scene_index must be [{B}] integers (one scene per problem), got {idx.dtype} of shape {idx.shape}")
-        if B and (idx.min() < 0 or idx.max() >= gz[0]):
+        if idx.min() < 0 or idx.max() >= gz[0]:  # (B >= 1 was checked above)
             raise InputError(f"scene_index values must lie in [0, {gz[0]}) (the scene batch), got {idx.min()} ... {idx.max()}")
         scene_index = idx.astype(np.int32)
     m = as_float_array(margin, "margin")
@@ -346,11 +346,12 @@ def astar_batch(
     t0 = time.perf_counter()
     q_from, q_target, margin, scene_index = _validate(arm, scenes, q_from, q_target, margin, scene_index)
     B = q_from.shape[0]
+    backend = config.resolved_backend()
     if np.ndim(scenes.ground_z) == 1 and scene_index is None:  # one scene per problem
         scene_index = np.arange(B, dtype=np.int32)
-        if config.resolved_backend() == "host":  # padded to a power of two: few scene shapes, few compiles
+        if backend == "host":  # padded to a power of two: few scene shapes, few compiles (the device run gathers its own)
             scenes = take_rows(scenes, np.minimum(np.arange(_next_pow2(B)), B - 1))
-    search = _device_run if config.resolved_backend() == "device" else _host_run
+    search = _device_run if backend == "device" else _host_run
     status, keys, expanded, finish, n_calls = search(arm, scenes, scene_index, q_from, q_target, margin, config, t0)
 
     W = config.max_path
