@@ -251,11 +251,11 @@ def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, 
     """Dense re-check, smoothing, lengths and timing of B padded paths."""
 
     def one(arm, s, p, c, k, resolution, margin):
-        free = smoothing.path_free(arm, s, p, c, resolution, margin)
-        if do_smooth:
-            sm = smoothing.smooth(arm, s, p, c, k, n_out=n_out, resolution=resolution, margin=margin)
-            p2, c2, used = sm.path, sm.n_waypoints, sm.used_smoothed
+        if do_smooth:  # the input's dense re-check shares the curve's collision call
+            sm = smoothing.smooth(arm, s, p, c, k, n_out=n_out, resolution=resolution, margin=margin, check_input=smoothing.PATH_SAMPLES)
+            free, p2, c2, used = sm.input_free, sm.path, sm.n_waypoints, sm.used_smoothed
         else:
+            free = smoothing.path_free(arm, s, p, c, resolution, margin)
             p2, c2, used = p, c, jnp.bool_(False)
         _, duration = smoothing.time_scale(arm, p2, c2, curve=used)  # a smoothed curve runs without stops
         return dict(

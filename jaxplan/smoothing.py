@@ -18,6 +18,7 @@ whole segment against obstacles, and ``margin ≥ max(motion_bound)`` also again
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -32,7 +33,7 @@ from .scene import Scene
 Array = jax.Array
 
 __all__ = [
-    "SmoothResult", "motion_bound", "segment_free", "path_free", "shortcut", "clamped_knots",
+    "SmoothResult", "motion_bound", "segment_free", "path_free", "paths_free", "shortcut", "clamped_knots",
     "bspline_basis", "bspline", "reduce_inflections", "resample", "fit_bspline_lsq", "smooth",
     "time_scale", "sample_trajectory", "path_length", "ee_path_length",
 ]  # fmt: skip
@@ -160,10 +161,13 @@ def densify_samples(path: Array, n_waypoints: Array, k: Array, M: int) -> tuple[
     return q, m[None] < cum[:, -1:] + 1
 
 
+#: Default static sample capacity of a whole-path check (:func:`path_free`).
+PATH_SAMPLES = 1024
+
 
 def path_free(
     arm: Arm, scene: Scene, path: Array, n_waypoints: Array, resolution: Array | float,
-    margin: Array | float = 0.0, *, max_samples: int = 1024,
+    margin: Array | float = 0.0, *, max_samples: int = PATH_SAMPLES,
 ) -> Array:
     """[] bool: the whole path ``[W, n]`` rad, sampled at most ``resolution`` apart, is free.
 
@@ -171,12 +175,26 @@ def path_free(
     short steps costs no more than one long segment of the same length. A path that needs more than
     ``max_samples`` (static) samples at this resolution is reported not free (conservative).
     """
-    path, c = _canonical(path, n_waypoints)
-    res = jnp.asarray(resolution, path.dtype)
-    k = segment_counts(path[None], c[None], res)
-    q, mask = densify_samples(path[None], c[None], k, max_samples)
-    fits = jnp.sum(k) + 1 <= max_samples
-    return fits & jnp.all(is_free(arm, scene, q[0], margin) | ~mask[0])
+    return paths_free(arm, scene, [(path, n_waypoints, max_samples)], resolution, margin)[0]
+
+
+def paths_free(
+    arm: Arm, scene: Scene, paths: Sequence[tuple[Array, Array, int]], resolution: Array | float,
+    margin: Array | float = 0.0,
+) -> Array:
+    """[P] bool: :func:`path_free` of P paths ``(path [W_p, n], n_waypoints [], max_samples)`` of any
+    capacities, their samples checked in one :func:`jaxplan.geometry.is_free` call (one collision
+    program where P separate checks would compile P)."""
+    samples, masks, fits = [], [], []
+    for path, n_waypoints, max_samples in paths:
+        path, c = _canonical(path, n_waypoints)
+        res = jnp.asarray(resolution, path.dtype)
+        k = segment_counts(path[None], c[None], res)
+        q, mask = densify_samples(path[None], c[None], k, max_samples)
+        samples.append(q[0]), masks.append(mask[0]), fits.append(jnp.sum(k) + 1 <= max_samples)
+    ok = is_free(arm, scene, jnp.concatenate(samples), margin) | ~jnp.concatenate(masks)
+    ends = np.cumsum([0] + [len(q) for q in samples])
+    return jnp.stack([f & jnp.all(ok[a:b]) for f, a, b in zip(fits, ends[:-1], ends[1:])])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -400,11 +418,14 @@ class SmoothResult(NamedTuple):
       n_waypoints: [] int32 count (``n_out`` when smoothed, the shortcut count otherwise).
       used_smoothed: [] bool, False when the B-spline failed the re-check and the shortcut path
         was returned.
+      input_free: [] bool, :func:`path_free` of the input path when ``smooth(..., check_input=M)``
+        asked for it (None otherwise).
     """
 
     path: Array
     n_waypoints: Array
     used_smoothed: Array
+    input_free: Array | None = None
 
 
 def smooth(
@@ -412,7 +433,7 @@ def smooth(
     n_out: int = 64, resolution: Array | float = 0.05, margin: Array | float = 0.0,
     n_iters: int = 64, n_control: int = 12, degree: int = 4, n_fit: int = 128,
     angle_threshold: Array | float = np.pi / 4, strength: Array | float = 0.25,
-    max_samples: int = 128, curve_samples: int = 8,
+    max_samples: int = 128, curve_samples: int = 8, check_input: int = 0,
 ) -> SmoothResult:
     """Shortcut → inflection reduction → degree-4 B-spline LSQ fit → dense resample, re-checked (§III.C).
 
@@ -431,6 +452,9 @@ def smooth(
       n_out: static output capacity (≥ W). resolution: rad. margin: m.
       n_iters, max_samples: static, for :func:`shortcut`. n_control, degree, n_fit: static fit sizes.
       angle_threshold, strength: :func:`reduce_inflections` (eq. 15). curve_samples: static.
+      check_input: static; when > 0, the input path is also re-checked with :func:`path_free` at
+        ``max_samples=check_input``, in the same collision call as the curve (one collision
+        program instead of two when a caller needs both), into ``SmoothResult.input_free``.
 
     Returns:
       :class:`SmoothResult` ``(path [n_out, n], n_waypoints [], used_smoothed [])``.
@@ -449,10 +473,13 @@ def smooth(
     ctrl = fit_bspline_lsq(resample(pr, cr, n_fit), n_control, degree)
     curve = bspline(ctrl, degree, n_out)
     curve = curve.at[0].set(ps[0]).at[-1].set(ps[cs - 1])
-    ok = (cs > 2) & path_free(arm, scene, curve, jnp.int32(n_out), resolution, margin, max_samples=max(curve_samples * n_out, 1024))
+    checks = [(curve, jnp.int32(n_out), max(curve_samples * n_out, 1024))]
+    checks += [(path, n_waypoints, check_input)] if check_input > 0 else []
+    free = paths_free(arm, scene, checks, resolution, margin)
+    ok = (cs > 2) & free[0]
     fallback = ps[jnp.minimum(jnp.arange(n_out), cs - 1)]
     out = jnp.where(ok, curve, fallback)
-    return SmoothResult(out, jnp.where(ok, jnp.int32(n_out), cs).astype(jnp.int32), ok)
+    return SmoothResult(out, jnp.where(ok, jnp.int32(n_out), cs).astype(jnp.int32), ok, free[1] if check_input > 0 else None)
 
 
 # ---------------------------------------------------------------------------------------------

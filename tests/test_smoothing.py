@@ -282,6 +282,22 @@ def test_fallback_when_smoothing_would_collide(ur5, problems):
     assert _dense_min_clearance(ur5, tight, multi.path[4], n) > 0.0
 
 
+def test_smooth_rechecks_its_input_in_the_same_collision_call(ur5, problems):
+    """``check_input``: ``input_free`` is the input path's own check, not the curve's — the L path
+    hugging the obstacle is free while its one-attempt spline collides (the fallback case above),
+    and a path through the obstacle is not free — and the smoothing is the one without it."""
+    bad = _pad([Q_START, 0.5 * (Q_START + Q_GOAL), Q_GOAL])[0]  # its middle waypoint puts the tool in the sphere
+    assert _dense_min_clearance(ur5, problems["tight"], bad, 3) < 0.0
+    paths, ns = jnp.stack([problems["paths"][4], bad]), jnp.int32([3, 3])
+    keys = jnp.stack([problems["keys"][4]] * 2)
+    kw = {**SMOOTH_KW, "n_iters": 1}
+    res = jax.jit(jax.vmap(lambda p, n, k: sm.smooth(ur5, problems["tight"], p, n, k, **kw, check_input=sm.PATH_SAMPLES)))(paths, ns, keys)
+    assert np.asarray(res.input_free).tolist() == [True, False]
+    assert not bool(res.used_smoothed[0]) and int(res.n_waypoints[0]) == 3  # as without the input check
+    np.testing.assert_array_equal(np.asarray(res.path[0, :3]), np.asarray(paths[0, :3]))
+    assert sm.smooth(ur5, problems["tight"], paths[0], ns[0], keys[0], **kw).input_free is None
+
+
 def test_smooth_vmap_equals_loop(ur5, problems):
     res = problems["res"]
     for b in range(5):
