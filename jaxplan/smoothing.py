@@ -161,7 +161,7 @@ def densify_samples(path: Array, n_waypoints: Array, k: Array, M: int) -> tuple[
     return q, m[None] < cum[:, -1:] + 1
 
 
-#: Default static sample capacity of a whole-path check (:func:`path_free`).
+#: Default static sample capacity of a whole-path check (:func:`path_free`; at least this for the smoothed curve's).
 PATH_SAMPLES = 1024
 
 
@@ -457,7 +457,7 @@ def smooth(
         program instead of two when a caller needs both), into ``SmoothResult.input_free``.
 
     Returns:
-      :class:`SmoothResult` ``(path [n_out, n], n_waypoints [], used_smoothed [])``.
+      :class:`SmoothResult` ``(path [n_out, n], n_waypoints [], used_smoothed [], input_free [] or None)``.
 
     Raises:
       ConfigError: ``n_out`` smaller than the input capacity W.
@@ -473,7 +473,7 @@ def smooth(
     ctrl = fit_bspline_lsq(resample(pr, cr, n_fit), n_control, degree)
     curve = bspline(ctrl, degree, n_out)
     curve = curve.at[0].set(ps[0]).at[-1].set(ps[cs - 1])
-    checks = [(curve, jnp.int32(n_out), max(curve_samples * n_out, 1024))]
+    checks = [(curve, jnp.int32(n_out), max(curve_samples * n_out, PATH_SAMPLES))]
     checks += [(path, n_waypoints, check_input)] if check_input > 0 else []
     free = paths_free(arm, scene, checks, resolution, margin)
     ok = (cs > 2) & free[0]
