@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .geometry import FAR, KIND_ID, is_free, obstacle_table, near_distances, near_obstacles, obstacle_distances, per_link_min, self_contact, within_limits
-from .kinematics import Arm, fk, sphere_centers
+from .kinematics import Arm, fk, point_gradients, sphere_centers
 from .potentials import REPULSIVE_FORMS, APFParams, potential, potential_terms
 from .scene import Scene
 from .smoothing import lever_arms
@@ -336,10 +336,15 @@ def reach_point(arm: Arm, q: Array, target: Array, iters: int = 40, damping: flo
       [n] rad.
     """
 
+    eye = jnp.eye(3, dtype=q.dtype)
+    on_last = jnp.full((3,), arm.n_joints)  # the tool is fixed to the last link
+
     def step(qi, _):
-        J = jax.jacobian(lambda x: tool_point(arm, x))(qi)  # [3, n]
-        e = target - tool_point(arm, qi)
-        dq = J.T @ jnp.linalg.solve(J @ J.T + damping**2 * jnp.eye(3, dtype=J.dtype), e)
+        frames = fk(arm, qi)
+        C = frames[-1, :3, 3]
+        J = point_gradients(arm, frames, jnp.broadcast_to(C, (3, 3)), on_last, eye)  # [3, n] positional Jacobian
+        e = target - C
+        dq = J.T @ jnp.linalg.solve(J @ J.T + damping**2 * eye, e)
         dq = dq / jnp.maximum(1.0, jnp.max(jnp.abs(dq)) / 0.2)  # at most 0.2 rad a joint per iteration
         return jnp.clip(qi + dq, arm.lower, arm.upper), None
 
