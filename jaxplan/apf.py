@@ -201,16 +201,22 @@ def apf_advance(arm: Arm, scene: Scene, c: _Carry, q_goal: Array, params: APFPar
             toward = c.q + dq * jnp.minimum(1.0, params.step / jnp.maximum(size, 1e-12))
             cands = jnp.concatenate([cands, toward[None]])
         cands = jnp.clip(cands, arm.lower[None], arm.upper[None])
+        # One FK of everything the step looks at: the arm now (broad phase), the candidates, their
+        # edges' interior samples and the stall test's earlier waypoint (eq. 9).
+        K, E = cands.shape[0], config.edge_checks
+        back = jnp.maximum(c.count - config.window, 0)  # < c.count (window >= 1): a stored waypoint
+        ts = [k / (E + 1) for k in range(1, E + 1)]
+        q_all = jnp.concatenate([c.q[None], cands] + [c.q[None] + t * (cands - c.q[None]) for t in ts] + [c.path[back][None]])
+        frames_all = fk(arm, q_all)
+        sc_all = sphere_centers(arm, q_all, frames_all)
+        frames, C_back = frames_all[1 : K + 1], frames_all[-1, -1, :3, 3]
         # Broad phase once per step: each sphere keeps the few obstacles it can reach within one step.
-        near = near_obstacles(scene, sphere_centers(arm, c.q), slack + arm.sphere_radius, reach, config.near_k, margin)
-        frames = fk(arm, cands)
-        sc = sphere_centers(arm, cands, frames)
-        d_link = per_link_min(arm, near_distances(near, sc, arm.sphere_radius))  # [K, n+1], shared by field and test
-        free = within_limits(arm, cands) & (jnp.min(d_link, -1) > margin) & ~self_contact(arm, sc) & ~near.overflow
-        for k in range(1, config.edge_checks + 1):
-            t = k / (config.edge_checks + 1)
-            mid = sphere_centers(arm, c.q[None] + t * (cands - c.q[None]))
-            free &= (jnp.min(near_distances(near, mid, arm.sphere_radius), -1) > margin) & ~self_contact(arm, mid)
+        near = near_obstacles(scene, sc_all[0], slack + arm.sphere_radius, reach, config.near_k, margin)
+        tested = sc_all[1 : K * (E + 1) + 1]  # candidates, then each interior sample of every edge
+        d = near_distances(near, tested, arm.sphere_radius)
+        ok = (jnp.min(d, -1) > margin) & ~self_contact(arm, tested)
+        d_link = per_link_min(arm, d[:K])  # [K, n+1], shared by field and test
+        free = within_limits(arm, cands) & jnp.all(ok.reshape(E + 1, K), axis=0) & ~near.overflow
         U_att, U_rep, U_q = potential_terms(
             arm, scene, cands, jnp.broadcast_to(q_goal, cands.shape), params, config.repulsive, frames=frames, d_link=d_link
         )
@@ -223,15 +229,14 @@ def apf_advance(arm: Arm, scene: Scene, c: _Carry, q_goal: Array, params: APFPar
         # Goal tests: the joint-space tolerance (then step onto the goal), or the effective range d1
         # of the end point (the caller connects the last stretch: a dense check under vmap would
         # cost every problem every step).
-        C_new = tool_point(arm, q_new)
+        C_new = frames[best, -1, :3, 3]
         d_goal = jnp.linalg.norm(C_new - C_goal)
         close = jnp.max(jnp.abs(q_new - q_goal)) <= params.goal_tol
         reached = any_free & (close | (d_goal <= params.d1))
         path = jnp.where(close, path.at[count].set(q_goal), path)
         count = jnp.where(close & any_free, count + 1, count)
         # Eq. 9: d(C_i, C_{i-n}) <= η while d(C_i, C_goal) > d1.
-        back = jnp.maximum(count - 1 - config.window, 0)
-        moved = jnp.linalg.norm(C_new - tool_point(arm, c.path[back]))
+        moved = jnp.linalg.norm(C_new - C_back)
         stalled = (c.i + 1 >= config.window) & (moved <= params.eta) & (d_goal > params.d1)
         status = jnp.where(
             ~any_free,

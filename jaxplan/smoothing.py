@@ -69,20 +69,17 @@ def lever_arms(arm: Arm) -> Array:
     tn = _norm(t)
     C = jnp.concatenate([jnp.zeros(1, tn.dtype), jnp.cumsum(tn)])  # C[m] = Σ_{i<m} ‖t_i‖
     c = arm.sphere_center  # [S, 3] in the sphere's link frame
-    k = arm.sphere_link  # [S]; link k is moved by joints 0..k-1
-    cn = _norm(c)
+    k = arm.sphere_link[:, None]  # [S, 1]; link k is moved by joints 0..k-1
+    j = np.arange(n)[None, :]  # [1, n], joint j (0-based) turns link j+1
 
     def perp(p, ax):
         return _norm(p - jnp.sum(p * ax, -1, keepdims=True) * ax)
 
-    cols = []
-    for j in range(n):
-        own = perp(c, jnp.broadcast_to(a[j], c.shape))  # sphere on link j+1
-        nxt = perp(t[min(j + 1, n - 1)], a[j])  # origin of link j+2 from joint j's axis
-        chain = jnp.where(j + 2 < k, C[k] - C[min(j + 2, n)], 0.0)  # ‖o_{j+2} → o_k‖ bound
-        r = jnp.where(k == j + 1, own, nxt + chain + cn)
-        cols.append(jnp.where(j + 1 <= k, r, 0.0))
-    return jnp.stack(cols, axis=-1)
+    own = perp(c[:, None, :], a[None, :, :])  # [S, n], the sphere on link j+1
+    nxt = perp(t[np.minimum(np.arange(n) + 1, n - 1)], a)[None, :]  # [1, n], origin of link j+2 from joint j's axis
+    chain = jnp.where(j + 2 < k, C[k] - C[np.minimum(j + 2, n)], 0.0)  # [S, n], ‖o_{j+2} → o_k‖ bound
+    r = jnp.where(k == j + 1, own, nxt + chain + _norm(c)[:, None])
+    return jnp.where(j + 1 <= k, r, 0.0)
 
 
 def motion_bound(arm: Arm, resolution: Array | float) -> Array:
