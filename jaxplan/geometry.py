@@ -183,18 +183,16 @@ def _distance_columns(scene: Scene, centers: Array) -> list[tuple[Array, Array]]
     def lift(x: Array) -> Array:  # [N, ...] -> [1.., 1, N, ...] aligned with p (no implicit rank promotion)
         return x.reshape(lead + x.shape)
 
-    scene = jax.tree.map(lift, scene)
-    return [
-        (point_sphere(p, scene.sphere_center, scene.sphere_radius), scene.sphere_mask),
-        (point_capsule(p, scene.capsule_a, scene.capsule_b, scene.capsule_radius), scene.capsule_mask),
-        (point_box(p, scene.box_center, scene.box_rot, scene.box_half), scene.box_mask),
-        (
-            point_cylinder(p, scene.cylinder_center, scene.cylinder_rot, scene.cylinder_radius, scene.cylinder_half_length),
-            scene.cylinder_mask,
-        ),
-        (point_ellipsoid(p, scene.ellipsoid_center, scene.ellipsoid_rot, scene.ellipsoid_radii), scene.ellipsoid_mask),
-        (point_ground(p, scene.ground_z[..., None]), scene.has_ground[..., None]),
+    s = jax.tree.map(lift, scene)
+    kernels = [
+        (s.sphere_mask, lambda: point_sphere(p, s.sphere_center, s.sphere_radius)),
+        (s.capsule_mask, lambda: point_capsule(p, s.capsule_a, s.capsule_b, s.capsule_radius)),
+        (s.box_mask, lambda: point_box(p, s.box_center, s.box_rot, s.box_half)),
+        (s.cylinder_mask, lambda: point_cylinder(p, s.cylinder_center, s.cylinder_rot, s.cylinder_radius, s.cylinder_half_length)),
+        (s.ellipsoid_mask, lambda: point_ellipsoid(p, s.ellipsoid_center, s.ellipsoid_rot, s.ellipsoid_radii)),
+        (s.has_ground[..., None], lambda: point_ground(p, s.ground_z[..., None])),
     ]
+    return [(f(), m) for m, f in kernels if m.shape[-1]]  # a kind without slots adds no code to the program
 
 
 def _pair_norms_rows(centers: Array, i: Array, j: Array) -> Array:

@@ -166,7 +166,7 @@ def from_primitives(
 
     def put(kind: str, arrays: list[np.ndarray]) -> None:
         n = len(arrays[0])
-        cap = int(capacity.get(kind, max(n, 1)))
+        cap = int(capacity.get(kind, max(n, 1) if kind == "sphere" else n))  # one masked sphere slot keeps an empty scene's tables non-empty
         if cap < n:
             raise SceneError(f"capacity[{kind!r}] = {cap} is smaller than the {n} {kind}s given")
         for field, arr in zip(KIND_FIELDS[kind][:-1], arrays):

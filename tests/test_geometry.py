@@ -41,7 +41,8 @@ def test_kernels_match_mj_geomDistance(kind, rng):
     g_probe = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "probe")
     center = np.array([0.08, 0.05, 0.25])  # all cases sit around here; sample a shell that straddles the surface
     pts = center + rng.uniform(-0.32, 0.32, size=(400, 3))
-    ours = np.asarray(G.obstacle_distances(scene, jnp.asarray(pts[:, None], jnp.float32), jnp.array([0.05])))[:, 0, jp.scene.KINDS.index(kind)]
+    col = sum(scene.capacity(k) for k in jp.scene.KINDS[: jp.scene.KINDS.index(kind)])  # the slots of the kinds before it
+    ours = np.asarray(G.obstacle_distances(scene, jnp.asarray(pts[:, None], jnp.float32), jnp.array([0.05])))[:, 0, col]
     theirs = []
     for p in pts:
         d.mocap_pos[0] = p
@@ -202,3 +203,25 @@ def test_link_clearance_gradient_matches_finite_differences(ur5, rng):
         bare = ur5.replace(sphere_link=jnp.where(ur5.sphere_link == 3, 4, ur5.sphere_link))  # link 3's spheres moved to link 4
         d3, J3 = G.link_clearance_gradient(bare, scene, q[0, 0])
         assert float(d3[3]) == G.FAR and np.all(J3[3] == 0)
+
+
+def test_a_kind_without_slots_reads_as_masked_slots(ur5, rng):
+    """A scene keeps no slot for a kind it lacks (so the checks compile no kernel for it); the empty
+    scene keeps one masked sphere slot. Every distance and answer equals that of the same scene with
+    masked slots of every kind."""
+    lean = jp.scenes.from_primitives(spheres=([[0.45, -0.2, 0.3], [0.3, 0.3, 0.5]], [0.12, 0.1]),
+                                     boxes=([[0.5, 0.0, -0.05]], None, [[0.4, 0.6, 0.04]]), ground_z=-0.5)
+    assert {k: lean.capacity(k) for k in jp.scene.KINDS} == dict(sphere=2, capsule=0, box=1, cylinder=0, ellipsoid=0)
+    empty = jp.scenes.from_primitives()
+    assert empty.capacity("sphere") == 1 and empty.count("sphere") == 0
+    q = jnp.asarray(rng.uniform(-3, 3, (256, 6)), jnp.float32)
+    for s in (lean, empty):
+        full = jp.scenes.pad(s, {k: 2 for k in jp.scene.KINDS})
+        n = G.n_obstacle_slots(s)
+        cols = np.asarray(G.obstacle_distances(full, jp.kinematics.sphere_centers(ur5, q), ur5.sphere_radius))
+        # the lean scene's columns are each kind's first slots in the padded one, then the ground
+        real = np.concatenate([np.arange(2) < s.capacity(k) for k in jp.scene.KINDS] + [np.ones(1, bool)])
+        assert int(real.sum()) == n
+        np.testing.assert_array_equal(np.asarray(G.obstacle_distances(s, jp.kinematics.sphere_centers(ur5, q), ur5.sphere_radius)), cols[..., real])
+        for f in (jp.clearance, lambda a, sc, x: G.is_free(a, sc, x, 0.02), G.link_clearance_gradient):
+            jax.tree.map(np.testing.assert_array_equal, f(ur5, s, q), f(ur5, full, q))

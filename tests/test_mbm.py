@@ -190,8 +190,13 @@ def _stack_padded(scenes):
             out.append(jnp.asarray(np.stack(col)))
             continue
         n = max(len(x) for x in col)
-        mode = {"constant_values": False} if col[0].dtype == np.bool_ else {}
-        padded = [np.pad(x, [(0, n - len(x))] + [(0, 0)] * (x.ndim - 1), mode="constant" if mode else "edge", **mode) for x in col]
+        ref = max(col, key=len)  # a kind some scenes lack (no slots) is padded with another scene's rows
+
+        def grow(x):
+            fill = np.zeros_like(ref[:1]) if x.dtype == np.bool_ else (x[-1:] if len(x) else ref[:1])  # masks False; values repeat
+            return np.concatenate([x, np.repeat(fill, n - len(x), 0)])
+
+        padded = [grow(x) for x in col]
         out.append(jnp.asarray(np.stack(padded)))
     return jax.tree.unflatten(treedef, out)
 
