@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import ConfigError
-from .geometry import FAR, KIND_ID, is_free, obstacle_table, near_distances, near_obstacles, obstacle_distances, per_link_min, self_contact, within_limits
+from .geometry import FAR, KIND_ID, is_free, obstacle_table, near_distances, near_obstacles, obstacle_distances, per_link_min, present_kinds, self_contact, within_limits
 from .kinematics import Arm, fk, point_gradients, sphere_centers
 from .potentials import REPULSIVE_FORMS, APFParams, potential, potential_terms
 from .scene import Scene
@@ -213,7 +213,7 @@ def apf_advance(arm: Arm, scene: Scene, c: _Carry, q_goal: Array, params: APFPar
         # Broad phase once per step: each sphere keeps the few obstacles it can reach within one step.
         near = near_obstacles(scene, sc_all[0], slack + arm.sphere_radius, reach, config.near_k, margin)
         tested = sc_all[1 : K * (E + 1) + 1]  # candidates, then each interior sample of every edge
-        d = near_distances(near, tested, arm.sphere_radius)
+        d = near_distances(near, tested, arm.sphere_radius, present_kinds(scene))
         ok = (jnp.min(d, -1) > margin) & ~self_contact(arm, tested)
         d_link = per_link_min(arm, d[:K])  # [K, n+1], shared by field and test
         free = within_limits(arm, cands) & jnp.all(ok.reshape(E + 1, K), axis=0) & ~near.overflow

@@ -407,20 +407,28 @@ def obstacle_table(scene: Scene) -> ObstacleTable:
     )
 
 
-def table_distance(p: Array, t: ObstacleTable) -> Array:
-    """Signed distance from points ``p [..., 3]`` to table rows broadcasting with them (same kernels)."""
+def present_kinds(scene: Scene) -> tuple[int, ...]:
+    """The :data:`KIND_ID` of every primitive kind the scene has slots for (static: from its shapes)."""
+    return tuple(i for k, i in KIND_ID.items() if scene.capacity(k))
+
+
+def table_distance(p: Array, t: ObstacleTable, kinds: tuple[int, ...] = tuple(KIND_ID.values())) -> Array:
+    """Signed distance from points ``p [..., 3]`` to table rows broadcasting with them (same kernels).
+
+    ``kinds`` (static) are the :data:`KIND_ID` the rows may hold (:func:`present_kinds`); only their
+    kernels are built.
+    """
     l = _to_local(_xyz(p), t.center, t.rot)
     size = t.size
-    d = jnp.select(
-        [t.kind == 0, t.kind == 1, t.kind == 2, t.kind == 3],
-        [
-            _norm(l) - size[..., 0],
-            _capsule_local(l, size[..., 1], size[..., 0]),
-            _box_local(l, size),
-            _cylinder_local(l, size[..., 0], size[..., 1]),
-        ],
-        _ellipsoid_local(l, jnp.maximum(size, 1e-9)),
-    )
+    kernel = {
+        0: lambda: _norm(l) - size[..., 0],
+        1: lambda: _capsule_local(l, size[..., 1], size[..., 0]),
+        2: lambda: _box_local(l, size),
+        3: lambda: _cylinder_local(l, size[..., 0], size[..., 1]),
+        4: lambda: _ellipsoid_local(l, jnp.maximum(size, 1e-9)),
+    }
+    *first, last = kinds
+    d = jnp.select([t.kind == k for k in first], [kernel[k]() for k in first], kernel[last]()) if first else kernel[last]()
     return jnp.where(t.mask, d, FAR)
 
 
@@ -456,11 +464,14 @@ def near_obstacles(
     return NearObstacles(table, scene.ground_z, scene.has_ground, overflow)
 
 
-def near_distances(near: NearObstacles, centers: Array, radii: Array) -> Array:
-    """[..., S] each sphere's distance to its near obstacles and the ground, m (``centers`` [..., S, 3])."""
+def near_distances(near: NearObstacles, centers: Array, radii: Array, kinds: tuple[int, ...] = tuple(KIND_ID.values())) -> Array:
+    """[..., S] each sphere's distance to its near obstacles and the ground, m (``centers`` [..., S, 3]).
+
+    ``kinds`` (static): the kinds the near rows may hold, :func:`present_kinds` of their scene.
+    """
     lead = (1,) * (centers.ndim - 2)
     t = jax.tree.map(lambda x: x.reshape(lead + x.shape), near.table)
-    d = jnp.min(table_distance(centers[..., :, None, :], t), axis=-1)
+    d = jnp.min(table_distance(centers[..., :, None, :], t, kinds), axis=-1)
     d = jnp.minimum(d, jnp.where(near.has_ground, point_ground(centers, near.ground_z), FAR))
     return d - radii.reshape(lead + radii.shape)
 

@@ -225,3 +225,11 @@ def test_a_kind_without_slots_reads_as_masked_slots(ur5, rng):
         np.testing.assert_array_equal(np.asarray(G.obstacle_distances(s, jp.kinematics.sphere_centers(ur5, q), ur5.sphere_radius)), cols[..., real])
         for f in (jp.clearance, lambda a, sc, x: G.is_free(a, sc, x, 0.02), G.link_clearance_gradient):
             jax.tree.map(np.testing.assert_array_equal, f(ur5, s, q), f(ur5, full, q))
+        # the broad phase's table with every slot kept: the kernels of the scene's own kinds only give the same distances
+        c = jp.kinematics.sphere_centers(ur5, q)
+        r = ur5.sphere_radius
+        near = G.near_obstacles(s, c[0], jnp.ones(c.shape[-2]), 100.0, n)
+        want = np.asarray(G.nearest_obstacle_distances(s, c, r))
+        np.testing.assert_array_equal(np.asarray(G.near_distances(near, c, r, G.present_kinds(s))), want)
+        np.testing.assert_array_equal(np.asarray(G.near_distances(near, c, r)), want)
+    assert G.present_kinds(lean) == (0, 2) and G.present_kinds(empty) == (0,)
