@@ -156,7 +156,8 @@ def from_primitives(
       ellipsoids: ``(centers [N, 3], rotations [N, 3, 3] | None, semi_axes [N, 3])``.
       ground_z: height of a ground half-space ``z <= ground_z`` (None: no ground).
       targets: pick targets ``(centers [T, 3], radii [T])`` or centres [T, 3] (radius 0.04 m).
-      capacity: optional padded size per kind (``{"sphere": 64}``); default = count, at least 1.
+      capacity: optional padded size per kind (``{"sphere": 64}``); default = count (a kind the scene
+        lacks gets no slots, so the checks compile no kernel for it; spheres get at least one slot).
 
     Raises:
       SceneError / InputError: wrong shapes, NaN, radii or sizes not > 0 or absurd (> 100 m).
