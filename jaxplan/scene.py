@@ -213,6 +213,8 @@ def from_primitives(
         put("ellipsoid", [c, R, sizes(_column(ellipsoids[2], "ellipsoids semi_axes", (3,), len(c)), "ellipsoids semi_axes")])
     else:
         put("ellipsoid", [np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3))])
+    if not any(len(cols[KIND_FIELDS[k][-1]]) for k in KINDS):
+        raise SceneError("a scene needs at least one obstacle slot (a masked one will do): capacity = {'sphere': 0} and no primitives leave none")
 
     if targets is None:
         tc, tr = np.zeros((0, 3)), np.zeros(0)

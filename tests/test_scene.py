@@ -81,6 +81,7 @@ def test_empty_scene_is_free(ur5):
         (dict(boxes=([[0, 0, 0]], [np.eye(3) * 2], [[0.1, 0.1, 0.1]])), "rotation"),
         (dict(cylinders=([[0, 0, 0]], None, [0.1], [-1.0])), "half_lengths"),
         (dict(ground_z=[0.0, 1.0]), "scalar"),
+        (dict(capacity={"sphere": 0}), "at least one obstacle slot"),
     ],
 )
 def test_bad_primitives_raise(kwargs, match):
