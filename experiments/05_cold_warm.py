@@ -14,10 +14,14 @@ Processes 1 and 3 run ``--repeats`` times (default 3; a 2-core CPU's compile tim
 third within the hour); the reported cold compile (first − second call) and warm-start overhead
 are the medians, every run's value beside them.
 
+``--B`` takes several sizes (``--B 16 64``): each runs its own processes and cache folder. A larger
+batch compiles more: its later stages (the stuck problems, the shrinking rounds of trees) run in
+smaller buckets (:func:`jaxplan.batch.subset_bucket`), each size a compile of the stage's program.
+
 Each process reports its import time, problem set-up time, first-call and second-call times and its
 whole wall time. Writes ``<out>/05_cold_warm.json``.
 
-  python experiments/05_cold_warm.py --B 16
+  python experiments/05_cold_warm.py --B 16 64
   python experiments/05_cold_warm.py --small       # smoke test
 """
 
@@ -53,7 +57,7 @@ def child(args) -> dict:
     t_import = time.perf_counter() - t0
     t1 = time.perf_counter()
     arm, _ = _bench.bench_arm(which=args.arm)
-    scene, pr, _ = jp.scenes.tabletop_set(1, 20, n_per_scene=args.B, seed=args.seed, arm=arm)
+    scene, pr, _ = jp.scenes.tabletop_set(1, 20, n_per_scene=args.B[0], seed=args.seed, arm=arm)
     cfg = jp.batch.for_method(args.method)
     key = jax.random.PRNGKey(args.seed)
     t_setup = time.perf_counter() - t1
@@ -88,9 +92,21 @@ def run_child(argv: list[str], cache: str | None) -> dict:
     return r
 
 
+def summary(B: int, rows: list[dict]) -> dict:
+    """One size's figures: cold compile and warm-start overhead (medians over the repeated processes)."""
+    over = lambda r: r["first_call_s"] - r["second_call_s"]  # what a first call costs beyond planning: compiling or loading
+    cold = [r for r in rows if r["run"] == "no cache"] or [r for r in rows if r["run"] == "cache, cold"]
+    warm = [r for r in rows if r["run"] == "cache, warm"]
+    med = lambda rs, f: float(np.median([f(r) for r in rs]))
+    return {"B": B, "cold_compile_s": med(cold, over), "cold_compile_runs_s": [over(r) for r in cold],
+            "warm_start_over_s": med(warm, over), "warm_start_over_runs_s": [over(r) for r in warm],
+            "warm_start_first_call_s": med(warm, lambda r: r["first_call_s"]),
+            "warm_start_process_s": med(warm, lambda r: r["process_wall_s"])}
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--B", type=int, default=16, help="problems per plan_batch call")
+    p.add_argument("--B", type=int, nargs="+", default=[16], help="problems per plan_batch call (several: one set of processes each)")
     p.add_argument("--method", default="research")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
     p.add_argument("--seed", type=int, default=0)
@@ -108,32 +124,31 @@ def main(argv=None) -> dict:
             json.dump(child(args), f)
         return {}
     if args.small:
-        args.B, args.method, args.arm = 1, "apf", "ur5"  # the cheapest pipeline: a smoke test of the mechanics
-    passed = ["--B", str(args.B), "--method", args.method, "--arm", args.arm, "--seed", str(args.seed)]
+        args.B, args.method, args.arm = [1], "apf", "ur5"  # the cheapest pipeline: a smoke test of the mechanics
     if args.repeats < 1:
         raise SystemExit(f"--repeats must be >= 1, got {args.repeats}")
+    if any(b < 1 for b in args.B):
+        raise SystemExit(f"--B must be >= 1, got {args.B}")
     reps = 1 if args.small else args.repeats
-    rows = []
-    with tempfile.TemporaryDirectory(prefix="jaxplan_cache_") as cache:
-        runs = ([] if (args.small or args.cache_only) else [("no cache", None)] * reps) + [("cache, cold", cache)] + [("cache, warm", cache)] * reps
-        for label, c in runs:
-            r = run_child(passed, c)
-            r["run"] = label
-            rows.append(r)
-            print(f"{label:>12}: first call {r['first_call_s']:7.2f} s, second {r['second_call_s']:6.2f} s, "
-                  f"import {r['import_s']:.1f} s, process {r['process_wall_s']:.1f} s, cache files {r['cache_files']}")
-    over = lambda r: r["first_call_s"] - r["second_call_s"]  # what a first call costs beyond planning: compiling or loading
-    cold = [r for r in rows if r["run"] == "no cache"] or [r for r in rows if r["run"] == "cache, cold"]
-    warm = [r for r in rows if r["run"] == "cache, warm"]
-    med = lambda rs, f: float(np.median([f(r) for r in rs]))
-    out = {"experiment": NAME, "command": _bench.command_line(), "B": args.B, "method": args.method,
-           "problems": "tabletop20 (1 scene)", **_bench.device_info(), "repeats": reps, "rows": rows,
-           "cold_compile_s": med(cold, over), "cold_compile_runs_s": [over(r) for r in cold],
-           "warm_start_over_s": med(warm, over), "warm_start_over_runs_s": [over(r) for r in warm],
-           "warm_start_first_call_s": med(warm, lambda r: r["first_call_s"]),
-           "warm_start_process_s": med(warm, lambda r: r["process_wall_s"])}
-    print(f"cold compile (median of {len(cold)}): {out['cold_compile_s']:.2f} s; warm start beyond a warm call "
-          f"(median of {len(warm)}): {out['warm_start_over_s']:.2f} s")
+    rows, sizes = [], []
+    for B in args.B:
+        passed = ["--B", str(B), "--method", args.method, "--arm", args.arm, "--seed", str(args.seed)]
+        mine = []
+        with tempfile.TemporaryDirectory(prefix="jaxplan_cache_") as cache:
+            runs = ([] if (args.small or args.cache_only) else [("no cache", None)] * reps) + [("cache, cold", cache)] + [("cache, warm", cache)] * reps
+            for label, c in runs:
+                r = run_child(passed, c)
+                r["run"], r["B"] = label, B
+                mine.append(r)
+                print(f"B = {B:4d} {label:>12}: first call {r['first_call_s']:7.2f} s, second {r['second_call_s']:6.2f} s, "
+                      f"import {r['import_s']:.1f} s, process {r['process_wall_s']:.1f} s, cache files {r['cache_files']}")
+        rows += mine
+        sizes.append(summary(B, mine))
+        print(f"B = {B}: cold compile (median of {len(sizes[-1]['cold_compile_runs_s'])}): {sizes[-1]['cold_compile_s']:.2f} s; "
+              f"warm start beyond a warm call (median of {len(sizes[-1]['warm_start_over_runs_s'])}): {sizes[-1]['warm_start_over_s']:.2f} s")
+    # The top-level figures are the first size's (older readers); "sizes" holds every size's.
+    out = {"experiment": NAME, "command": _bench.command_line(), "method": args.method,
+           "problems": "tabletop20 (1 scene)", **_bench.device_info(), "repeats": reps, "rows": rows, **sizes[0], "sizes": sizes}
     _bench.write_json(args.out, NAME, out)
     return out
 

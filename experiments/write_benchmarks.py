@@ -229,16 +229,23 @@ def _of_runs(r: dict[str, Any], key: str) -> str:
     return f" (median of {len(v)}: {', '.join(num(x) for x in v)} s)" if len(v) > 1 else ""
 
 
+def _sizes_05(r: dict[str, Any]) -> list[dict[str, Any]]:
+    """05's figures per batch size (older results: one size, at the top level)."""
+    return r.get("sizes") or [r]
+
+
 def section_05(r: dict[str, Any]) -> str:
-    rows = [[x["run"], num(x["first_call_s"]), num(x["second_call_s"]), num(x["import_s"]), num(x["setup_s"]), num(x["process_wall_s"]),
-             x["cache_files"]] for x in r["rows"]]
+    sized = "B" in r["rows"][0]
+    rows = [([x["B"]] if sized else []) + [x["run"], num(x["first_call_s"]), num(x["second_call_s"]), num(x["import_s"]), num(x["setup_s"]),
+                                           num(x["process_wall_s"]), x["cache_files"]] for x in r["rows"]]
+    per = [f"B = {z['B']}: cold compile (first − second call of a process without a cache) {num(z['cold_compile_s'])} s"
+           f"{_of_runs(z, 'cold_compile_runs_s')}; warm start (first call of a process that finds the persistent cache) "
+           f"{num(z['warm_start_first_call_s'])} s, of which {num(_warm_over(z))} s beyond a warm call (loading, tracing)"
+           f"{_of_runs(z, 'warm_start_over_runs_s')}, whole process {num(z['warm_start_process_s'])} s." for z in _sizes_05(r)]
     return head(r) + "\n".join([
-        f"`plan_batch` (method `{r['method']}`) on B = {r['B']} problems ({r['problems']}), {len(r['rows'])} fresh processes. "
-        f"Cold compile (first − second call of a process without a cache): {num(r['cold_compile_s'])} s"
-        f"{_of_runs(r, 'cold_compile_runs_s')}; warm start (first call of a process that finds the persistent cache): "
-        f"{num(r['warm_start_first_call_s'])} s, of which {num(_warm_over(r))} s beyond a warm call (loading, tracing)"
-        f"{_of_runs(r, 'warm_start_over_runs_s')}, whole process {num(r['warm_start_process_s'])} s.", "",
-        table(["process", "first call s", "second call s", "import s", "set-up s", "process s", "cache files"], rows),
+        f"`plan_batch` (method `{r['method']}`) on table-top problems ({r['problems']}), {len(r['rows'])} fresh processes.", "",
+        *[f"- {x}" for x in per], "",
+        table((["B"] if sized else []) + ["process", "first call s", "second call s", "import s", "set-up s", "process s", "cache files"], rows),
     ])
 
 
@@ -335,13 +342,15 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
     cw = _get(results, "05_cold_warm", False)
     if cw:
         r = cw[0]
-        add("CPU cold compile of `plan_batch` ≤ 30 s", f"{num(r['cold_compile_s'])} s{_of_runs(r, 'cold_compile_runs_s')} "
-            f"(method {r['method']}, B = {r['B']})", where(r),
-            r["cold_compile_s"] <= 30 if r["method"] == "research" else None)
-        over = _warm_over(r)
-        add("Warm start with the persistent cache ≤ 3 s", f"first call {num(r['warm_start_first_call_s'])} s, of which load/trace "
-            f"{num(over)} s beyond planning{_of_runs(r, 'warm_start_over_runs_s')}; process {num(r['warm_start_process_s'])} s", where(r),
-            over <= 3 if r["method"] == "research" else None)
+        zs, research = _sizes_05(r), r["method"] == "research"
+        runs = lambda z, key: _of_runs(z, key) if len(zs) == 1 else ""  # several sizes: their medians only
+        add("CPU cold compile of `plan_batch` ≤ 30 s", "; ".join(f"{num(z['cold_compile_s'])} s at B = {z['B']}{runs(z, 'cold_compile_runs_s')}"
+                                                                for z in zs) + f" (method {r['method']})", where(r),
+            all(z["cold_compile_s"] <= 30 for z in zs) if research else None)
+        add("Warm start with the persistent cache ≤ 3 s", "; ".join(
+            f"B = {z['B']}: first call {num(z['warm_start_first_call_s'])} s, of which load/trace {num(_warm_over(z))} s "
+            f"beyond planning{runs(z, 'warm_start_over_runs_s')}; process {num(z['warm_start_process_s'])} s" for z in zs), where(r),
+            all(_warm_over(z) <= 3 for z in zs) if research else None)
     else:
         add("CPU cold compile of `plan_batch` ≤ 30 s", "-", "-", None)
         add("Warm start with the persistent cache ≤ 3 s", "-", "-", None)

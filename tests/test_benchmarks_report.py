@@ -135,6 +135,37 @@ def test_repeated_cold_warm_runs_report_their_medians(tmp_path):
     assert "7 fresh processes" in text
 
 
+def test_cold_warm_at_several_batch_sizes_reads_every_size(tmp_path):
+    """05 with ``--B 16 64``: the target rows list each size's median, and the cold-compile target is met
+    only if every size compiles within 30 s (a larger batch compiles its stages for more buckets)."""
+    wb = _load()
+    outs = _outputs(False, plans_per_s=2.0, configs_per_s=5e4, latency_s=2.0)
+    r = outs["05_cold_warm"]
+    row = lambda B, run, f: {"B": B, "run": run, "import_s": 1.0, "setup_s": 2.0, "first_call_s": f, "second_call_s": 1.0, "success": 1.0,
+                             "cache_files": 30, "process_wall_s": f + 5}
+    size = lambda B, cold, over: {"B": B, "cold_compile_s": cold, "cold_compile_runs_s": [cold], "warm_start_over_s": over,
+                                  "warm_start_over_runs_s": [over], "warm_start_first_call_s": over + 1.0, "warm_start_process_s": over + 6.0}
+    r["rows"] = [row(16, "no cache", 23.0), row(16, "cache, cold", 24.0), row(16, "cache, warm", 3.0),
+                 row(64, "no cache", 81.0), row(64, "cache, cold", 83.0), row(64, "cache, warm", 3.5)]
+    r["sizes"] = [size(16, 22.0, 2.0), size(64, 80.0, 2.5)]
+    r.update(r["sizes"][0])
+    _write(tmp_path / "cpu", outs)
+    out = tmp_path / "BENCHMARKS.md"
+    assert wb.main(["--results", str(tmp_path / "cpu"), "--out", str(out)]) == 0
+    text = out.read_text()
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ") and "verdict" not in line}
+    cold = rows["CPU cold compile of `plan_batch` ≤ 30 s"]
+    assert "22 s at B = 16" in cold and "80 s at B = 64" in cold and "not met" in cold
+    warm = rows["Warm start with the persistent cache ≤ 3 s"]
+    assert "B = 16: first call 3 s" in warm and "B = 64: first call 3.5 s" in warm and "**met**" in warm
+    assert "- B = 64: cold compile" in text and "| 64 | no cache |" in text
+    r["sizes"][1]["cold_compile_s"] = 29.0  # every size within the target: met
+    _write(tmp_path / "cpu2", outs)
+    assert wb.main(["--results", str(tmp_path / "cpu2"), "--out", str(out)]) == 0
+    assert "**met**" in {line.split(" | ")[0].strip("| "): line for line in out.read_text().splitlines()
+                         if line.startswith("| ")}["CPU cold compile of `plan_batch` ≤ 30 s"]
+
+
 def test_report_names_when_and_on_what_code(tmp_path):
     """A result that recorded its date and commit shows them (machine line and targets table); one
     written before the JSON kept them says so instead of showing nothing."""
