@@ -9,8 +9,27 @@ import os
 
 import numpy as np
 
-from .kinematics import Arm
+from .compiling import jit
+from .kinematics import Arm, tool_pose
 from .scene import Scene, as_primitives, atomic_write_text
+
+
+@jit
+def _tool_xyz(arm: Arm, q):
+    """[..., n] rad -> [..., 3] m, the tool point (one compiled call for all of a figure's paths)."""
+    return tool_pose(arm, q)[..., :3, 3]
+
+
+def tool_points(arm: Arm, paths: list[np.ndarray]) -> list[np.ndarray]:
+    """The tool point along each path ([k_i, n] rad -> [k_i, 3] m), from one FK call on the paths padded
+    to the longest (eager FK per path compiled its operations again for every new length: a demo's
+    figures took ~27 s, the same figures from the compiled call ~2 s)."""
+    if not len(paths):
+        return []
+    k = max(len(q) for q in paths)
+    padded = np.stack([np.concatenate([q, np.repeat(q[-1:], k - len(q), 0)]) for q in paths]).astype(np.float32)
+    x = np.asarray(_tool_xyz(arm, padded))
+    return [x[i, : len(q)] for i, q in enumerate(paths)]
 
 
 def _save(fig, path: str) -> None:
@@ -61,10 +80,6 @@ def _surface_points(scene: Scene, per: int = 60, rng=None) -> dict[str, np.ndarr
 
 def paths_3d(arm: Arm, scene: Scene, paths: list[np.ndarray], path: str, title: str = "", max_paths: int = 60) -> str:
     """3-D figure of tool-point paths (one line each, start ● goal ★) among the scene's obstacles."""
-    import jax.numpy as jnp
-
-    from .kinematics import tool_pose
-
     plt = _plt()
     fig = plt.figure(figsize=(8, 7))
     ax = fig.add_subplot(projection="3d")
@@ -76,8 +91,7 @@ def paths_3d(arm: Arm, scene: Scene, paths: list[np.ndarray], path: str, title: 
     if len(tg):
         ax.scatter(*tg.T, s=60, c="gold", edgecolors="k", marker="o", label="pick targets")
     cmap = plt.get_cmap("viridis")
-    for i, q in enumerate(paths[:max_paths]):
-        x = np.asarray(tool_pose(arm, jnp.asarray(q, jnp.float32))[..., :3, 3])
+    for i, x in enumerate(tool_points(arm, paths[:max_paths])):
         ax.plot(*x.T, lw=1.0, color=cmap(i / max(1, min(len(paths), max_paths) - 1)))
         ax.scatter(*x[0], s=8, c="k", label="tool at the start" if i == 0 else None)
         ax.scatter(*x[-1], s=25, c="tab:blue", marker="*", label="tool at the goal" if i == 0 else None)
@@ -96,12 +110,8 @@ def paths_3d(arm: Arm, scene: Scene, paths: list[np.ndarray], path: str, title: 
 
 def joint_angles(arm: Arm, q: np.ndarray, path: str, title: str = "joint angles over the steps of one plan") -> str:
     """Joint angles (rad) and tool x, y, z (m) against waypoint index (the paper's Fig. 15)."""
-    import jax.numpy as jnp
-
-    from .kinematics import tool_pose
-
     plt = _plt()
-    x = np.asarray(tool_pose(arm, jnp.asarray(q, jnp.float32))[..., :3, 3])
+    (x,) = tool_points(arm, [np.asarray(q)])
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     for j in range(q.shape[1]):
         a1.plot(q[:, j], label=arm.joint_names[j])
