@@ -22,8 +22,8 @@ def _tool_xyz(arm: Arm, q):
 
 def tool_points(arm: Arm, paths: list[np.ndarray]) -> list[np.ndarray]:
     """The tool point along each path ([k_i, n] rad -> [k_i, 3] m), from one FK call on the paths padded
-    to the longest (eager FK per path compiled its operations again for every new length: a demo's
-    figures took ~27 s, the same figures from the compiled call ~2 s)."""
+    to the longest. Eager FK per path compiled its operations again for every new path length: the
+    demo's figures of 192 synthetic orchard paths took 83 s on a 2-core CPU, 3.3 s from one call."""
     if not len(paths):
         return []
     k = max(len(q) for q in paths)
