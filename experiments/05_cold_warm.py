@@ -14,14 +14,15 @@ Processes 1 and 3 run ``--repeats`` times (default 3; a 2-core CPU's compile tim
 third within the hour); the reported cold compile (first − second call) and warm-start overhead
 are the medians, every run's value beside them.
 
-``--B`` takes several sizes (``--B 16 64``): each runs its own processes and cache folder. A larger
+``--B`` takes several sizes (default ``16 64``): each runs its own processes and cache folder. A larger
 batch compiles more: its later stages (the stuck problems, the shrinking rounds of trees) run in
 smaller buckets (:func:`jaxplan.batch.subset_bucket`), each size a compile of the stage's program.
 
 Each process reports its import time, problem set-up time, first-call and second-call times and its
 whole wall time. Writes ``<out>/05_cold_warm.json``.
 
-  python experiments/05_cold_warm.py --B 16 64
+  python experiments/05_cold_warm.py              # B = 16 and 64
+  python experiments/05_cold_warm.py --B 16       # one size
   python experiments/05_cold_warm.py --small       # smoke test
 """
 
@@ -106,7 +107,8 @@ def summary(B: int, rows: list[dict]) -> dict:
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--B", type=int, nargs="+", default=[16], help="problems per plan_batch call (several: one set of processes each)")
+    p.add_argument("--B", type=int, nargs="+", default=[16, 64],
+                   help="problems per plan_batch call, one set of processes each (default 16 64: a larger batch compiles more buckets)")
     p.add_argument("--method", default="research")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
     p.add_argument("--seed", type=int, default=0)
