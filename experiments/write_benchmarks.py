@@ -279,6 +279,13 @@ def _get(results, name, gpu):
     return [r for r in results if r["experiment"] == name and is_gpu(r) == gpu]
 
 
+def _newest(pairs):
+    """The (row, result) pairs of the most recently measured result: a GPU target is judged on the
+    newest code that ran on a GPU, not on the best of every session (results that recorded no date count as oldest)."""
+    last = max((r.get("measured_at") or "" for _, r in pairs), default="")
+    return [(x, r) for x, r in pairs if (r.get("measured_at") or "") == last]
+
+
 def targets(results: list[dict[str, Any]]) -> list[list[str]]:
     """Rows: target, measured, where, verdict (met / not met / not measured)."""
     out = []
@@ -289,7 +296,7 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
     # GPU planning throughput, tabletop20, success no lower than the CPU run's.
     cpu_tt = [x for r in _get(results, "02_planning", False) for x in r["rows"] if x["set"] == "tabletop20"]
     cpu_success = max(cpu_tt, key=lambda x: x["B"])["success"] if cpu_tt else None
-    g = [(x, r) for r in _get(results, "02_planning", True) for x in r["rows"] if x["set"] == "tabletop20"]
+    g = _newest([(x, r) for r in _get(results, "02_planning", True) for x in r["rows"] if x["set"] == "tabletop20"])
     if g:
         x, r = max(g, key=lambda t: t[0]["B"])
         ok = x["plans_per_s"] >= 40_000 and (cpu_success is None or x["success"] >= cpu_success)
@@ -297,13 +304,14 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
             f"{num(x['plans_per_s'])} plans/s at B = {num(x['B'])}, success {pct(x['success'])} (CPU {pct(cpu_success)})", where(r), ok)
     else:
         add("GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's", "-", "-", None)
-    lat_g = [(x, r) for r in _get(results, "02_planning", True) for x in r.get("latency", []) if x["set"] == "tabletop20"]
+    lat_g = _newest([(x, r) for r in _get(results, "02_planning", True) for x in r.get("latency", []) if x["set"] == "tabletop20"])
     if lat_g:
         x, r = lat_g[0]
         add("GPU single problem: median ≤ 10 ms", f"{ms(x['median_s'])} (p95 {ms(x['p95_s'])}), tabletop20", where(r), x["median_s"] <= 0.010)
     else:
         add("GPU single problem: median ≤ 10 ms", "-", "-", None)
-    c = [(x, r) for r in _get(results, "01_collision_throughput", True) for x in r["rows"] if x["obstacles"] == 20 and r.get("n_spheres") == 40]
+    c = _newest([(x, r) for r in _get(results, "01_collision_throughput", True) for x in r["rows"]
+                 if x["obstacles"] == 20 and r.get("n_spheres") == 40])
     if c:
         x, r = max(c, key=lambda t: t[0]["configs_per_s"])
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s",

@@ -189,6 +189,27 @@ def test_report_names_when_and_on_what_code(tmp_path):
     assert "| cpu:cpu (2 cores) |" in rows["CPU single problem: median ≤ 5 ms warm"]
 
 
+def test_gpu_targets_judge_the_newest_gpu_run(tmp_path):
+    """Two GPU folders (an undated older run that met every GPU target, a dated newer one that met
+    none): the GPU verdicts and values come from the newer run, not from the best of both."""
+    wb = _load()
+    _write(tmp_path / "cpu", _outputs(False, plans_per_s=2.0, configs_per_s=5e4, latency_s=2.0))
+    _write(tmp_path / "old", _outputs(True, plans_per_s=5e4, configs_per_s=3e9, latency_s=0.008))
+    new = _outputs(True, plans_per_s=800.0, configs_per_s=2e8, latency_s=0.25)
+    for d in new.values():
+        d.update(measured_at="2026-12-19T22:34Z", git_commit="174cf73c5188", git_dirty=False, source_sha="d7f260019f66")
+    _write(tmp_path / "new", new)
+    out = tmp_path / "BENCHMARKS.md"
+    assert wb.main(["--results", str(tmp_path / "cpu"), str(tmp_path / "new"), str(tmp_path / "old"), "--out", str(out)]) == 0
+    rows = {line.split(" | ")[0].strip("| "): line for line in out.read_text().splitlines() if line.startswith("| ") and "verdict" not in line}
+    throughput = rows["GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's"]
+    latency = rows["GPU single problem: median ≤ 10 ms"]
+    collision = rows["GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s"]
+    assert "800 plans/s" in throughput and "not met" in throughput and "2026-12-19, 174cf73" in throughput
+    assert "250 ms" in latency and "not met" in latency
+    assert "2.00e+08 configs/s" in collision and "not met" in collision
+
+
 def test_code_version_reads_the_checkout(tmp_path):
     """The commit is git's own HEAD in a checkout, None outside one; the source hash is the package's,
     wherever the run starts."""
