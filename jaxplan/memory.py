@@ -14,17 +14,25 @@ stage       Q (configurations checked at once per problem)
 ==========  ==========================================================================
 APF         candidates of the neighbourhood + the goal step (paper36: 37)
 IRRT        ``rows_per_pass`` of :class:`jaxplan.rrt.RRTConfig` (default 40)
-finish      dense samples of the re-check / smoothed curve: ``max(1024, 8 · capacity)``
+finish      the dense re-checks' chunk, :data:`jaxplan.smoothing.CHECK_CHUNK` (256): the
+            input's and the smoothed curve's 1,024–2,048 samples go through the collision
+            test that many at a time; plus :data:`BYTES_PER_CURVE_SAMPLE` for each of the
+            smoothed curve's ``max(1024, 8 · capacity)`` samples (the smoothing's own
+            arrays, whatever the scene)
 A*          host backend: ``chunk`` rows of :class:`jaxplan.astar.AStarConfig`, whatever B;
             device backend: a round's rows per problem (:func:`jaxplan.astar.device_rows`: 240
             at the defaults) plus its Open/Closed table of ``1 + max_nodes · O`` slots
 ==========  ==========================================================================
 
-Calibration (XLA:CPU, jaxlib 0.10, orchard scene N = 154, UR5 S = 36, ``compiled.memory_analysis()``
-temp bytes at P = 8 and 32): finish 45.4 MB per problem measured, 45.4 MB by the formula; APF 2.0 vs
-1.6 MB; IRRT 3.6 vs 3.5 MB. The finish stage dominates: an orchard batch needs ~45 MB per padded
-problem, so 512 problems want ~23 GB. The estimate is compared with the memory the device has free
-(:func:`available_bytes`) before planning starts.
+Calibration (XLA:CPU, jaxlib 0.10, orchard scene N = 152, UR5 S = 36, ``compiled.memory_analysis()``
+temp bytes at P = 8 and 32): APF 2.0 MB per problem measured against 1.6 MB by the formula; IRRT
+3.6 vs 3.5 MB. The finish stage, measured the same way on 2026-12-19: 1.9 MB per problem against
+12.0 MB by the formula (orchard), 0.83 against 2.6 MB (40-sphere UR5, table-top scene, N = 22); with
+1 to 8 spheres (N = 2 to 9) 0.66 MB at capacity 128 and 1.33 MB at 256 whatever N (647 bytes per
+curve sample), so the formula bounds it from above. When it checked all its samples at once it
+measured 14.8 and 6.1 MB (the formula then refused a table-top batch of 16,384 on a 141 GB GPU).
+The estimate is compared with the memory the device has free (:func:`available_bytes`) before
+planning starts.
 """
 
 from __future__ import annotations
@@ -35,8 +43,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .errors import BatchTooLargeError
+from .smoothing import CHECK_CHUNK
 
 BYTES_PER_TRIPLE = 8  # float32 distance + one float32 temporary per (configuration, sphere, obstacle); calibrated above
+BYTES_PER_CURVE_SAMPLE = 768  # the finish stage's scene-independent part per smoothed-curve sample (647 measured, above)
 USABLE_FRACTION = 0.9  # of the free memory; the rest is left to XLA's own buffers and the host
 
 
@@ -96,8 +106,9 @@ def estimate(arm: Any, scene: Any, batch_size: int, config: Any) -> MemoryEstima
     if method in ("research", "rrt", "irrt"):
         trees = [getattr(config, "rrt_program", config.rrt)] + ([config.fallback_tree] if getattr(config, "fallback_tree", None) else [])
         q["irrt"] = max(int(t.rows_per_pass) for t in trees)
-    q["finish"] = max(1024, 8 * int(config.capacity))
+    q["finish"] = CHECK_CHUNK
     stages = {k: P * v * per for k, v in q.items()}
+    stages["finish"] += P * max(1024, 8 * int(config.capacity)) * BYTES_PER_CURVE_SAMPLE
     host_astar = False
     if method in ("research", "astar", "iapf") or getattr(config, "max_escapes", 0) > 0:
         if config.astar.resolved_backend() == "device":  # every problem's round at once, plus its tables

@@ -161,6 +161,12 @@ def densify_samples(path: Array, n_waypoints: Array, k: Array, M: int) -> tuple[
 #: Default static sample capacity of a whole-path check (:func:`path_free`; at least this for the smoothed curve's).
 PATH_SAMPLES = 1024
 
+#: Samples a whole-path check tests at once (:func:`paths_free`): the samples go through
+#: :func:`jaxplan.geometry.is_free` in a loop over chunks of this many, so a vmapped batch holds the
+#: (sample, sphere, obstacle) table of one chunk per problem instead of all 1,024–2,048 samples
+#: (:mod:`jaxplan.memory`'s finish stage).
+CHECK_CHUNK = 256
+
 
 def path_free(
     arm: Arm, scene: Scene, path: Array, n_waypoints: Array, resolution: Array | float,
@@ -189,9 +195,20 @@ def paths_free(
         k = segment_counts(path[None], c[None], res)
         q, mask = densify_samples(path[None], c[None], k, max_samples)
         samples.append(q[0]), masks.append(mask[0]), fits.append(jnp.sum(k) + 1 <= max_samples)
-    ok = is_free(arm, scene, jnp.concatenate(samples), margin) | ~jnp.concatenate(masks)
+    ok = _chunked_is_free(arm, scene, jnp.concatenate(samples), margin) | ~jnp.concatenate(masks)
     ends = np.cumsum([0] + [len(q) for q in samples])
     return jnp.stack([f & jnp.all(ok[a:b]) for f, a, b in zip(fits, ends[:-1], ends[1:])])
+
+
+def _chunked_is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float) -> Array:
+    """[M] :func:`jaxplan.geometry.is_free` of ``q [M, n]``, :data:`CHECK_CHUNK` samples at a time
+    (``lax.map``; the last chunk is padded with the last sample, whose answers are dropped)."""
+    M, n = q.shape
+    C = min(CHECK_CHUNK, M)
+    pad = -M % C
+    if pad:
+        q = jnp.concatenate([q, jnp.broadcast_to(q[-1:], (pad, n))])
+    return jax.lax.map(lambda x: is_free(arm, scene, x, margin), q.reshape(-1, C, n)).reshape(-1)[:M]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -234,6 +234,28 @@ def test_memory_check_says_what_fits():
     assert memory.max_batch(arm, scene, cfg, available=2**20) == 0
 
 
+def test_memory_estimate_bounds_the_compiled_finish_stage():
+    """The finish stage (dense re-checks, smoothing) as plan_batch compiles it: XLA's own count of its
+    temporary memory stays under the estimate, and grows with the batch no faster than it."""
+    import jax.numpy as jnp
+
+    from jaxplan import batch
+
+    arm = jp.arms.ur5()
+    scene = jp.scene.from_primitives(spheres=(np.array([[0.4, 0.0, 0.3], [0.0, 0.5, 0.4], [0.3, 0.3, 0.6]]), np.array([0.05, 0.08, 0.1])))
+    cfg = jp.PlannerConfig()
+    W = cfg.capacity
+    temp = {}
+    for P in (8, 32):
+        path = jnp.zeros((P, W, arm.n_joints), jnp.float32)
+        lowered = batch._finish_batch.lower(arm, scene, path, jnp.full((P,), 2, jnp.int32), jax.random.split(jax.random.PRNGKey(0), P),
+                                            jnp.float32(cfg.resolution), jnp.zeros((P,), jnp.float32), scene_axis=None, n_out=W, do_smooth=True)
+        temp[P] = lowered.compile().memory_analysis().temp_size_in_bytes
+        est = memory.estimate(arm, scene, P, cfg).stages["finish"]
+        assert 0 < temp[P] <= est, (P, temp[P], est)
+    assert temp[32] - temp[8] <= (memory.estimate(arm, scene, 32, cfg).stages["finish"] - memory.estimate(arm, scene, 8, cfg).stages["finish"])
+
+
 def test_memory_estimate_counts_the_device_astar_per_problem():
     """The host A* stage is B-independent (a chunk of rows); the device A* stage holds every problem's
     round and Open/Closed table at once, so it grows with B and max_batch counts it."""

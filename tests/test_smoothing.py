@@ -298,6 +298,34 @@ def test_smooth_rechecks_its_input_in_the_same_collision_call(ur5, problems):
     assert sm.smooth(ur5, problems["tight"], paths[0], ns[0], keys[0], **kw).input_free is None
 
 
+def test_paths_free_in_chunks_answers_as_one_collision_call(ur5, problems, monkeypatch):
+    """``paths_free`` tests its samples ``CHECK_CHUNK`` at a time (the last chunk padded): each path's
+    answer is that of one ``is_free`` call on all its samples — a free path, a path whose only
+    contact is in its last samples (in the padded last chunk), one through the obstacle's middle
+    and one too long for its sample capacity."""
+    monkeypatch.setattr(sm, "CHECK_CHUNK", 100)  # 4 paths of 300 + 150 + 30 + 150 samples: 7 chunks, the last padded
+    tight = problems["tight"]
+    mid = 0.5 * (Q_START + Q_GOAL)  # puts the tool in the sphere
+    cases = [(_pad([Q_START, Q_CORNER, Q_GOAL]), 300), (_pad([Q_START, mid, Q_GOAL]), 150),
+             (_pad([Q_START, Q_GOAL]), 30), (_pad([Q_START, Q_CORNER, Q_GOAL, mid]), 150)]
+    caps = [m for _, m in cases]
+    ps, ns = [p for (p, _), _ in cases], [n for (_, n), _ in cases]
+
+    def oracle(ps, ns):  # densify each path, then one is_free call on all its samples
+        out = []
+        for p, n, m in zip(ps, ns, caps):
+            pc, c = sm._canonical(p, n)
+            k = sm.segment_counts(pc[None], c[None], jnp.float32(RES))
+            q, mask = sm.densify_samples(pc[None], c[None], k, m)
+            out.append((jnp.sum(k) + 1 <= m) & jnp.all(jp.is_free(ur5, tight, q[0]) | ~mask[0]))
+        return jnp.stack(out)
+
+    got = jax.jit(lambda ps, ns: sm.paths_free(ur5, tight, list(zip(ps, ns, caps)), RES))(ps, ns)
+    want = np.asarray(jax.jit(oracle)(ps, ns)).tolist()
+    assert want == [True, False, False, False]
+    assert np.asarray(got).tolist() == want
+
+
 def test_smooth_vmap_equals_loop(ur5, problems):
     res = problems["res"]
     for b in range(5):
