@@ -17,7 +17,8 @@ IRRT        ``rows_per_pass`` of :class:`jaxplan.rrt.RRTConfig` (default 40)
 finish      the dense re-checks' chunk, :data:`jaxplan.smoothing.CHECK_CHUNK` (256): the
             input's and the smoothed curve's 1,024–2,048 samples go through the collision
             test that many at a time; plus :data:`BYTES_PER_CURVE_SAMPLE` for each of the
-            smoothed curve's ``max(1024, 8 · capacity)`` samples (the smoothing's own
+            smoothed curve's ``max(1024, 8 · capacity)`` samples
+            (:func:`jaxplan.smoothing.curve_check_samples`; the smoothing's own
             arrays, whatever the scene)
 A*          host backend: ``chunk`` rows of :class:`jaxplan.astar.AStarConfig`, whatever B;
             device backend: a round's rows per problem (:func:`jaxplan.astar.device_rows`: 240
@@ -43,7 +44,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .errors import BatchTooLargeError
-from .smoothing import CHECK_CHUNK
+from .smoothing import CHECK_CHUNK, curve_check_samples
 
 BYTES_PER_TRIPLE = 8  # float32 distance + one float32 temporary per (configuration, sphere, obstacle); calibrated above
 BYTES_PER_CURVE_SAMPLE = 768  # the finish stage's scene-independent part per smoothed-curve sample (647 measured, above)
@@ -108,7 +109,7 @@ def estimate(arm: Any, scene: Any, batch_size: int, config: Any) -> MemoryEstima
         q["irrt"] = max(int(t.rows_per_pass) for t in trees)
     q["finish"] = CHECK_CHUNK
     stages = {k: P * v * per for k, v in q.items()}
-    stages["finish"] += P * max(1024, 8 * int(config.capacity)) * BYTES_PER_CURVE_SAMPLE
+    stages["finish"] += P * curve_check_samples(int(config.capacity)) * BYTES_PER_CURVE_SAMPLE  # _finish_batch: n_out = capacity
     host_astar = False
     if method in ("research", "astar", "iapf") or getattr(config, "max_escapes", 0) > 0:
         if config.astar.resolved_backend() == "device":  # every problem's round at once, plus its tables

@@ -167,6 +167,14 @@ PATH_SAMPLES = 1024
 #: (:mod:`jaxplan.memory`'s finish stage).
 CHECK_CHUNK = 256
 
+#: Default samples per output row of the smoothed curve's check (:func:`smooth`'s ``curve_samples``).
+CURVE_SAMPLES = 8
+
+
+def curve_check_samples(n_out: int, curve_samples: int = CURVE_SAMPLES) -> int:
+    """Static sample capacity of the smoothed curve's dense check in :func:`smooth`."""
+    return max(curve_samples * n_out, PATH_SAMPLES)
+
 
 def path_free(
     arm: Arm, scene: Scene, path: Array, n_waypoints: Array, resolution: Array | float,
@@ -447,7 +455,7 @@ def smooth(
     n_out: int = 64, resolution: Array | float = 0.05, margin: Array | float = 0.0,
     n_iters: int = 64, n_control: int = 12, degree: int = 4, n_fit: int = 128,
     angle_threshold: Array | float = np.pi / 4, strength: Array | float = 0.25,
-    max_samples: int = 128, curve_samples: int = 8, check_input: int = 0,
+    max_samples: int = 128, curve_samples: int = CURVE_SAMPLES, check_input: int = 0,
 ) -> SmoothResult:
     """Shortcut → inflection reduction → degree-4 B-spline LSQ fit → dense resample, re-checked (§III.C).
 
@@ -487,7 +495,7 @@ def smooth(
     ctrl = fit_bspline_lsq(resample(pr, cr, n_fit), n_control, degree)
     curve = bspline(ctrl, degree, n_out)
     curve = curve.at[0].set(ps[0]).at[-1].set(ps[cs - 1])
-    checks = [(curve, jnp.int32(n_out), max(curve_samples * n_out, PATH_SAMPLES))]
+    checks = [(curve, jnp.int32(n_out), curve_check_samples(n_out, curve_samples))]
     checks += [(path, n_waypoints, check_input)] if check_input > 0 else []
     free = paths_free(arm, scene, checks, resolution, margin)
     ok = (cs > 2) & free[0]

@@ -300,9 +300,9 @@ def test_smooth_rechecks_its_input_in_the_same_collision_call(ur5, problems):
 
 def test_paths_free_in_chunks_answers_as_one_collision_call(ur5, problems, monkeypatch):
     """``paths_free`` tests its samples ``CHECK_CHUNK`` at a time (the last chunk padded): each path's
-    answer is that of one ``is_free`` call on all its samples — a free path, a path whose only
-    contact is in its last samples (in the padded last chunk), one through the obstacle's middle
-    and one too long for its sample capacity."""
+    answer is that of one ``is_free`` call on all its samples — a free path, one through the
+    obstacle's middle, one too long for its sample capacity, and one whose only contact is in its
+    last samples (in the padded last chunk)."""
     monkeypatch.setattr(sm, "CHECK_CHUNK", 100)  # 4 paths of 300 + 150 + 30 + 150 samples: 7 chunks, the last padded
     tight = problems["tight"]
     mid = 0.5 * (Q_START + Q_GOAL)  # puts the tool in the sphere
