@@ -15,12 +15,15 @@ Two backends run the same search (``AStarConfig.backend``):
   It checks only the neighbours that pass those tests and remembers nodes known free, so it does the
   least collision work: the right choice where collision arithmetic is the limit (the CPU).
 * ``"device"``: the Open and Closed tables of each problem are fixed-capacity arrays (``1 +
-  max_nodes · O`` slots: key, ``g``, ``h``, parent, push order, state) inside one jitted
+  max_nodes · O`` slots: key, ``g``, ``h``, parent, push order, state) inside a jitted
   ``lax.while_loop``, vmapped over the problems: a round pops the best open slots by (f, h, push
   order) — the host heap's order —, tests every neighbour (node and edge samples) and pushes the new
-  or improved ones, for every problem at once. No host round trip, at the price of testing every
-  neighbour of every popped node and of running rounds in lockstep with the slowest problem: the
-  right choice on a GPU, where a host round costs far more than the device's share of it.
+  or improved ones, for every problem at once. The loop runs in a few calls (:data:`DEVICE_ROUNDS`
+  popped nodes): between two, the finished searches are read out and the rest regrouped into a
+  smaller batch, so the short searches do not step in lockstep with the ones that spend the whole
+  budget. A handful of host round trips instead of one per round, at the price of testing every
+  neighbour of every popped node: the right choice on a GPU, where a host round costs far more than
+  the device's share of it.
   ``"auto"`` picks ``"device"`` on a GPU/TPU and ``"host"`` on the CPU (and for ``"full"`` neighbours).
 
 The backends return the same statuses, popped-node counts and paths except where equal ``f`` values
@@ -94,8 +97,8 @@ class AStarConfig:
         chunks with ``lax.map`` so memory stays bounded.
       backend: where the search runs. ``"host"``: per-problem heaps in Python, one batched collision
         call per round. ``"device"``: per-problem Open/Closed arrays of ``1 + max_nodes · O`` slots
-        inside one jitted ``lax.while_loop`` (every problem advances one round per iteration; no host
-        round trip). ``"auto"``: ``"device"`` on a GPU/TPU, ``"host"`` on the CPU and for
+        inside a jitted ``lax.while_loop`` (every problem advances one round per iteration), in a few
+        calls with the unfinished searches regrouped between them (:data:`DEVICE_ROUNDS`). ``"auto"``: ``"device"`` on a GPU/TPU, ``"host"`` on the CPU and for
         ``neighbours="full"`` (3^n − 1 = 728 neighbours per pop for n = 6: a round would compare
         ``E · 728`` keys with ``1 + max_nodes · 728`` slots per problem).
     """
@@ -157,7 +160,8 @@ class AStarResult(NamedTuple):
       status: [B] int32 :class:`~jaxplan.types.Status`.
       nodes_expanded: [B] int32, nodes popped from the Open table.
       wall_time: [B] float32 s, from the call's start until that problem finished.
-      n_device_calls: int, device calls made: one per round on the host backend, 1 on the device backend.
+      n_device_calls: int, device calls made: one per round on the host backend, one per
+        :data:`DEVICE_ROUNDS` step the slowest search reached (and the last) on the device backend.
     """
 
     path: Array
@@ -520,22 +524,47 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
     return status, keys, [s.expanded for s in searches], [s.finish_time for s in searches], n_calls
 
 
+#: Popped nodes after which the device search reads out its finished problems and regroups the rest
+#: into a smaller power-of-two batch (then ``max_nodes``), instead of running every search in
+#: lockstep with the slowest: escapes of 128 table-top problems popped a median of 9–21 nodes, while
+#: a quarter of them spent the whole 200-node budget.
+DEVICE_ROUNDS = (16, 32, 64, 128)
+
+
 def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConfig, t0: float):
-    """The device search (:func:`_device_batch`) for B problems padded to a power of two, each with
-    its own scene (one gather of ``scenes`` at ``scene_index``) or one shared scene (``scene_index``
-    None); same returns as :func:`_host_run` (every problem's finish time is the call's)."""
-    B, n = q_from.shape
-    Bp = _next_pow2(B)
-    pad = lambda x: np.concatenate([x, np.repeat(x[:1], Bp - B, 0)])
-    live = np.arange(Bp) < B
-    if scene_index is not None:
-        scenes = take_rows(scenes, pad(scene_index))
-    out = _device_batch(arm, scenes, jnp.asarray(pad(q_from), jnp.float32), jnp.asarray(pad(q_target), jnp.float32),
-                        jnp.asarray(pad(margin)), jnp.asarray(live), scene_batched=scene_index is not None,
-                        cfg=dataclasses.replace(cfg, max_path=2, min_bucket=1, chunk=1, backend="device"))  # only the search's knobs compile
-    status, expanded, chain, on = (np.asarray(x)[:B] for x in out)
-    keys = [chain[b, : on[b].sum()][::-1] if status[b] == Status.SUCCESS else None for b in range(B)]
-    return status.astype(np.int32), keys, expanded, np.full(B, time.perf_counter() - t0), 1
+    """The device search for B problems padded to a power of two, each with its own scene (one gather
+    of ``scenes`` at ``scene_index``) or one shared scene (``scene_index`` None), in calls of
+    :data:`DEVICE_ROUNDS` popped nodes: after each, the finished searches are read out and the rest
+    regrouped into the smallest power of two that holds them (the same searches as one call). Same
+    returns as :func:`_host_run` (a problem's finish time is that of the call it finished in)."""
+    B = len(q_from)
+    cfg = dataclasses.replace(cfg, max_path=2, min_bucket=1, chunk=1, backend="device")  # only the search's knobs compile
+    batched = scene_index is not None
+    rows = np.minimum(np.arange(_next_pow2(B)), B - 1)  # padded rows repeat problem 0's, marked not live
+    put = lambda x: jax.device_put(np.asarray(x, np.float32))
+    args = (take_rows(scenes, scene_index[rows]) if batched else scenes, put(q_from[rows]), put(q_target[rows]), put(margin[rows]))
+    t = _device_init(arm, *args, jax.device_put(np.arange(len(rows)) < B), cfg=cfg, scene_batched=batched)
+    status, expanded, finish = np.zeros(B, np.int32), np.zeros(B, np.int64), np.zeros(B)
+    keys: list = [None] * B
+    todo, pos, calls = np.arange(B), np.arange(B), 0  # unfinished problems and their rows
+    for until in [u for u in DEVICE_ROUNDS if u < cfg.max_nodes] + [cfg.max_nodes]:
+        t, out = _device_advance(arm, *args, t, jnp.int32(until), cfg=cfg, scene_batched=batched)
+        st, ex, chain, on, done = (np.asarray(x) for x in out)
+        calls += 1
+        fin = done[pos]
+        for b, r in zip(todo[fin], pos[fin]):
+            status[b], expanded[b], finish[b] = st[r], ex[r], time.perf_counter() - t0
+            keys[b] = chain[r, : on[r].sum()][::-1] if st[r] == Status.SUCCESS else None
+        todo, pos = todo[~fin], pos[~fin]
+        if not len(todo):
+            break
+        P = _next_pow2(len(todo))
+        if P < len(done):
+            keep = np.concatenate([pos, np.repeat(pos[:1], P - len(pos))])
+            scene, *rest = args
+            t, rest = take_rows((t, tuple(rest)), keep)
+            args, pos = (take_rows(scene, keep) if batched else scene, *rest), np.arange(len(todo))
+    return status, keys, expanded, finish, calls
 
 
 # ---------------------------------------------------------------------------------------------
@@ -584,11 +613,13 @@ def _pop(t: _Tables, budget: Array, E: int) -> tuple[_Tables, Array, Array]:
     return t._replace(state=state, expanded=t.expanded + valid.sum(dtype=jnp.int32)), slots, valid
 
 
-def device_rows(cfg: AStarConfig, n: int) -> tuple[int, int]:
-    """(configurations a device-backend round checks per problem, table slots per problem) for n joints."""
+def device_rows(cfg: AStarConfig, n: int) -> tuple[int, int, int]:
+    """Per problem of the device backend, for n joints: (configurations a round checks, table slots,
+    entries of a round's key lookup: each of its ``E · O`` neighbours against every slot)."""
     O = len(_offsets(n, cfg.neighbours))
     E = cfg.expansions_per_round
-    return E * O * (1 + cfg.edge_samples) + E * (_goal_samples(cfg, n) - 1), 1 + cfg.max_nodes * O
+    slots = 1 + cfg.max_nodes * O
+    return E * O * (1 + cfg.edge_samples) + E * (_goal_samples(cfg, n) - 1), slots, E * O * slots
 
 
 def _goal_samples(cfg: AStarConfig, n: int) -> int:
@@ -606,14 +637,41 @@ def _pack(k: Array, max_nodes: int) -> Array:
     return (k[..., 0::2] & 0xFFFF) | (k[..., 1::2] << 16)
 
 
-def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Array, live: Array, *, cfg: AStarConfig):
-    """One problem's A* search (eq. 13) as a ``lax.while_loop`` of rounds; vmapped by :func:`_device_batch`.
+def _device_start(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Array, live: Array, *, cfg: AStarConfig) -> _Tables:
+    """One problem's tables before its first round: the root open, the start and target checked
+    (limits, collisions); a problem not ``live`` (a padded row) starts done."""
+    n = q0.shape[-1]
+    C = 1 + cfg.max_nodes * len(_offsets(n, cfg.neighbours))
+    ends = geometry.is_free(arm, scene, jnp.stack([q0, target]), margin)
+    inside = geometry.within_limits(arm, jnp.stack([q0, target])).all()
+    status0 = jnp.where(~inside, Status.OUT_OF_LIMITS, jnp.where(~ends[0], Status.START_IN_COLLISION,
+                        jnp.where(~ends[1], Status.GOAL_IN_COLLISION, Status.NOT_RUN)))
+    done0 = ~live | (status0 != Status.NOT_RUN)
+    return _Tables(
+        key=jnp.zeros((C, n), jnp.int32), g=jnp.zeros(C, jnp.float32),
+        h=jnp.zeros(C, jnp.float32).at[0].set(jnp.linalg.norm(q0 - target)),
+        parent=jnp.full(C, -1, jnp.int32), order=jnp.zeros(C, jnp.int32),
+        state=jnp.zeros(C, jnp.int32).at[0].set(_OPEN), count=jnp.int32(1), pushes=jnp.int32(1),
+        expanded=jnp.int32(0), status=jnp.where(live, status0, Status.NOT_RUN).astype(jnp.int32), done=done0,
+        goal=jnp.int32(-1),
+    )
+
+
+def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Array, t: _Tables, until: Array, *, cfg: AStarConfig):
+    """One problem's A* search (eq. 13) as a ``lax.while_loop`` of rounds, continued from the tables
+    ``t`` until it finishes or has popped ``until`` nodes; vmapped by :func:`_device_advance`.
 
     Each round mirrors a host round: pop the ``expansions_per_round`` best open nodes, try the goal
     segment of those near the target (the first free one wins), test every neighbour of every popped
     node (node, edge samples) and push the ones that are new or improve ``g`` (among duplicates of the
     round, the lowest ``g``, then the first). The goal segment uses a fixed number of samples, as many
     as the farthest node within ``radius`` needs at ``resolution``, so it is at least as dense as the host's.
+    A round depends on the problem's own tables only, so a search paused at ``until`` and continued
+    runs the rounds of one uninterrupted search.
+
+    Returns:
+      The tables, and (status, nodes popped, the [N + 1, n] key chain from the connecting node back
+      to the root, [N + 1] which chain entries are real, finished).
     """
     _DEVICE_TRACES[0] += 1
     n = q0.shape[-1]
@@ -628,20 +686,6 @@ def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Arr
     eps = 1e-4 * cfg.step  # g ties: float32 sums of the same step lengths in other orders
     step = jnp.float32(cfg.step)
     at = lambda k: q0[None] + step * k.astype(jnp.float32)  # lattice keys [k, n] -> configurations
-
-    ends = geometry.is_free(arm, scene, jnp.stack([q0, target]), margin)
-    inside = geometry.within_limits(arm, jnp.stack([q0, target])).all()
-    status0 = jnp.where(~inside, Status.OUT_OF_LIMITS, jnp.where(~ends[0], Status.START_IN_COLLISION,
-                        jnp.where(~ends[1], Status.GOAL_IN_COLLISION, Status.NOT_RUN)))
-    done0 = ~live | (status0 != Status.NOT_RUN)
-    t = _Tables(
-        key=jnp.zeros((C, n), jnp.int32), g=jnp.zeros(C, jnp.float32),
-        h=jnp.zeros(C, jnp.float32).at[0].set(jnp.linalg.norm(q0 - target)),
-        parent=jnp.full(C, -1, jnp.int32), order=jnp.zeros(C, jnp.int32),
-        state=jnp.zeros(C, jnp.int32).at[0].set(_OPEN), count=jnp.int32(1), pushes=jnp.int32(1),
-        expanded=jnp.int32(0), status=jnp.where(live, status0, Status.NOT_RUN).astype(jnp.int32), done=done0,
-        goal=jnp.int32(-1),
-    )
 
     def round_(t: _Tables) -> _Tables:
         t, slots, popped = _pop(t, N - t.expanded, E)
@@ -698,7 +742,7 @@ def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Arr
         return t._replace(status=status.astype(jnp.int32), done=hit | empty | (t.expanded >= N),
                           goal=jnp.where(hit, slots[jnp.argmax(reach)], -1))
 
-    t = jax.lax.while_loop(lambda t: ~t.done, round_, t)
+    t = jax.lax.while_loop(lambda t: ~t.done & (t.expanded < until), round_, t)
 
     def walk(cur, _):  # goal -> root through the parent slots
         ok = cur >= 0
@@ -706,11 +750,18 @@ def _device_search(arm: Arm, scene: Scene, q0: Array, target: Array, margin: Arr
         return jnp.where(ok, t.parent[c], -1), (t.key[c], ok)
 
     _, (chain, on) = jax.lax.scan(walk, t.goal, None, length=N + 1)
-    return t.status, t.expanded, chain, on
+    return t, (t.status, t.expanded, chain, on, t.done)
 
 
 @jit(static_argnames=("cfg", "scene_batched"))
-def _device_batch(arm, scene, q0, target, margin, live, *, cfg: AStarConfig, scene_batched: bool):
+def _device_init(arm, scene, q0, target, margin, live, *, cfg: AStarConfig, scene_batched: bool):
+    """:func:`_device_start` vmapped over problems (and their scenes when ``scene_batched``)."""
+    one = functools.partial(_device_start, cfg=cfg)
+    return jax.vmap(one, in_axes=(None, 0 if scene_batched else None, 0, 0, 0, 0))(arm, scene, q0, target, margin, live)
+
+
+@jit(static_argnames=("cfg", "scene_batched"))
+def _device_advance(arm, scene, q0, target, margin, t, until, *, cfg: AStarConfig, scene_batched: bool):
     """:func:`_device_search` vmapped over problems (and their scenes when ``scene_batched``)."""
     one = functools.partial(_device_search, cfg=cfg)
-    return jax.vmap(one, in_axes=(None, 0 if scene_batched else None, 0, 0, 0, 0))(arm, scene, q0, target, margin, live)
+    return jax.vmap(one, in_axes=(None, 0 if scene_batched else None, 0, 0, 0, 0, None))(arm, scene, q0, target, margin, t, until)

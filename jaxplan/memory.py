@@ -22,7 +22,9 @@ finish      the dense re-checks' chunk, :data:`jaxplan.smoothing.CHECK_CHUNK` (2
             arrays, whatever the scene)
 A*          host backend: ``chunk`` rows of :class:`jaxplan.astar.AStarConfig`, whatever B;
             device backend: a round's rows per problem (:func:`jaxplan.astar.device_rows`: 240
-            at the defaults) plus its Open/Closed table of ``1 + max_nodes · O`` slots
+            at the defaults), its Open/Closed table of ``1 + max_nodes · O`` slots twice (a
+            call's tables in and out: the search runs in calls, :data:`jaxplan.astar.DEVICE_ROUNDS`)
+            and a round's key lookup (``E · O`` neighbours against every slot, 4 bytes each)
 ==========  ==========================================================================
 
 Calibration (XLA:CPU, jaxlib 0.10, orchard scene N = 152, UR5 S = 36, ``compiled.memory_analysis()``
@@ -115,8 +117,8 @@ def estimate(arm: Any, scene: Any, batch_size: int, config: Any) -> MemoryEstima
         if config.astar.resolved_backend() == "device":  # every problem's round at once, plus its tables
             from .astar import device_rows
 
-            rows, slots = device_rows(config.astar, arm.n_joints)
-            stages["astar"] = P * (rows * per + slots * (arm.n_joints + 6) * 4)
+            rows, slots, lookup = device_rows(config.astar, arm.n_joints)
+            stages["astar"] = P * (rows * per + 2 * slots * (arm.n_joints + 6) * 4 + 4 * lookup)  # tables into and out of a call
         else:
             stages["astar"] = int(config.astar.chunk) * per  # configurations per device call, bounded by the chunk whatever B
             host_astar = True

@@ -198,15 +198,18 @@ def test_new_scene_or_margin_does_not_recompile(ur5):
 
 
 def test_device_backend_equals_a_loop_of_single_problems_and_the_host_search(ur5):
-    """The device search (one vmapped while_loop) against two oracles: the same problems one at a time
-    (vmap), and the host search (heaps and dicts): the same statuses, nodes popped and paths."""
+    """The device search (vmapped while_loops in calls of ``DEVICE_ROUNDS`` popped nodes, the unfinished
+    searches regrouped into smaller batches between calls: here 8 rows, then 4, then 1) against two
+    oracles: the same problems one at a time, and the host search (heaps and dicts): the same
+    statuses, nodes popped and paths."""
     scene = _wall()
     qa = np.stack([HOME, HOME, _pan(0.1), HOME, _pan(0.6)])
     qb = np.stack([_pan(0.6), _pan(0.3, -0.2), _pan(-0.3), _pan(0.55, 0.2), HOME])
     dev = dataclasses.replace(CFG, backend="device")
     res = astar_batch(ur5, scene, qa, qb, config=dev)
     host = astar_batch(ur5, scene, qa, qb, config=CFG)
-    assert res.n_device_calls == 1
+    slowest = int(np.max(res.nodes_expanded))
+    assert res.n_device_calls == 1 + sum(u < slowest for u in astar.DEVICE_ROUNDS) == 5  # 13 to 153 nodes
     np.testing.assert_array_equal(np.asarray(res.status), Status.SUCCESS)
     np.testing.assert_array_equal(np.asarray(res.status), np.asarray(host.status))
     np.testing.assert_array_equal(np.asarray(res.n_waypoints), np.asarray(host.n_waypoints))

@@ -15,6 +15,7 @@ import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -237,7 +238,6 @@ def test_memory_check_says_what_fits():
 def test_memory_estimate_bounds_the_compiled_finish_stage():
     """The finish stage (dense re-checks, smoothing) as plan_batch compiles it: XLA's own count of its
     temporary memory stays under the estimate, and grows with the batch no faster than it."""
-    import jax.numpy as jnp
 
     from jaxplan import batch
 
@@ -268,8 +268,9 @@ def test_memory_estimate_counts_the_device_astar_per_problem():
     h64, h512 = (memory.estimate(arm, scene, b, host).stages["astar"] for b in (64, 512))
     d64, d512 = (memory.estimate(arm, scene, b, dev).stages["astar"] for b in (64, 512))
     assert h64 == h512 and d512 == 8 * d64
-    rows, slots = jp.astar.device_rows(dev.astar, 6)
+    rows, slots, lookup = jp.astar.device_rows(dev.astar, 6)
     assert rows == 4 * 12 * 4 + 4 * 12 and slots == 1 + 200 * 12  # E·O·(1 + edge samples) + E·(goal samples − 1)
+    assert lookup == 4 * 12 * slots
     big = dataclasses.replace(dev, astar=dataclasses.replace(dev.astar, max_nodes=3000))  # the A* stage dominates
     assert memory.estimate(arm, scene, 64, big).stage == "astar"
     fits = memory.max_batch(arm, scene, big, available=2**30)
@@ -277,3 +278,11 @@ def test_memory_estimate_counts_the_device_astar_per_problem():
     memory.check_batch(arm, scene, fits, big, available=2**30)
     with pytest.raises(jp.BatchTooLargeError, match="astar"):
         memory.check_batch(arm, scene, 2 * fits, big, available=2**30)
+    # The device search's call as the planner compiles it, on this one-sphere scene (where the
+    # collision rows are cheap and the tables and key lookup dominate): its temporaries, the tables
+    # it returns and those it takes (alive beside them) fit in the estimate.
+    P, knobs = 8, dataclasses.replace(dev.astar, max_path=2, min_bucket=1, chunk=1, backend="device")
+    q, m = jnp.zeros((P, 6), jnp.float32), jnp.zeros(P, jnp.float32)
+    t = jp.astar._device_init(arm, scene, q, q, m, jnp.ones(P, bool), cfg=knobs, scene_batched=False)
+    ma = jp.astar._device_advance.lower(arm, scene, q, q, m, t, jnp.int32(16), cfg=knobs, scene_batched=False).compile().memory_analysis()
+    assert 0 < ma.temp_size_in_bytes + ma.output_size_in_bytes + ma.argument_size_in_bytes <= memory.estimate(arm, scene, P, dev).stages["astar"]
