@@ -98,9 +98,10 @@ class AStarConfig:
       backend: where the search runs. ``"host"``: per-problem heaps in Python, one batched collision
         call per round. ``"device"``: per-problem Open/Closed arrays of ``1 + max_nodes · O`` slots
         inside a jitted ``lax.while_loop`` (every problem advances one round per iteration), in a few
-        calls with the unfinished searches regrouped between them (:data:`DEVICE_ROUNDS`). ``"auto"``: ``"device"`` on a GPU/TPU, ``"host"`` on the CPU and for
-        ``neighbours="full"`` (3^n − 1 = 728 neighbours per pop for n = 6: a round would compare
-        ``E · 728`` keys with ``1 + max_nodes · 728`` slots per problem).
+        calls with the unfinished searches regrouped between them (:data:`DEVICE_ROUNDS`).
+        ``"auto"``: ``"device"`` on a GPU/TPU, ``"host"`` on the CPU and for ``neighbours="full"``
+        (3^n − 1 = 728 neighbours per pop for n = 6: a round would compare ``E · 728`` keys with
+        ``1 + max_nodes · 728`` slots per problem).
     """
 
     step: float = 0.1
@@ -540,15 +541,16 @@ def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarCo
     B = len(q_from)
     cfg = dataclasses.replace(cfg, max_path=2, min_bucket=1, chunk=1, backend="device")  # only the search's knobs compile
     batched = scene_index is not None
-    rows = np.minimum(np.arange(_next_pow2(B)), B - 1)  # padded rows repeat problem 0's, marked not live
+    rows = np.minimum(np.arange(_next_pow2(B)), B - 1)  # padded rows repeat the last problem's, marked not live
     put = lambda x: jax.device_put(np.asarray(x, np.float32))
-    args = (take_rows(scenes, scene_index[rows]) if batched else scenes, put(q_from[rows]), put(q_target[rows]), put(margin[rows]))
-    t = _device_init(arm, *args, jax.device_put(np.arange(len(rows)) < B), cfg=cfg, scene_batched=batched)
+    scene = take_rows(scenes, scene_index[rows]) if batched else scenes
+    per_row = (put(q_from[rows]), put(q_target[rows]), put(margin[rows]))  # q0, target, margin
+    t = _device_init(arm, scene, *per_row, jax.device_put(np.arange(len(rows)) < B), cfg=cfg, scene_batched=batched)
     status, expanded, finish = np.zeros(B, np.int32), np.zeros(B, np.int64), np.zeros(B)
     keys: list = [None] * B
     todo, pos, calls = np.arange(B), np.arange(B), 0  # unfinished problems and their rows
     for until in [u for u in DEVICE_ROUNDS if u < cfg.max_nodes] + [cfg.max_nodes]:
-        t, out = _device_advance(arm, *args, t, jnp.int32(until), cfg=cfg, scene_batched=batched)
+        t, out = _device_advance(arm, scene, *per_row, t, jnp.int32(until), cfg=cfg, scene_batched=batched)
         st, ex, chain, on, done = (np.asarray(x) for x in out)
         calls += 1
         fin = done[pos]
@@ -559,11 +561,13 @@ def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarCo
         if not len(todo):
             break
         P = _next_pow2(len(todo))
-        if P < len(done):
-            keep = np.concatenate([pos, np.repeat(pos[:1], P - len(pos))])
-            scene, *rest = args
-            t, rest = take_rows((t, tuple(rest)), keep)
-            args, pos = (take_rows(scene, keep) if batched else scene, *rest), np.arange(len(todo))
+        if P < len(done):  # one gather of the unfinished rows, padded as above
+            keep = pos[np.minimum(np.arange(P), len(pos) - 1)]
+            if batched:
+                t, per_row, scene = take_rows((t, per_row, scene), keep)
+            else:
+                t, per_row = take_rows((t, per_row), keep)
+            pos = np.arange(len(todo))
     return status, keys, expanded, finish, calls
 
 
