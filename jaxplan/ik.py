@@ -42,7 +42,7 @@ from ._checks import as_float_array, check_arm, check_count
 from .compiling import jit
 from .errors import InputError
 from .geometry import clearance, within_limits
-from .kinematics import Arm
+from .kinematics import Arm, joint_rodrigues
 from .scene import Scene
 
 __all__ = ["IKResult", "solve_ik", "ik", "select_nearest", "default_approach"]
@@ -130,12 +130,8 @@ def _terms(arm: _Chain, q: Array, p_t: Array, t_cols: Array, rot_weight: Array, 
     n, N = q.shape
     dt = q.dtype
     ax = arm.axis.astype(dt)
-    z = jnp.zeros_like(ax[:, 0])
-    K = jnp.stack([jnp.stack([z, -ax[:, 2], ax[:, 1]], -1), jnp.stack([ax[:, 2], z, -ax[:, 0]], -1),
-                   jnp.stack([-ax[:, 1], ax[:, 0], z], -1)], -2)  # [n, 3, 3] cross-product matrices
-    Rp, tp = arm.T_parent_joint[:, :3, :3].astype(dt), arm.T_parent_joint[:, :3, 3].astype(dt)
-    M1 = Rp @ K
-    M2 = M1 @ K  # Rp·Rot(axis, q) = Rp + sin q · Rp K + (1 − cos q) · Rp K²  (Rodrigues)
+    P, PK, PK2 = joint_rodrigues(arm, dt)  # Rp·Rot(axis, q) = Rp + sin q · Rp K + (1 − cos q) · Rp K²
+    Rp, tp, M1, M2 = P[:, :3, :3], P[:, :3, 3], PK[:, :3, :3], PK2[:, :3, :3]
 
     def joint(carry, x):  # one joint; a scan rather than an unrolled loop keeps compiles short
         R, p = carry
