@@ -71,17 +71,7 @@ def problem_set(name: str, n: int, seed: int, args, orchards: dict) -> dict:
                             f"{scene.n_obstacles} primitives (padded to the densest orchard's capacity), orchard UR5 ({arm.n_spheres} spheres)",
                 "obstacle_ratio": info["obstacle_ratio"], "distinct": n}
     if name.startswith("tabletop"):
-        n_obs = int(name[len("tabletop"):])
-        arm, label = _bench.bench_arm(which=args.arm)
-        S = max(1, min(args.tabletop_scenes, n))
-        per = -(-min(n, args.tabletop_distinct) // S)
-        stacked, pr, _ = jp.scenes.tabletop_set(S, n_obs, n_per_scene=per, seed=seed, arm=arm)
-        P = len(pr.q_start)
-        idx = np.arange(n) % P
-        scene = jax.tree.map(lambda x: x[idx], stacked)
-        return {"arm": arm, "scene": scene, "q_start": pr.q_start[idx], "q_goal": pr.q_goal[idx], "batched": True,
-                "describe": f"{S} table-top scenes x {per} problems ({n_obs} spheres + table), {label} ({arm.n_spheres} spheres)",
-                "distinct": P}
+        return _bench.tabletop_problems(n, int(name[len("tabletop"):]), seed, args.tabletop_scenes, args.tabletop_distinct, args.arm)
     raise SystemExit(f"unknown problem set {name!r}; choose from {SETS}")
 
 
@@ -97,24 +87,6 @@ def _summary(res) -> dict:
             "stages": {"apf": int((res.stats["stage"] == 0).sum()), "apf_astar": int((res.stats["stage"] == 1).sum()),
                        "irrt": int((res.stats["stage"] == 2).sum()), "rrt_connect": int((res.stats["stage"] == 3).sum()),
                        "failed": int((~ok).sum())}}
-
-
-class StageClock:
-    """``plan_batch``'s progress callback that books the wall time between two ticks to the stage
-    of the later tick (``apf``, ``escape`` rounds with their A* and APF re-run, ``irrt`` — its 0 tick
-    books the dense re-check before it —, ``smooth``), so a row says where its time went."""
-
-    def __init__(self):
-        self.seconds: dict[str, float] = {}
-        self._last = None
-
-    def start(self) -> None:
-        self.seconds, self._last = {}, time.perf_counter()
-
-    def __call__(self, stage: str, done: int, total: int) -> None:
-        now = time.perf_counter()
-        self.seconds[stage] = self.seconds.get(stage, 0.0) + now - self._last
-        self._last = now
 
 
 def main(argv=None) -> dict:
@@ -166,7 +138,7 @@ def main(argv=None) -> dict:
             sc = _take(ps["scene"], np.arange(B), ps["batched"])
             key = jax.random.PRNGKey(args.seed + 1)
 
-            clock = StageClock()
+            clock = _bench.StageClock()
 
             def call():
                 clock.start()

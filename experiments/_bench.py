@@ -192,3 +192,40 @@ def write_json(out_dir: str, name: str, data: dict[str, Any]) -> str:
     path = os.path.join(out_dir, name + ".json")
     atomic_write_text(path, json.dumps(_jsonable(data), indent=1))
     return path
+
+
+class StageClock:
+    """``plan_batch``'s progress callback that books the wall time between two ticks to the stage
+    of the later tick (``apf``, ``escape`` rounds with their A* and APF re-run, ``irrt`` — its 0 tick
+    books the dense re-check before it —, ``smooth``), so a row says where its time went."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+        self._last = None
+
+    def start(self) -> None:
+        self.seconds, self._last = {}, time.perf_counter()
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        now = time.perf_counter()
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + now - self._last
+        self._last = now
+
+
+def tabletop_problems(n: int, n_obs: int, seed: int, scenes: int = 8, distinct: int = 256, which: str = "auto") -> dict:
+    """``n`` table-top problems: ``scenes`` scenes (``n_obs`` spheres + table), at most ``distinct`` distinct
+    problems tiled to ``n``; a dict of arm, per-problem scene, ``q_start``/``q_goal`` [n, 6] and a description."""
+    import jax
+
+    import jaxplan as jp
+
+    arm, label = bench_arm(which=which)
+    S = max(1, min(scenes, n))
+    per = -(-min(n, distinct) // S)
+    stacked, pr, _ = jp.scenes.tabletop_set(S, n_obs, n_per_scene=per, seed=seed, arm=arm)
+    P = len(pr.q_start)
+    idx = np.arange(n) % P
+    scene = jax.tree.map(lambda x: x[idx], stacked)
+    return {"arm": arm, "scene": scene, "q_start": pr.q_start[idx], "q_goal": pr.q_goal[idx], "batched": True,
+            "describe": f"{S} table-top scenes x {per} problems ({n_obs} spheres + table), {label} ({arm.n_spheres} spheres)",
+            "distinct": P}

@@ -28,6 +28,7 @@ SCRIPTS = {
     "03_peers": "Peers on identical problems",
     "04_mbm": "MotionBenchMaker UR5",
     "05_cold_warm": "Cold and warm start",
+    "07_profile": "Where a warm call's time goes",
     "17_rrt_extensions": "IRRT with several extensions per pass",
 }
 
@@ -249,6 +250,21 @@ def section_05(r: dict[str, Any]) -> str:
     ])
 
 
+def section_07(r: dict[str, Any]) -> str:
+    rows = [[num(x["B"]), num(x["first_s"]), num(x["median_s"]), num(x["plans_per_s"]), pct(x["success"]), num(x["busy_s"]),
+             pct(x["busy_s"] / x["median_s"]) if x["busy_s"] is not None else "-", num(x["kernels"]),
+             ", ".join(f"{k} {v:.2f}" for k, v in x["stage_s"].items())] for x in r["rows"]]
+    big = max(r["rows"], key=lambda x: x["B"])
+    progs = [[f"`{k}`", num(v), num(n)] for k, v, n in big["programs"]]
+    return head(r) + "\n".join([
+        (f"`plan_batch` of table-top problems ({r['describe']}); `warm s` the median of {r['repeats']} warm calls, the stages of the "
+         "last one; one more call under `jax.profiler`: `busy s` is the union of the device's kernel intervals, and `busy` its "
+         "share of a warm call (the rest of the call the device waits for the host). No device streams on a CPU: `-`."), "",
+        table(["B", "first s", "warm s", "plans/s", "success", "busy s", "busy", "kernels", "time by stage, s"], rows), "",
+        *([f"Device time by program at B = {big['B']} (largest first):", "", table(["program", "device s", "kernels"], progs)] if progs else []),
+    ])
+
+
 def section_17(r: dict[str, Any]) -> str:
     rows = [[x["extensions"], x["rows_per_pass"], pct(x["solved"]), num(x["passes_median"]), num(x["passes_median_solved"]), num(x["passes_p90"]),
              num(x["batch_median_s"]), num(x["batch_first_s"]), num(x["tree_pass_ms"]), num(_ms(x["plan_latency_s"]["median"])),
@@ -268,7 +284,7 @@ def _ms(x: float | None) -> float | None:
 
 
 SECTIONS = {"01_collision_throughput": section_01, "02_planning": section_02, "03_peers": section_03, "04_mbm": section_04,
-            "05_cold_warm": section_05, "17_rrt_extensions": section_17}
+            "05_cold_warm": section_05, "07_profile": section_07, "17_rrt_extensions": section_17}
 
 
 # ---------------------------------------------------------------------------------------------

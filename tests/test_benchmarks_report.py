@@ -76,6 +76,12 @@ def _outputs(gpu: bool, plans_per_s: float, configs_per_s: float, latency_s: flo
                                         "passes_median_solved": 20.0 / K, "passes_p90": 40.0, "passes_mean": 30.0, "batch_median_s": 0.1 * K,
                                         "batch_first_s": 15.0, "tree_pass_ms": 0.15 * K, "tree_passes_timed": 20,
                                         "plan_latency_s": {"median": 0.2, "p95": 0.3, "min": 0.2, "n": 2}, "plan_solved": 1.0} for K in (1, 4)]},
+        "07_profile": {"experiment": "07_profile", "command": "python experiments/07_profile.py", "describe": "1 scene", "repeats": 2, **d,
+                       "rows": [{"B": B, "first_s": 30.0, "warm_s": [2.0, 2.0], "median_s": 2.0, "plans_per_s": B / 2.0, "success": 0.9,
+                                 "stage_s": {"apf": 1.0, "irrt": 1.0}, "traced_s": 5.0, "kernels": 10 if gpu else 0,
+                                 "device_s": 1.5 if gpu else None, "busy_s": 1.2 if gpu else None,
+                                 "programs": [["jit__rrt_grow_batch", 1.0, 6], ["jit__apf_advance_batch", 0.5, 4]] if gpu else [],
+                                 "top_kernels": []} for B in (64, 256)]},
     }
 
 
@@ -110,6 +116,7 @@ def test_every_section_and_target(tmp_path):
     assert "not met" in rows["CPU cold compile of `plan_batch` ≤ 30 s"]
     assert "**met**" in rows["Warm start with the persistent cache ≤ 3 s"]
     assert "50,000 plans/s" in text and "3.00e+09 configs/s" in text  # measured values appear as written by the scripts
+    assert "| 256 | 30 | 2 | 128 | 90.0 % | 1.2 | 60.0 % | 10 |" in text and "| `jit__rrt_grow_batch` | 1 | 6 |" in text  # 07: busy share
 
 
 def test_repeated_cold_warm_runs_report_their_medians(tmp_path):

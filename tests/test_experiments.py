@@ -7,6 +7,7 @@ ones under ``-m slow``, see ``QUICK``). Each one has
 """
 
 import glob
+import gzip
 import importlib.util
 import json
 import os
@@ -85,3 +86,25 @@ def test_planning_append_keeps_the_rows_it_does_not_remeasure(tmp_path):
     assert mod._kept(str(tmp_path), {"device": "gpu:NVIDIA H200"})["rows"] == kept["rows"]
     with pytest.raises(SystemExit, match="measured on"):
         mod._kept(str(tmp_path), {"device": "cpu:cpu"})
+
+
+def test_profile_trace_summary_counts_device_kernels_and_their_union(tmp_path):
+    """Experiment 07 reads a ``jax.profiler`` trace: only the device's kernels count, time is summed by
+    program, and the busy time is the union of overlapping kernel intervals (host events ignored)."""
+    mod = _load("07_profile")
+    ev = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
+          {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/host:CPU"}},
+          {"ph": "X", "pid": 1, "ts": 0.0, "dur": 10.0, "name": "k1", "args": {"hlo_module": "jit_a"}},
+          {"ph": "X", "pid": 1, "ts": 5.0, "dur": 10.0, "name": "k2", "args": {"hlo_module": "jit_a"}},
+          {"ph": "X", "pid": 1, "ts": 30.0, "dur": 5.0, "name": "k1", "args": {"hlo_module": "jit_b"}},
+          {"ph": "X", "pid": 2, "ts": 0.0, "dur": 100.0, "name": "PjitFunction(a)", "args": {}}]
+    d = tmp_path / "plugins" / "profile" / "run"
+    d.mkdir(parents=True)
+    with gzip.open(d / "host.trace.json.gz", "wt") as f:
+        json.dump({"traceEvents": ev}, f)
+    s = mod.trace_summary(str(tmp_path))
+    assert s["kernels"] == 3
+    assert s["device_s"] == pytest.approx(25e-6) and s["busy_s"] == pytest.approx(20e-6)
+    assert [p[0] for p in s["programs"]] == ["jit_a", "jit_b"] and s["programs"][0][1:] == [pytest.approx(20e-6), 2]
+    assert s["top_kernels"][0] == ["k1", pytest.approx(15e-6)]
+    assert mod.trace_summary(str(tmp_path / "none"))["busy_s"] is None
