@@ -166,8 +166,9 @@ def joint_rodrigues(arm: Arm, dtype=jnp.float32) -> tuple[Array, Array, Array]:
         -2,
     )  # [n, 4, 4]
     P = arm.T_parent_joint.astype(dtype)
-    PK = P @ K
-    return P, PK, PK @ K
+    hi = jax.lax.Precision.HIGHEST  # float32 on GPUs, whose default for float32 products may be TF32
+    PK = jnp.matmul(P, K, precision=hi)
+    return P, PK, jnp.matmul(PK, K, precision=hi)
 
 
 # ---------------------------------------------------------------------------------------------
