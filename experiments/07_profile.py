@@ -58,14 +58,10 @@ def trace_summary(trace_dir: str, top: int = 15) -> dict:
         by_prog[prog] += e.get("dur", 0) / 1e6
         count[prog] += 1
         by_kernel[e.get("name", "?")] += e.get("dur", 0) / 1e6
-    busy, lo, hi = 0.0, None, None  # union of the kernels' intervals, µs
+    busy, end = 0.0, -float("inf")  # length of the union of the kernels' intervals, µs
     for s, t in sorted((e["ts"], e["ts"] + e.get("dur", 0)) for e in kern):
-        if hi is None or s > hi:
-            busy += 0.0 if hi is None else hi - lo
-            lo, hi = s, t
-        else:
-            hi = max(hi, t)
-    busy += 0.0 if hi is None else hi - lo
+        busy += max(0.0, t - max(s, end))
+        end = max(end, t)
     order = sorted(by_prog, key=lambda k: -by_prog[k])[:top]
     return {"kernels": len(kern), "device_s": sum(by_prog.values()) if kern else None, "busy_s": busy / 1e6 if kern else None,
             "programs": [[k, by_prog[k], count[k]] for k in order],
