@@ -47,8 +47,10 @@ nearest (∞-norm) to the other tree, so a pass checks ``K · edge_samples + con
 configurations. On 64 table-top trees (``experiments/17_rrt_extensions.py``, 1,500 passes) K = 1 /
 4 / 16 solved 75 / 83 / 80 % with a median of 54 / 29 / 17 passes over the solved ones; on a 2-core
 CPU a pass of one tree costs 0.16 / 0.26 / 0.66 ms and the batch 6.3 / 17 / 53 s, since there a pass
-costs its rows. K > 1 is meant for machines where a pass costs its launches (a GPU). K = 1 grows
-exactly the paper's one-sample tree.
+costs its rows. K > 1 is meant for machines where a pass costs its launches: on an H200 one tree's
+pass costs 0.116 / 0.128 / 0.132 ms at K = 1 / 16 / 64 and ``plan`` one problem at a time took a
+median of 201 / 147 / 124 ms (8 problems), though a batch whose failing trees run every pass is
+slower. K = 1 grows the paper's one-sample tree.
 
 **Bidirectional** (``RRTConfig(bidirectional=True)``, the RRT-Connect idea, Kuffner & LaValle 2000):
 a second tree grows from the goal, the two taking turns (pass 1, 3, … the start tree, 2, 4, … the
@@ -227,8 +229,10 @@ class RRTResult(NamedTuple):
 
 
 class _Carry(NamedTuple):
-    """Loop state: key, nodes [C, n], parent [C], side [C] (0: start tree rooted at node 0, 1: goal tree
-    rooted at node 1), count, pass, done (trees joined), last [2] (the joined nodes: start side, goal side)."""
+    """Loop state: key (fixed; pass i draws from ``fold_in(key, i)``), nodes [C, n], parent [C], side [C]
+    (0: start tree rooted at node 0, 1: goal tree rooted at node 1), count, pass, done (trees joined),
+    last [2] (the joined nodes: start side, goal side), q_rand [K, n] (this pass's samples, biased in
+    the pass before: see :func:`rrt_grow`)."""
 
     key: Array
     nodes: Array
@@ -238,6 +242,7 @@ class _Carry(NamedTuple):
     it: Array
     done: Array
     last: Array
+    q_rand: Array
 
 
 def _unit(x: Array) -> Array:
@@ -254,13 +259,22 @@ def _segment_points(qa: Array, qb: Array, res: Array, k_max: int) -> Array:
     return qa[None, :] + t[:, None] * (qb - qa)[None, :]
 
 
-def _effect_push(arm: Arm, scene: Scene, q: Array, p: RRTParams) -> Array:
+def _moving_clearance(arm: Arm, scene: Scene, q: Array) -> tuple[Array, Array, Array]:
+    """FK frames, link clearance d [..., n] m and its gradient J [..., n, n] of links 1 … n at q [..., n]
+    (link 0, the base, never moves): what biases 2 and 3 need, one pass for a whole batch of q."""
+    frames = fk(arm, q)
+    d, J = link_clearance_gradient(arm, scene, q, frames)
+    return frames, d[..., 1:], J[..., 1:, :]
+
+
+def _effect_push(arm: Arm, scene: Scene, q: Array, p: RRTParams, clearance: tuple[Array, Array] | None = None) -> Array:
     """Bias 2: a sample inside its nearest obstacle's effect area is pushed away from it, [n] rad.
 
     "Nearest" is over the links whose clearance changes with q (the Jacobian row is non-zero): the
     base, or a shoulder turning about its own axis above the ground, cannot move away and is skipped.
+    ``clearance`` (d, J of :func:`_moving_clearance` at q) may be passed in when computed with other rows.
     """
-    d, J = (x[1:] for x in link_clearance_gradient(arm, scene, q))  # [n], [n, n]
+    d, J = _moving_clearance(arm, scene, q)[1:] if clearance is None else clearance  # [n], [n, n]
     d = jnp.where(jnp.sum(J * J, -1) > 1e-12, d, jnp.inf)
     i = jnp.argmin(d)
     depth = 1.0 - jnp.clip(d[i] / jnp.maximum(p.effect_radius, _EPS), 0.0, 1.0)  # 1 at contact, 0 at the edge
@@ -269,18 +283,19 @@ def _effect_push(arm: Arm, scene: Scene, q: Array, p: RRTParams) -> Array:
 
 
 def _field_directions(
-    arm: Arm, scene: Scene, q: Array, q_goal: Array, p: RRTParams, config: RRTConfig, C_goal: Array | None = None
+    arm: Arm, scene: Scene, q: Array, q_goal: Array, p: RRTParams, config: RRTConfig, C_goal: Array | None = None,
+    clearance: tuple[Array, Array, Array] | None = None,
 ):
     """Bias 3: unit attraction and repulsion directions at q, each [n] (0 where the field is flat).
 
     Repulsion is ``−∇_q Σ_i U_rep`` (eq. 11, or eq. 7) with ``k_r = 1``; workspace attraction is
     ``−∇_q Σ_i U_att`` (eq. 6) with ``k_a = 1`` — one FK/distance pass and one gradient for both.
-    ``C_goal`` [n, 3] m (the joints at q_goal) may be passed in to keep its FK out of the loop.
+    ``C_goal`` [n, 3] m (the joints at q_goal) may be passed in to keep its FK out of the loop, and
+    ``clearance`` (:func:`_moving_clearance` at q) when computed with other rows.
     """
     C_goal = joint_positions(arm, q_goal) if C_goal is None else C_goal
     n = arm.n_joints
-    frames = fk(arm, q)
-    d_obs, J_obs = (x[1:] for x in link_clearance_gradient(arm, scene, q, frames))  # [n], [n, n]: link i's body
+    frames, d_obs, J_obs = _moving_clearance(arm, scene, q) if clearance is None else clearance  # [n], [n, n]: link i's body
     C = frames[1:-1, :3, 3]  # [n, 3] the joints C_i (on their own axes)
     d_goal = safe_norm(C - C_goal)  # [n]
     J_goal = point_gradients(arm, frames, C, jnp.arange(1, n + 1), jax.grad(lambda x: jnp.sum(safe_norm(x)))(C - C_goal))  # ∇_q d_goal_i
@@ -328,7 +343,8 @@ def rrt_init(
     nodes0 = jnp.broadcast_to(q_start, (C, n)).astype(dtype).at[1].set(q_goal.astype(dtype))
     roots = jnp.zeros(C, jnp.int32).at[1].set(1)  # each root is its own parent; node 1 is the goal side
     zero = jnp.array(0, jnp.int32)
-    carry = _Carry(key, nodes0, roots, roots, zero + 2, zero, jnp.array(False), jnp.array([0, 1], jnp.int32))
+    q_rand0 = jnp.broadcast_to(q_goal, (config.extensions, n)).astype(dtype)  # pass 0 samples nothing
+    carry = _Carry(key, nodes0, roots, roots, zero + 2, zero, jnp.array(False), jnp.array([0, 1], jnp.int32), q_rand0)
     two = config.bidirectional if two_trees is None else two_trees
     return RRTState(carry, in_limits, start_ok, goal_ok, jnp.asarray(two, bool) & config.bidirectional)
 
@@ -348,6 +364,10 @@ def rrt_grow(
     Growing in several calls (``until`` = 64, then 256, ...) gives exactly the tree of one call:
     the host can set aside the problems already solved between calls instead of running them in
     lockstep with the slowest (:func:`jaxplan.batch.plan_batch` does).
+
+    A pass draws and biases (bias 1, 2) the samples of the next pass: they depend on no node, so their
+    clearance gradients go into one :func:`_moving_clearance` call with those of this pass's nearest
+    nodes (bias 3) — one chain of kernels for both biases, where a pass costs its kernel launches.
     """
     n = arm.n_joints
     dtype = q_start.dtype
@@ -358,16 +378,22 @@ def rrt_grow(
     until = config.max_iters if until is None else until
     two = state.two_trees
 
+    def sample(it: Array, q_unif: Array, use_goal: Array, d: Array, J: Array) -> Array:  # pass it's [K, n] samples: biases 1, 2
+        target = jnp.where(jnp.where(two, (it + 1) % 2, 0) == 0, q_goal, q_start)  # the other tree's root
+        pushed = jax.vmap(lambda q, d, J: _effect_push(arm, scene, q, p, (d, J)))(q_unif, d, J)
+        return jnp.where(use_goal[:, None], target[None], pushed)
+
     def body(c: _Carry) -> _Carry:
-        key, k_goal, k_rand = jax.random.split(c.key, 3)
         s = jnp.where(two, (c.it + 1) % 2, 0)  # the side this pass grows
-        target = jnp.where(s == 0, q_goal, q_start)  # the other tree's root: goal bias and attraction
-        q_unif = jax.random.uniform(k_rand, (K, n), dtype, lo[None], hi[None])  # K = 1 draws the bits of an [n] sample
-        use_goal = jax.random.uniform(k_goal, (K,), dtype) < p.goal_bias
-        q_rand = jnp.where(use_goal[:, None], target[None], jax.vmap(lambda q: _effect_push(arm, scene, q, p))(q_unif))
+        target = jnp.where(s == 0, q_goal, q_start)  # the other tree's root: attraction
+        q_rand = c.q_rand
         i_near = jax.vmap(lambda q: _nearest(c.nodes, c.count, c.side == s, q))(q_rand)  # [K]
         q_near = c.nodes[i_near]
-        att, rep = jax.vmap(lambda q: _field_directions(arm, scene, q, target, p, config, C_root[s]))(q_near)
+        draws = jax.random.uniform(jax.random.fold_in(c.key, c.it + 1), (K, n + 1), dtype)  # the next pass's
+        q_unif, use_goal = lo[None] + draws[:, :n] * (hi - lo)[None], draws[:, n] < p.goal_bias
+        frames, d, J = _moving_clearance(arm, scene, jnp.concatenate([q_near, q_unif]))  # [2K, ...]: both biases, one call
+        att, rep = jax.vmap(lambda q, f, d_, J_: _field_directions(arm, scene, q, target, p, config, C_root[s], (f, d_, J_)))(
+            q_near, frames[:K], d[:K], J[:K])
         diff = q_rand - q_near
         u = _unit(_unit(diff) + p.w_att * att + p.w_rep * rep)
         q_new = jnp.clip(q_near + jnp.minimum(step, jnp.sqrt(jnp.sum(diff * diff, -1, keepdims=True))) * u, lo[None], hi[None])  # [K, n]
@@ -408,7 +434,7 @@ def rrt_grow(
             count = count + grow.astype(jnp.int32)
         new = jnp.where(first, 0, at[cand])  # pass 0 joins the start root itself to the goal root
         last = jnp.where(done, jnp.where(first | (s == 0), jnp.stack([new, j]), jnp.stack([j, new])), c.last)
-        return _Carry(key, nodes, parent, side, count, c.it + 1, done, last)
+        return _Carry(c.key, nodes, parent, side, count, c.it + 1, done, last, sample(c.it + 1, q_unif, use_goal, d[K:], J[K:]))
 
     def cond(c: _Carry) -> Array:
         return rrt_running(state._replace(carry=c), config) & (c.it < until)
