@@ -488,6 +488,14 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     stats["stage"] = np.full(B, -1, np.int64)
     t_done = np.full(B, np.nan)
     segments: list[list[np.ndarray]] = [[qs[i : i + 1]] for i in range(B)]
+    tip = np.array(qs, np.result_type(qs, np.float32))  # [B, n] each path's last waypoint so far
+
+    def extend(i: int, seg: np.ndarray) -> None:
+        """Appends a segment to problem i's path and keeps ``tip[i]`` its last waypoint, so an escape round
+        reads every path's end without joining every path's segments."""
+        segments[i].append(seg)
+        if len(seg):
+            tip[i] = seg[-1]
 
     def sub(idx: np.ndarray):
         """Scene of the problems ``idx`` and their row indices, padded to a bucket (a multiple of the devices)."""
@@ -595,12 +603,12 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             r = run_apf(idx, qs[idx], qg[idx])
             stats["apf_steps"][idx] += r.steps
             for j, i in enumerate(idx):
-                segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
+                extend(i, r.path[j, 1 : r.n_waypoints[j]])
             status[idx] = r.status
         tick("apf", len(idx), len(idx))
         to_goal = np.zeros(B, bool)  # stuck in the goal's range: escape straight to the goal
         for round_ in range(config.max_escapes + 1):
-            last = np.stack([np.concatenate(seg)[-1] for seg in segments])
+            last = tip.copy()
             short = np.where((status == Status.REACHED) & np.any(np.abs(last - qg) > 1e-6, axis=1))[0]
             if len(short):
                 s, pidx = sub(short)
@@ -608,7 +616,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 free = _sh.host(_segment_batch(arm, s, rows(last[short], P), rows(qg[short], P),
                                                  jnp.float32(config.resolution), rows(m_b[short], P), scene_axis=ax, mesh=mesh))[: len(short)]
                 for i in short[free]:
-                    segments[i].append(qg[i : i + 1])
+                    extend(i, qg[i : i + 1])
                 status[short[~free]] = Status.LOCAL_MINIMUM
                 to_goal[short[~free]] = True
             stuck = np.where(status == Status.LOCAL_MINIMUM)[0]
@@ -626,7 +634,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 r = run_apf(stuck, q_here, q_temp)
                 escaped = r.status == Status.REACHED
                 for j, i in enumerate(stuck):
-                    segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
+                    extend(i, r.path[j, 1 : r.n_waypoints[j]])
                 stats["apf_steps"][stuck] += r.steps
             else:
                 a = astar_batch(arm, scene, q_here, q_temp, config=config.astar, margin=m_b[stuck], scene_index=stuck if batched else None)
@@ -634,20 +642,20 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 stats["astar_nodes"][stuck] += np.asarray(a.nodes_expanded)
                 for j, i in enumerate(stuck):
                     if escaped[j]:
-                        segments[i].append(a_path[j, 1 : a_n[j]])
+                        extend(i, a_path[j, 1 : a_n[j]])
             status[stuck[~escaped]] = Status.NO_ESCAPE
             go = stuck[escaped]
             at_goal = np.array([np.all(np.abs(segments[i][-1][-1] - qg[i]) <= 1e-6) if len(segments[i][-1]) else False for i in go], bool)
             status[go[at_goal]] = Status.REACHED
             go = go[~at_goal]
             if len(go):
-                r = run_apf(go, np.stack([segments[i][-1][-1] for i in go]), qg[go])
+                r = run_apf(go, tip[go], qg[go])
                 stats["apf_steps"][go] += r.steps
                 for j, i in enumerate(go):
-                    segments[i].append(r.path[j, 1 : r.n_waypoints[j]])
+                    extend(i, r.path[j, 1 : r.n_waypoints[j]])
                 status[go] = r.status
             tick("escape", len(stuck), len(stuck))
-        status[(status == Status.REACHED) & np.any(np.abs(np.stack([np.concatenate(g)[-1] for g in segments]) - qg) > 1e-6, axis=1)] = Status.LOCAL_MINIMUM
+        status[(status == Status.REACHED) & np.any(np.abs(tip - qg) > 1e-6, axis=1)] = Status.LOCAL_MINIMUM
         stats["stage"][status == Status.REACHED] = np.where(stats["escapes"][status == Status.REACHED] > 0, 1, 0)
     elif method == "astar":
         idx = np.where(valid)[0]
@@ -658,7 +666,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             ok = np.asarray(a.success)
             for j, i in enumerate(idx):
                 if ok[j]:
-                    segments[i].append(np.asarray(a.path)[j, 1 : int(a.n_waypoints[j])])
+                    extend(i, np.asarray(a.path)[j, 1 : int(a.n_waypoints[j])])
             status[idx] = np.where(ok, Status.REACHED, np.asarray(a.status))
             stats["stage"][idx[ok]] = 1
         tick("astar", len(idx), len(idx))

@@ -259,7 +259,7 @@ def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5):
     scene, q0, q1 = trap
     shift = np.linspace(-0.1, 0.1, 4)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
     qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 4, 0)
-    tree = RRTConfig(capacity=256, max_iters=60, max_path=64)
+    tree = RRTConfig(capacity=256, max_iters=150, max_path=64)
     shared = jp.PlannerConfig(rrt=tree, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True))
     apart = jp.PlannerConfig(rrt=tree, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True, max_path=65))
     assert shared.rrt_program == shared.fallback and apart.rrt_program == tree
