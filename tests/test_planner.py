@@ -280,14 +280,15 @@ def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5):
 
 def test_retries_of_both_tree_kinds_grow_side_by_side(trap, ur5, monkeypatch):
     """Rejected IRRT and RRT-Connect paths (edges checked at 0.3 rad) are re-planned in one run of rounds
-    where the two kinds share a program, with the trees, statuses and paths of one run per kind."""
+    where the two kinds share a program, with the trees, statuses and paths of one run per kind. (16 trap
+    problems: with 8, whether both kinds need a retry in the same round depends on the key.)"""
     import dataclasses
 
     from jaxplan.rrt import RRTConfig, RRTParams
 
     scene, q0, q1 = trap
-    shift = np.linspace(-0.1, 0.1, 8)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
-    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 8, 0)
+    shift = np.linspace(-0.1, 0.1, 16)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 16, 0)
     tree = RRTConfig(capacity=1024, max_iters=40, max_path=128, min_resolution=0.3, max_step=0.3)
     fb_params = dataclasses.replace(jp.PlannerConfig().fallback_params, resolution=0.3, step=0.3)
     mixed, select = [0], batch._select_rows
@@ -300,7 +301,7 @@ def test_retries_of_both_tree_kinds_grow_side_by_side(trap, ur5, monkeypatch):
     results, n_mixed = [], []
     for fallback in (dataclasses.replace(tree, bidirectional=True), dataclasses.replace(tree, bidirectional=True, max_path=129)):
         cfg = jp.PlannerConfig(rrt=tree, max_escapes=0, rrt_retries=2, fallback=fallback, fallback_params=fb_params)
-        results.append(jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), rrt_params=RRTParams(resolution=0.3, step=0.3), config=cfg))
+        results.append(jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(0), rrt_params=RRTParams(resolution=0.3, step=0.3), config=cfg))
         n_mixed.append(mixed[0])
     shared, apart = results
     assert n_mixed[0] >= 1 and n_mixed[1] == n_mixed[0]  # the shared program mixed the kinds; two programs never do
