@@ -608,12 +608,11 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         tick("apf", len(idx), len(idx))
         to_goal = np.zeros(B, bool)  # stuck in the goal's range: escape straight to the goal
         for round_ in range(config.max_escapes + 1):
-            last = tip.copy()
-            short = np.where((status == Status.REACHED) & np.any(np.abs(last - qg) > 1e-6, axis=1))[0]
+            short = np.where((status == Status.REACHED) & np.any(np.abs(tip - qg) > 1e-6, axis=1))[0]
             if len(short):
                 s, pidx = sub(short)
                 P = len(pidx)
-                free = _sh.host(_segment_batch(arm, s, rows(last[short], P), rows(qg[short], P),
+                free = _sh.host(_segment_batch(arm, s, rows(tip[short], P), rows(qg[short], P),
                                                  jnp.float32(config.resolution), rows(m_b[short], P), scene_axis=ax, mesh=mesh))[: len(short)]
                 for i in short[free]:
                     extend(i, qg[i : i + 1])
@@ -623,7 +622,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             if not len(stuck) or round_ == config.max_escapes or method == "apf":
                 break
             tick("escape", 0, len(stuck))  # a round: temporary targets, A* (or the field), APF from the escape points
-            q_here = last[stuck]
+            q_here = tip[stuck]  # a copy; this round extended only problems now REACHED
             s, pidx = sub(stuck)
             P = len(pidx)
             q_temp, _, _ = _temp_batch(arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx), rows(m_b[stuck], P), scene_axis=ax, mesh=mesh)

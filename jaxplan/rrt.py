@@ -378,14 +378,17 @@ def rrt_grow(
     until = config.max_iters if until is None else until
     two = state.two_trees
 
+    def side_and_target(it: Array) -> tuple[Array, Array]:  # the side pass it grows, and the other tree's root (goal bias, attraction)
+        s = jnp.where(two, (it + 1) % 2, 0)
+        return s, jnp.where(s == 0, q_goal, q_start)
+
     def sample(it: Array, q_unif: Array, use_goal: Array, d: Array, J: Array) -> Array:  # pass it's [K, n] samples: biases 1, 2
-        target = jnp.where(jnp.where(two, (it + 1) % 2, 0) == 0, q_goal, q_start)  # the other tree's root
+        target = side_and_target(it)[1]
         pushed = jax.vmap(lambda q, d, J: _effect_push(arm, scene, q, p, (d, J)))(q_unif, d, J)
         return jnp.where(use_goal[:, None], target[None], pushed)
 
     def body(c: _Carry) -> _Carry:
-        s = jnp.where(two, (c.it + 1) % 2, 0)  # the side this pass grows
-        target = jnp.where(s == 0, q_goal, q_start)  # the other tree's root: attraction
+        s, target = side_and_target(c.it)
         q_rand = c.q_rand
         i_near = jax.vmap(lambda q: _nearest(c.nodes, c.count, c.side == s, q))(q_rand)  # [K]
         q_near = c.nodes[i_near]
