@@ -347,18 +347,28 @@ def _pad_rows(x: np.ndarray, size: int) -> np.ndarray:
     return np.concatenate([x, np.repeat(x[-1:], size - len(x), 0)]) if size > len(x) else x
 
 
-def _to_capacity(segments: list[np.ndarray], W: int) -> tuple[np.ndarray, int]:
-    """Joins path segments (dropping repeated joints) and fits them into W rows.
+def _to_capacity(paths: list[list[np.ndarray]], W: int) -> tuple[np.ndarray, np.ndarray]:
+    """Joins each path's segments (dropping repeated joints) and fits it into W rows: [B, W, n]
+    float32 paths (past its count a path's last row repeats) and [B] int32 counts, for all B paths
+    in a few array operations (a loop over 4,096 paths cost ~100 ms on a 2-core CPU).
 
     Too long a path is thinned to W waypoints, keeping both ends; the dense re-check that follows
     catches any thinned segment that would cut a corner.
     """
-    p = np.concatenate(segments)
-    keep = np.concatenate([[True], np.any(np.abs(np.diff(p, axis=0)) > 1e-9, axis=1)])
-    p = p[keep]
-    if len(p) > W:
-        p = p[np.round(np.linspace(0, len(p) - 1, W)).astype(int)]
-    return _pad_rows(p, W), len(p)
+    segs = [g for p in paths for g in p]
+    per_path = np.array([sum(len(g) for g in p) for p in paths])
+    owner = np.repeat(np.arange(len(paths)), per_path)
+    flat = np.concatenate(segs).astype(np.float32, copy=False)
+    keep = np.ones(len(flat), bool)  # a path's first row, and every row that moves from the one before
+    keep[1:] = (owner[1:] != owner[:-1]) | np.any(np.abs(np.diff(flat, axis=0)) > 1e-9, axis=1)
+    flat, owner = flat[keep], owner[keep]
+    count = np.bincount(owner, minlength=len(paths))
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    row = np.minimum(np.arange(W), count[:, None] - 1)
+    long = count > W
+    if long.any():
+        row[long] = np.round(np.linspace(0, count[long] - 1, W, axis=1)).astype(int)
+    return flat[start[:, None] + row], np.minimum(count, W).astype(np.int32)
 
 
 _POSITIVE_GAINS = ("d0", "d_min", "step", "goal_tol", "m")  # the rest of APFParams must be >= 0
@@ -574,14 +584,15 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         for until in [u for u in RRT_ROUNDS if u < cfg.max_iters] + [cfg.max_iters]:
             st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, jnp.int32(until), config=cfg, scene_axis=ax, mesh=mesh)
             rr, running = _sh.host((rr, running))
-            for i, j in zip(live[~running[pos]], pos[~running[pos]]):
-                stats["rrt_iterations"][i] += rr.iterations[j]
-                if rr.success[j]:
-                    path[i], count[i] = _to_capacity([rr.path[j, : rr.n_waypoints[j]]], W)
-                    status[i], stats["stage"][i] = Status.REACHED, stage_of[i]
-                    t_done[i] = time.perf_counter() - t_begin
-                else:
-                    status[i] = Status.RRT_FAILED
+            fin_i, fin_j = live[~running[pos]], pos[~running[pos]]
+            stats["rrt_iterations"][fin_i] += rr.iterations[fin_j]
+            ok = rr.success[fin_j].astype(bool)
+            i, j = fin_i[ok], fin_j[ok]
+            if len(i):
+                path[i], count[i] = _to_capacity([[rr.path[k, : rr.n_waypoints[k]]] for k in j], W)
+                status[i], stats["stage"][i] = Status.REACHED, stage_of[i]
+                t_done[i] = time.perf_counter() - t_begin
+            status[fin_i[~ok]] = Status.RRT_FAILED
             live, pos = live[running[pos]], pos[running[pos]]
             if not len(live):
                 break
@@ -671,10 +682,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         tick("astar", len(idx), len(idx))
 
     # Assemble the APF/A* paths and re-check them densely (JAX); colliding ones go to IRRT.
-    path = np.zeros((B, W, n), np.float32)
-    count = np.ones(B, np.int32)
-    for i in range(B):
-        path[i], count[i] = _to_capacity(segments[i], W)
+    path, count = _to_capacity(segments, W)
     reached = np.where(status == Status.REACHED)[0]
     if method == "research" and len(reached):  # the field and lattice check sparsely: re-check, IRRT re-plans misses
         s, pidx = sub(reached)
