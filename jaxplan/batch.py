@@ -475,7 +475,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     t_begin = time.perf_counter()
     if on_invalid not in ("raise", "status"):
         raise ConfigError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
-    B, n, W = len(qs), arm.n_joints, config.capacity
+    B, W = len(qs), config.capacity
     method = config.method
     params = _check_apf_params(APFParams() if params is None else params, B)
     if rrt_params is None:

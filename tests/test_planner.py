@@ -259,7 +259,7 @@ def test_paths_join_and_fit_their_capacity_as_one_path_at_a_time():
         p = np.concatenate(segs)
         p = np.array([r for k, r in enumerate(p) if k == 0 or np.any(np.abs(r - p[k - 1]) > 1e-9)], np.float32)
         if len(p) > W:
-            p = p[[int(round(k * (len(p) - 1) / (W - 1))) for k in range(W)]]
+            p = p[[round(k * (len(p) - 1) / (W - 1)) for k in range(W)]]
         return np.concatenate([p, np.repeat(p[-1:], W - len(p), 0)]), len(p)
 
     paths = []
