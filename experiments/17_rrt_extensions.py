@@ -5,7 +5,7 @@ each from its own nearest node and checks the K edges in one collision call, so 
 passes; what a pass costs depends on the machine: on a GPU a pass is bound by its kernel launches,
 not its rows, on a 2-core CPU by its rows. For each K, on the table-top problems of experiment 02
 (20 spheres, ``--scenes`` scenes × ``--per-scene`` problems, the MotionBenchMaker UR5 where its files
-are found), all with the planner's IRRT program (``PlannerConfig().rrt_program``, 1,500 passes):
+are found), all with the planner's IRRT program (``PlannerConfig().rrt_program``; its pass budget, or ``--max-iters``):
 
 * ``rrt_batch`` of every problem at once: solved fraction, passes (median, over the solved, p90), the
   warm wall time of the call (compilation apart: the first call is reported separately);
@@ -45,11 +45,15 @@ def main(argv=None) -> dict:
     p.add_argument("--per-scene", type=int, default=8)
     p.add_argument("--latency-n", type=int, default=10, help="problems planned one at a time with plan() (0: skip)")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--max-iters", type=int, default=None, help="passes per tree at every K (default: the planner's, PlannerConfig().rrt.max_iters)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
     base = jp.PlannerConfig()
+    if args.max_iters is not None:
+        base = dataclasses.replace(base, rrt=dataclasses.replace(base.rrt, max_iters=args.max_iters),
+                                   fallback=dataclasses.replace(base.fallback, max_iters=args.max_iters))
     tree_passes = 200
     if args.small:
         _bench.smoke_cache()
@@ -96,7 +100,7 @@ def main(argv=None) -> dict:
                         latency.append(time.perf_counter() - t2)
                         lat_ok.append(bool(out.success))
         lat = _bench.stats(latency)
-        row = {"extensions": K, "problems": P, "rows_per_pass": cfg.rows_per_pass, "solved": float(ok.mean()),
+        row = {"extensions": K, "max_iters": cfg.max_iters, "problems": P, "rows_per_pass": cfg.rows_per_pass, "solved": float(ok.mean()),
                "passes_median": float(np.median(it)), "passes_median_solved": float(np.median(it[ok])) if ok.any() else None,
                "passes_p90": float(np.percentile(it, 90)), "passes_mean": float(it.mean()), "batch_median_s": float(np.median(times)),
                "batch_first_s": first, "tree_pass_ms": per_pass * 1e3, "tree_passes_timed": int(r1.iterations),

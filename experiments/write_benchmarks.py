@@ -271,7 +271,8 @@ def section_17(r: dict[str, Any]) -> str:
              num(_ms(x["plan_latency_s"]["p95"])), pct(x["plan_solved"])] for x in r["rows"]]
     return head(r) + "\n".join([
         f"`rrt_batch` with the planner's IRRT program on {r['rows'][0]['problems']} table-top problems ({r['scenes']} scenes × "
-        f"{r['per_scene']}, 20 spheres; arm {r['arm_source']}), K samples extended per pass (`RRTConfig.extensions`), 1,500 passes; "
+        f"{r['per_scene']}, 20 spheres; arm {r['arm_source']}), K samples extended per pass (`RRTConfig.extensions`), "
+        f"{r['rows'][0].get('max_iters', 1500):,} passes; "
         "warm batch wall time (median of the repeats) apart from the first call; one tree's warm time per pass; `plan` with the IRRT "
         "and fallback stages at K on the first problems, one at a time, each planned once untimed and then timed.", "",
         table(["K", "rows a pass", "solved", "passes median", "median of solved", "p90", "batch s", "first call s", "ms a pass (1 tree)",

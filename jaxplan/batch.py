@@ -61,7 +61,16 @@ class PlannerConfig:
         ``"apf"`` (classic repulsive eq. 7, no escape), ``"iapf"`` (improved repulsive + temporary
         target reached by the field itself, no A*), ``"astar"`` (joint-space A* alone), ``"rrt"``,
         ``"irrt"``.
-      apf, astar, rrt: stage configurations.
+      apf, astar, rrt: stage configurations. The trees (``rrt`` and ``fallback``) extend K = 16
+        samples a pass for 375 passes (:attr:`RRTConfig.extensions`; the paper's IRRT extends one, and
+        jaxplan's default was 1,500 passes of one). Measured on the 2-core CPU, the two defaults in one
+        process: 128 table-top problems in one ``plan_batch`` 20.7 s warm either way (median of 3),
+        solved 88.3 → 89.8 %, the retries of rejected tree paths 1.06 → 0.10 s; ``plan`` one problem at
+        a time (16 problems) median 217 / 231 ms, p95 608 → 432 ms, solved 75 → 81 %; 112
+        MotionBenchMaker problems (16 a family) solved 79 → 90 of 111 valid (cage 0 → 3, thin shelf
+        12 → 15, table under-pick 12 → 15), 255 → 194 s. A pass of 16 extensions costs a launch-bound
+        GPU little more than one of 1 (:mod:`jaxplan.rrt`), so there the trees need a quarter of the
+        passes.
       max_escapes: local-minimum escapes per problem.
       rrt_retries: fresh IRRT trees for a problem whose IRRT path fails the final dense re-check (its
         edges are checked at ``rrt_params.resolution``, coarser than ``resolution``; at the millimetre
@@ -71,9 +80,10 @@ class PlannerConfig:
       fallback: the research pipeline's last stage, for the problems whose IRRT tree ran out of
         passes: a bidirectional RRT (RRT-Connect, :class:`~jaxplan.rrt.RRTConfig` ``bidirectional``)
         with ``fallback_params`` and the IRRT's margin; ``None`` leaves them failed. On the 15 of 64
-        table-top problems IRRT left, 1,500 passes of it solved 9, IRRT's own biases with the same
-        two trees 3 (field attraction and effect-area pushes steer into the clutter). Its buffers
-        are the IRRT's, so both stages run one compiled program (:attr:`rrt_program`); on 256
+        table-top problems IRRT left (trees of one extension a pass), 1,500 passes of it solved 9,
+        IRRT's own biases with the same two trees 3 (field attraction and effect-area pushes steer
+        into the clutter). Its buffers are the IRRT's, so both stages run one compiled program
+        (:attr:`rrt_program`); on 256
         table-top problems (8 scenes × 32, seed 0) its 0.5 rad steps solved 35 (231 solved in all),
         1 rad steps (twice the edge buffer, a program of its own) 32 (228); on the 100
         MotionBenchMaker cage problems 2 against 7. Both stages in a 1 rad buffer instead: the same
@@ -88,10 +98,10 @@ class PlannerConfig:
     method: str = "research"
     apf: APFConfig = APFConfig()
     astar: AStarConfig = AStarConfig(max_nodes=200, max_path=128)
-    rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=1500, max_path=128)
+    rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=375, max_path=128, extensions=16)
     max_escapes: int = 3
     rrt_retries: int = 2
-    fallback: RRTConfig | None = RRTConfig(capacity=1024, max_iters=1500, max_path=128, bidirectional=True)
+    fallback: RRTConfig | None = RRTConfig(capacity=1024, max_iters=375, max_path=128, bidirectional=True, extensions=16)
     fallback_params: RRTParams = plain_rrt_params(step=0.5, goal_bias=0.05)
     capacity: int = 128
     smooth: bool = True
