@@ -368,10 +368,10 @@ def _to_capacity(paths: list[list[np.ndarray]], W: int) -> tuple[np.ndarray, np.
     segs = [g for p in paths for g in p]
     per_path = np.array([sum(len(g) for g in p) for p in paths])
     owner = np.repeat(np.arange(len(paths)), per_path)
-    flat = np.concatenate(segs).astype(np.float32, copy=False)
+    flat = np.concatenate(segs)  # repeated rows are found in the segments' own precision, then stored as float32
     keep = np.ones(len(flat), bool)  # a path's first row, and every row that moves from the one before
     keep[1:] = (owner[1:] != owner[:-1]) | np.any(np.abs(np.diff(flat, axis=0)) > 1e-9, axis=1)
-    flat, owner = flat[keep], owner[keep]
+    flat, owner = flat[keep].astype(np.float32, copy=False), owner[keep]
     count = np.bincount(owner, minlength=len(paths))
     start = np.concatenate([[0], np.cumsum(count)[:-1]])
     row = np.minimum(np.arange(W), count[:, None] - 1)

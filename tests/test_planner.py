@@ -250,22 +250,24 @@ def test_buckets_bound_padding_and_the_number_of_compiled_sizes(monkeypatch):
 
 def test_paths_join_and_fit_their_capacity_as_one_path_at_a_time():
     """All paths' segments joined at once equal each path joined alone: repeated rows dropped (also
-    across segment joins), short paths padded with their last row, long ones thinned to W rows that
-    keep both ends."""
+    across segment joins; found in the segments' own precision), short paths padded with their last
+    row, long ones thinned to W rows that keep both ends; float32 out."""
     rng = np.random.default_rng(3)
     W, n = 8, 6
 
     def one(segs):  # the oracle: a path at a time, written out plainly
         p = np.concatenate(segs)
-        p = np.array([r for k, r in enumerate(p) if k == 0 or np.any(np.abs(r - p[k - 1]) > 1e-9)], np.float32)
+        p = np.array([r for k, r in enumerate(p) if k == 0 or np.any(np.abs(r - p[k - 1]) > 1e-9)]).astype(np.float32)
         if len(p) > W:
             p = p[[round(k * (len(p) - 1) / (W - 1)) for k in range(W)]]
         return np.concatenate([p, np.repeat(p[-1:], W - len(p), 0)]), len(p)
 
     paths = []
     for length in (1, 3, 8, 9, 20, 5, 1):
-        rows = rng.normal(size=(length, n)).astype(np.float32)
+        rows = rng.normal(size=(length, n))  # float64, as the planner's segments may be
         rows[length // 2] = rows[max(0, length // 2 - 1)]  # a repeated row inside
+        if length > 2:
+            rows[1] = rows[0] + 1e-8  # apart in float64 (past 1e-9), equal in float32: kept, as the segments' precision says
         cut = rng.integers(0, length + 1)
         paths.append([rows[:1], rows[1:cut], rows[cut - 1 : cut] if cut else rows[:0], rows[max(cut, 1) :]])
     got, counts = batch._to_capacity(paths, W)
@@ -274,7 +276,7 @@ def test_paths_join_and_fit_their_capacity_as_one_path_at_a_time():
         want, c = one(segs)
         assert counts[k] == c
         np.testing.assert_array_equal(got[k], want)
-        assert np.array_equal(got[k, 0], segs[0][0]) and np.array_equal(got[k, c - 1], np.concatenate(segs)[-1])
+        assert np.array_equal(got[k, 0], np.float32(segs[0][0])) and np.array_equal(got[k, c - 1], np.float32(np.concatenate(segs)[-1]))
 
 
 def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5):
