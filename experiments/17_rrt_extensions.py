@@ -50,16 +50,15 @@ def main(argv=None) -> dict:
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
+    tree_passes = 200
+    if args.small:
+        _bench.smoke_cache()
+        args.ks, args.scenes, args.per_scene, args.latency_n, args.repeats, args.max_iters = [1, 2], 1, 2, 1, 1, 40
+        tree_passes = 20
     base = jp.PlannerConfig()
     if args.max_iters is not None:
         base = dataclasses.replace(base, rrt=dataclasses.replace(base.rrt, max_iters=args.max_iters),
                                    fallback=dataclasses.replace(base.fallback, max_iters=args.max_iters))
-    tree_passes = 200
-    if args.small:
-        _bench.smoke_cache()
-        args.ks, args.scenes, args.per_scene, args.latency_n, args.repeats = [1, 2], 1, 2, 1, 1
-        base = dataclasses.replace(base, rrt=dataclasses.replace(base.rrt, max_iters=40), fallback=dataclasses.replace(base.fallback, max_iters=40))
-        tree_passes = 20
     dev = _bench.device_info()
     arm, arm_source = _bench.bench_arm(which="ur5" if args.small else "auto")
     scenes, probs, _ = jp.scenes.tabletop_set(args.scenes, 20, n_per_scene=args.per_scene, seed=args.seed, arm=arm)
