@@ -499,7 +499,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     status, c_end = _input_status(arm, scene, qs, qg, ax, on_invalid)
     valid = status == Status.NOT_RUN
     m_b = endpoint_margin(margin, c_end)  # [B]: margin, lowered only for endpoints closer than it
-    rrt_params = dataclasses.replace(rrt_params, margin=jnp.asarray(endpoint_margin(np.asarray(rrt_params.margin), c_end),
+    rrt_params = dataclasses.replace(rrt_params, margin=np.asarray(endpoint_margin(np.asarray(rrt_params.margin), c_end),
                                                                    jnp.result_type(float)))
     fallback = config.fallback_tree
     if fallback is not None:
@@ -525,8 +525,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
 
     def rows(x: Any, P: int, dtype: Any = jnp.float32):
         """[len, ...] rows padded to P and placed for the stage (split over the mesh)."""
-        x = _pad_rows(np.asarray(x, dtype), P)
-        return jax.device_put(x) if mesh is None else _sh.put(x, mesh)  # (jnp.asarray compiles a copy per shape)
+        return _sh.put(_pad_rows(np.asarray(x, dtype), P), mesh)  # numpy on one device: the jitted call copies it in C++
 
     def take(tree: Any, pidx: np.ndarray):
         """Per-problem leaves (gains, keys) of rows ``pidx``, placed for the stage."""
@@ -552,7 +551,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         st = _apf_init_batch(arm, s, rows(q_from, P), b, p, m, config=config.apf, scene_axis=ax, mesh=mesh)
         out, live, pos = None, np.arange(len(idx)), np.arange(len(idx))  # unfinished runs and their rows
         for until in [u for u in APF_ROUNDS if u < config.apf.max_steps] + [config.apf.max_steps]:
-            st, r, running = _apf_advance_batch(arm, s, st, b, p, m, jnp.int32(until), config=config.apf, scene_axis=ax, mesh=mesh)
+            st, r, running = _apf_advance_batch(arm, s, st, b, p, m, np.int32(until), config=config.apf, scene_axis=ax, mesh=mesh)
             r, running = _sh.host((r, running))
             if out is None:
                 out = jax.tree.map(lambda x: np.array(x[: len(idx)]), r)
@@ -592,7 +591,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         st = _rrt_init_batch(arm, s, a, b, take(tk, pidx), p, rows(two[idx], P, bool), config=cfg, scene_axis=ax, mesh=mesh)
         live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
         for until in [u for u in RRT_ROUNDS if u < cfg.max_iters] + [cfg.max_iters]:
-            st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, jnp.int32(until), config=cfg, scene_axis=ax, mesh=mesh)
+            st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, np.int32(until), config=cfg, scene_axis=ax, mesh=mesh)
             rr, running = _sh.host((rr, running))
             fin_i, fin_j = live[~running[pos]], pos[~running[pos]]
             stats["rrt_iterations"][fin_i] += rr.iterations[fin_j]
@@ -634,7 +633,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 s, pidx = sub(short)
                 P = len(pidx)
                 free = _sh.host(_segment_batch(arm, s, rows(tip[short], P), rows(qg[short], P),
-                                                 jnp.float32(config.resolution), rows(m_b[short], P), scene_axis=ax, mesh=mesh))[: len(short)]
+                                                 np.float32(config.resolution), rows(m_b[short], P), scene_axis=ax, mesh=mesh))[: len(short)]
                 for i in short[free]:
                     extend(i, qg[i : i + 1])
                 status[short[~free]] = Status.LOCAL_MINIMUM
@@ -697,7 +696,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     if method == "research" and len(reached):  # the field and lattice check sparsely: re-check, IRRT re-plans misses
         s, pidx = sub(reached)
         P = len(pidx)
-        free = _sh.host(_path_free_batch(arm, s, rows(path[reached], P), rows(count[reached], P, np.int32), jnp.float32(config.resolution),
+        free = _sh.host(_path_free_batch(arm, s, rows(path[reached], P), rows(count[reached], P, np.int32), np.float32(config.resolution),
                                          rows(m_b[reached], P), scene_axis=ax, mesh=mesh))[: len(reached)]
         status[reached[~free]] = Status.PATH_IN_COLLISION
         reached = reached[free]
@@ -722,7 +721,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         s, pidx = sub(idx)
         P = len(pidx)
         f = _finish_batch(arm, s, rows(path[idx], P), rows(count[idx], P, np.int32), take(keys, pidx),
-                          jnp.float32(config.resolution), rows(m_b[idx], P), scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
+                          np.float32(config.resolution), rows(m_b[idx], P), scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
         return jax.tree.map(lambda x: np.array(x[: len(idx)]), _sh.host(f))
 
     tick("smooth", 0, B)

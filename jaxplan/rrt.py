@@ -546,7 +546,7 @@ def _check_params(params: Any, batch: int | None, config: RRTConfig | None = Non
         if name == "resolution" and config is not None and np.any(a < config.min_resolution - 1e-12):
             raise InputError(f"params.resolution = {np.min(a)} rad is finer than RRTConfig.min_resolution = {config.min_resolution} "
                              "rad, which sizes the sample buffers; pass an RRTConfig with min_resolution <= resolution")
-        out[name] = jax.device_put(np.asarray(a if batch is None else np.broadcast_to(a, (batch,)), jnp.result_type(float)))
+        out[name] = np.asarray(a if batch is None else np.broadcast_to(a, (batch,)), jnp.result_type(float))
     return RRTParams(**out)
 
 
