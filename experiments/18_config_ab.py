@@ -65,7 +65,7 @@ def main(argv=None) -> dict:
         args.B, args.repeats, args.arm = 2, 1, "ur5"
         args.variants = ["k1:rrt.extensions=1,rrt.max_iters=40,fallback.extensions=1,fallback.max_iters=40",
                          "k4:rrt.extensions=4,rrt.max_iters=10,fallback.extensions=4,fallback.max_iters=10"]
-    variants = [(v.partition(":")[0], v.partition(":")[2], override(jp.PlannerConfig(), v.partition(":")[2])) for v in args.variants]
+    variants = [(name, spec, override(jp.PlannerConfig(), spec)) for name, _, spec in (v.partition(":") for v in args.variants)]
     dev = _bench.device_info()
     ps = _bench.tabletop_problems(args.B, 20, args.seed, 8, 256, args.arm)
     print(dev["device"], ps["describe"])
