@@ -41,52 +41,11 @@ import _bench
 import jaxplan as jp
 
 NAME = "02_planning"
-SETS = ("orchard0.15", "orchard0.25", "orchard0.35", "tabletop20")
-
-
-def orchard_scenes(names: list[str], seed: int) -> dict[str, tuple]:
-    """The orchard scene and info of every ``orchardR`` set, padded to one capacity per primitive kind.
-
-    Padded slots are masked out (no effect on results), so every orchard set runs the same compiled
-    executables: one compilation per batch size for all ratios. The sparser orchards pay for the
-    padded slots in the distance kernels, so their times are slightly pessimistic.
-    """
-    made = {n: jp.scenes.orchard(seed=seed, obstacle_ratio=float(n[len("orchard"):]), n_targets=8, return_info=True)
-            for n in names if n.startswith("orchard")}
-    if not made:
-        return {}
-    cap = {k: max(sc.capacity(k) for sc, _ in made.values()) for k in jp.scene.KINDS}
-    cap["target"] = max(int(sc.target.shape[-2]) for sc, _ in made.values())
-    return {n: (jp.scenes.pad(sc, cap), info) for n, (sc, info) in made.items()}
-
-
-def problem_set(name: str, n: int, seed: int, args, orchards: dict) -> dict:
-    """Arm, scene (one, or batched per problem), ``q_start``/``q_goal`` [n, 6] and a description."""
-    if name.startswith("orchard"):
-        scene, info = orchards[name]
-        arm = jp.problems.orchard_arm()
-        pr = jp.problems.orchard_problems(arm, scene, n, key=jax.random.PRNGKey(seed), approach=-info["approach"])
-        return {"arm": arm, "scene": scene, "q_start": pr.q_start, "q_goal": pr.q_goal, "batched": False,
-                "describe": f"apple orchard seed {seed}, measured obstacle ratio {info['obstacle_ratio']:.3f}, "
-                            f"{scene.n_obstacles} primitives (padded to the densest orchard's capacity), orchard UR5 ({arm.n_spheres} spheres)",
-                "obstacle_ratio": info["obstacle_ratio"], "distinct": n}
-    if name.startswith("tabletop"):
-        return _bench.tabletop_problems(n, int(name[len("tabletop"):]), seed, args.tabletop_scenes, args.tabletop_distinct, args.arm)
-    raise SystemExit(f"unknown problem set {name!r}; choose from {SETS}")
+SETS = _bench.PROBLEM_SETS
 
 
 def _take(scene, idx, batched: bool):
     return jax.tree.map(lambda x: x[idx], scene) if batched else scene
-
-
-def _summary(res) -> dict:
-    ok = np.asarray(res.success)
-    med = (lambda k: float(np.nanmedian(res.stats[k][ok])) if ok.any() else None)
-    return {"success": float(ok.mean()), "n_solved": int(ok.sum()),
-            "median_joint_path_length_rad": med("joint_path_length"), "median_ee_path_length_m": med("ee_path_length"),
-            "stages": {"apf": int((res.stats["stage"] == 0).sum()), "apf_astar": int((res.stats["stage"] == 1).sum()),
-                       "irrt": int((res.stats["stage"] == 2).sum()), "rrt_connect": int((res.stats["stage"] == 3).sum()),
-                       "failed": int((~ok).sum())}}
 
 
 def main(argv=None) -> dict:
@@ -116,7 +75,7 @@ def main(argv=None) -> dict:
     kept = _kept(args.out, dev) if args.append else {"rows": [], "latency": [], "sets": {}}
     print(f"{dev['device']}")
     print(f"{'set':>12} {'B':>6} {'first s':>8} {'median s':>9} {'plans/s':>9} {'success':>8} {'q len':>7} {'ee len':>7}")
-    orchards = orchard_scenes(args.sets, args.seed)
+    orchards = _bench.orchard_scenes(args.sets, args.seed)
 
     def save() -> dict:
         out = combined(kept, rows, latency, sets)
@@ -127,7 +86,7 @@ def main(argv=None) -> dict:
     for name in args.sets:
         n = max(max(args.batches), args.latency_n)
         t0 = time.perf_counter()
-        ps = problem_set(name, n, args.seed, args, orchards)
+        ps = _bench.problem_set(name, n, args.seed, orchards, args.tabletop_scenes, args.tabletop_distinct, args.arm)
         sets[name] = {"describe": ps["describe"], "distinct_problems": ps["distinct"], "setup_s": time.perf_counter() - t0}
         arm = ps["arm"]
         if args.latency_n:
@@ -151,7 +110,7 @@ def main(argv=None) -> dict:
             med = float(np.median(times))
             row = {"set": name, "B": B, "astar_backend": config(args).astar.resolved_backend(), "first_s": first, "median_s": med, "min_s": float(min(times)),
                    "repeats": args.repeats, "plans_per_s": B / med, "stage_s": clock.seconds,  # stage_s: the last warm call
-                   **_summary(res)}
+                   **_bench.summary(res)}
             rows.append(row)
             ql, el = row["median_joint_path_length_rad"], row["median_ee_path_length_m"]
             print(f"{name:>12} {B:>6} {first:>8.2f} {med:>9.3f} {B / med:>9.2f} {row['success']:>8.2f} "

@@ -8,11 +8,15 @@ defaults before session 27, against today's:
       "k1:rrt.extensions=1,rrt.max_iters=1500,fallback.extensions=1,fallback.max_iters=1500" "default:"
   python experiments/18_config_ab.py --small       # smoke test
 
-On ``--B`` table-top problems (20 spheres, as experiment 02's ``tabletop20``), each variant gets one
-first call (compilation; variants share the programs they have in common, so a later variant's first
-call can read low), then ``--repeats`` warm calls; the variants' warm calls alternate, so a drift of
-the machine touches them alike. Per variant: first-call and median warm time, plans per second,
-success, median joint path length of the solved, and the stage times of its last call.
+On ``--B`` problems of ``--set`` (experiment 02's sets: ``tabletop20``, the default, or an orchard,
+``orchard0.25`` …), each variant gets one first call (compilation; variants share the programs they
+have in common, so a later variant's first call can read low), then ``--repeats`` warm calls; the
+variants' warm calls alternate, so a drift of the machine touches them alike. Per variant: first-call
+and median warm time, plans per second, success, median joint path length of the solved, how many
+problems each stage solved (APF / after A* escapes / IRRT / RRT-Connect), and the stage times of its
+last call. E.g. the A* escape rounds (``max_escapes``, 3 by default) on the orchard:
+
+  python experiments/18_config_ab.py --set orchard0.25 --B 256 --variants "default:" "esc1:max_escapes=1" "esc0:max_escapes=0"
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ def override(cfg: jp.PlannerConfig, spec: str) -> jp.PlannerConfig:
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--B", type=int, default=256)
+    p.add_argument("--set", default="tabletop20", choices=_bench.PROBLEM_SETS, help="problem set (experiment 02's)")
     p.add_argument("--variants", nargs="+", default=["k1:rrt.extensions=1,rrt.max_iters=1500,fallback.extensions=1,fallback.max_iters=1500", "default:"])
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
@@ -67,7 +72,7 @@ def main(argv=None) -> dict:
                          "k4:rrt.extensions=4,rrt.max_iters=10,fallback.extensions=4,fallback.max_iters=10"]
     variants = [(name, spec, override(jp.PlannerConfig(), spec)) for name, _, spec in (v.partition(":") for v in args.variants)]
     dev = _bench.device_info()
-    ps = _bench.tabletop_problems(args.B, 20, args.seed, 8, 256, args.arm)
+    ps = _bench.problem_set(args.set, args.B, args.seed, _bench.orchard_scenes([args.set], args.seed), arm=args.arm)
     print(dev["device"], ps["describe"])
     clock = _bench.StageClock()
 
@@ -81,21 +86,20 @@ def main(argv=None) -> dict:
     rows = [{"variant": name, "overrides": spec, "B": args.B, "warm_s": []} for name, spec, _ in variants]
     for row, (_, _, cfg) in zip(rows, variants):
         res, row["first_s"] = call(cfg)
-        ok = np.asarray(res.success)
-        length = np.asarray(res.stats["joint_path_length"])[ok]
-        row.update(success=float(ok.mean()), median_joint_path_rad=float(np.median(length)) if ok.any() else None)
+        sm = _bench.summary(res)
+        row.update(success=sm["success"], median_joint_path_rad=sm["median_joint_path_length_rad"], solved_by_stage=sm["stages"])
     for _ in range(args.repeats):
         for row, (_, _, cfg) in zip(rows, variants):
             row["warm_s"].append(call(cfg)[1])
             row["stage_s"] = dict(clock.seconds)
-    print(f"{'variant':>10} {'first s':>8} {'warm s':>8} {'plans/s':>8} {'success':>8} {'path rad':>9}  stages of the last call")
+    print(f"{'variant':>10} {'first s':>8} {'warm s':>8} {'plans/s':>8} {'success':>8} {'path rad':>9} {'by stage':>15}  stages of the last call")
     for row in rows:
         row["median_s"] = float(np.median(row["warm_s"]))
         row["plans_per_s"] = args.B / row["median_s"]
-        L = row["median_joint_path_rad"]
+        L, by = row["median_joint_path_rad"], row["solved_by_stage"]
         print(f"{row['variant']:>10} {row['first_s']:8.1f} {row['median_s']:8.3f} {row['plans_per_s']:8.1f} {row['success']:8.3f} "
-              f"{L if L is not None else float('nan'):9.3f}  " + " ".join(f"{k} {v:.2f}s" for k, v in row["stage_s"].items()))
-    out = {"experiment": NAME, "command": _bench.command_line(), "describe": ps["describe"], "repeats": args.repeats, "rows": rows, **dev}
+              f"{L if L is not None else float('nan'):9.3f} {'/'.join(str(by[k]) for k in ('apf', 'apf_astar', 'irrt', 'rrt_connect')):>15}  " + " ".join(f"{k} {v:.2f}s" for k, v in row["stage_s"].items()))
+    out = {"experiment": NAME, "command": _bench.command_line(), "set": args.set, "describe": ps["describe"], "repeats": args.repeats, "rows": rows, **dev}
     _bench.write_json(args.out, NAME, out)
     return out
 

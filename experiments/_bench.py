@@ -229,3 +229,59 @@ def tabletop_problems(n: int, n_obs: int, seed: int, scenes: int = 8, distinct: 
     return {"arm": arm, "scene": scene, "q_start": pr.q_start[idx], "q_goal": pr.q_goal[idx], "batched": True,
             "describe": f"{S} table-top scenes x {per} problems ({n_obs} spheres + table), {label} ({arm.n_spheres} spheres)",
             "distinct": P}
+
+
+#: The problem sets of experiments 02 and 18: orchards at three obstacle ratios, 20-sphere table tops.
+PROBLEM_SETS = ("orchard0.15", "orchard0.25", "orchard0.35", "tabletop20")
+
+
+def orchard_scenes(names: list[str], seed: int) -> dict[str, tuple]:
+    """The orchard scene and info of every ``orchardR`` set, padded to one capacity per primitive kind.
+
+    Padded slots are masked out (no effect on results), so every orchard set runs the same compiled
+    executables: one compilation per batch size for all ratios. The sparser orchards pay for the
+    padded slots in the distance kernels, so their times are slightly pessimistic.
+    """
+    import jaxplan as jp
+
+    made = {n: jp.scenes.orchard(seed=seed, obstacle_ratio=float(n[len("orchard"):]), n_targets=8, return_info=True)
+            for n in names if n.startswith("orchard")}
+    if not made:
+        return {}
+    cap = {k: max(sc.capacity(k) for sc, _ in made.values()) for k in jp.scene.KINDS}
+    cap["target"] = max(int(sc.target.shape[-2]) for sc, _ in made.values())
+    return {n: (jp.scenes.pad(sc, cap), info) for n, (sc, info) in made.items()}
+
+
+def problem_set(name: str, n: int, seed: int, orchards: dict, tabletop_scenes: int = 8, tabletop_distinct: int = 256,
+                arm: str = "auto") -> dict:
+    """Arm, scene (one, or batched per problem), ``q_start``/``q_goal`` [n, 6] and a description of the set
+    ``name`` (:data:`PROBLEM_SETS`); ``orchards`` from :func:`orchard_scenes`, the table-top options as
+    :func:`tabletop_problems`' ``scenes``, ``distinct`` and ``which``."""
+    import jax
+
+    import jaxplan as jp
+
+    if name.startswith("orchard"):
+        scene, info = orchards[name]
+        arm = jp.problems.orchard_arm()
+        pr = jp.problems.orchard_problems(arm, scene, n, key=jax.random.PRNGKey(seed), approach=-info["approach"])
+        return {"arm": arm, "scene": scene, "q_start": pr.q_start, "q_goal": pr.q_goal, "batched": False,
+                "describe": f"apple orchard seed {seed}, measured obstacle ratio {info['obstacle_ratio']:.3f}, "
+                            f"{scene.n_obstacles} primitives (padded to the densest orchard's capacity), orchard UR5 ({arm.n_spheres} spheres)",
+                "obstacle_ratio": info["obstacle_ratio"], "distinct": n}
+    if name.startswith("tabletop"):
+        return tabletop_problems(n, int(name[len("tabletop"):]), seed, tabletop_scenes, tabletop_distinct, arm)
+    raise SystemExit(f"unknown problem set {name!r}; choose from {PROBLEM_SETS}")
+
+
+def summary(res) -> dict:
+    """Success, solved count, median joint / end-effector path length of the solved, and how many
+    problems each stage solved, of one ``PlanResult``."""
+    ok = np.asarray(res.success)
+    med = (lambda k: float(np.nanmedian(res.stats[k][ok])) if ok.any() else None)
+    return {"success": float(ok.mean()), "n_solved": int(ok.sum()),
+            "median_joint_path_length_rad": med("joint_path_length"), "median_ee_path_length_m": med("ee_path_length"),
+            "stages": {"apf": int((res.stats["stage"] == 0).sum()), "apf_astar": int((res.stats["stage"] == 1).sum()),
+                       "irrt": int((res.stats["stage"] == 2).sum()), "rrt_connect": int((res.stats["stage"] == 3).sum()),
+                       "failed": int((~ok).sum())}}
