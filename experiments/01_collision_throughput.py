@@ -2,7 +2,8 @@
 
 Two checks (``--checks``): ``is_free`` (the yes/no test every planner stage runs, with a 0.01 m
 obstacle margin) and ``clearance`` (the signed minimum distance, what the field and a user's
-``jax.grad`` need).
+``jax.grad`` need); on request a third, ``is_free_whole_table``: ``is_free`` testing the whole S × S
+self-collision table instead of the arm's ``self_blocks`` (the A/B of that layout).
 
 Arm: the MotionBenchMaker UR5 sphere model (``arms.from_urdf(ur5_spherized.urdf, srdf=ur5.srdf)``,
 40 spheres, SRDF self-collision pairs) when the file is found (``$JAXPLAN_MBM_DIR``,
@@ -71,7 +72,16 @@ def _xla_flops(compiled) -> float | None:
         return None
 
 
-CHECKS = {"is_free": lambda arm, s, q: jp.is_free(arm, s, q, 0.01), "clearance": lambda arm, s, q: jp.clearance(arm, s, q)}
+def whole_table(arm: jp.Arm) -> jp.Arm:
+    """``arm`` testing its whole S × S self-collision table (the layout before ``Arm.self_blocks``)."""
+    return arm.replace(self_blocks=((0, arm.n_spheres, 0, arm.n_spheres),))
+
+
+CHECKS = {
+    "is_free": lambda arm, s, q: jp.is_free(arm, s, q, 0.01),
+    "clearance": lambda arm, s, q: jp.clearance(arm, s, q),
+    "is_free_whole_table": lambda arm, s, q: jp.is_free(whole_table(arm), s, q, 0.01),
+}
 
 
 def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, check: str = "clearance") -> dict:
@@ -102,7 +112,7 @@ def main(argv=None) -> dict:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--chunk", type=int, default=1 << 16, help="configurations per fused call (lax.map past it)")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
-    p.add_argument("--checks", nargs="+", choices=list(CHECKS), default=list(CHECKS))
+    p.add_argument("--checks", nargs="+", choices=list(CHECKS), default=["is_free", "clearance"])
     p.add_argument("--urdf", default=None)
     p.add_argument("--srdf", default=None)
     p.add_argument("--peak-tflops", type=float, default=None, help="FP32 peak to use for the roofline fraction")

@@ -17,6 +17,9 @@ problems each stage solved (APF / after A* escapes / IRRT / RRT-Connect), and th
 last call. E.g. the A* escape rounds (``max_escapes``, 3 by default) on the orchard:
 
   python experiments/18_config_ab.py --set orchard0.25 --B 256 --variants "default:" "esc1:max_escapes=1" "esc0:max_escapes=0"
+
+An ``arm.self_blocks=whole`` item makes the arm test its whole self-collision table (the layout
+before ``Arm.self_blocks``): ``--variants "default:" "whole:arm.self_blocks=whole"``.
 """
 
 from __future__ import annotations
@@ -40,9 +43,12 @@ NAME = "18_config_ab"
 
 def override(cfg: jp.PlannerConfig, spec: str) -> jp.PlannerConfig:
     """``cfg`` with the overrides of ``spec`` (``field=value`` or ``stage.field=value``, comma-separated);
-    each value is converted to the type of the field it replaces."""
+    each value is converted to the type of the field it replaces. ``arm.*`` items are the arm's
+    (:func:`arm_override`)."""
     for item in filter(None, spec.split(",")):
         path, _, val = item.partition("=")
+        if path.strip().startswith("arm."):
+            continue
         *outer, leaf = path.strip().split(".")
         parent = getattr(cfg, outer[0]) if outer else cfg
         if len(outer) > 1 or not dataclasses.is_dataclass(parent) or not hasattr(parent, leaf):
@@ -52,6 +58,19 @@ def override(cfg: jp.PlannerConfig, spec: str) -> jp.PlannerConfig:
         parent = dataclasses.replace(parent, **{leaf: new})
         cfg = dataclasses.replace(cfg, **{outer[0]: parent}) if outer else parent
     return cfg
+
+
+def arm_override(arm: jp.Arm, spec: str) -> jp.Arm:
+    """``arm`` with the ``arm.*`` items of ``spec``: ``arm.self_blocks=whole`` tests the whole S × S
+    self-collision table instead of the arm's rectangles."""
+    for item in filter(None, spec.split(",")):
+        path, _, val = item.partition("=")
+        if not path.strip().startswith("arm."):
+            continue
+        if (path.strip(), val.strip()) != ("arm.self_blocks", "whole"):
+            raise SystemExit(f"unknown arm override {item!r} in variant {spec!r} (known: arm.self_blocks=whole)")
+        arm = arm.replace(self_blocks=((0, arm.n_spheres, 0, arm.n_spheres),))
+    return arm
 
 
 def main(argv=None) -> dict:
@@ -76,21 +95,21 @@ def main(argv=None) -> dict:
     print(dev["device"], ps["describe"])
     clock = _bench.StageClock()
 
-    def call(cfg):
+    def call(cfg, spec):
         clock.start()
         t0 = time.perf_counter()
-        res = jp.plan_batch(ps["arm"], ps["scene"], ps["q_start"], ps["q_goal"], key=jax.random.PRNGKey(args.seed + 1),
+        res = jp.plan_batch(arm_override(ps["arm"], spec), ps["scene"], ps["q_start"], ps["q_goal"], key=jax.random.PRNGKey(args.seed + 1),
                             on_invalid="status", progress=clock, config=cfg)
         return res, time.perf_counter() - t0
 
     rows = [{"variant": name, "overrides": spec, "B": args.B, "warm_s": []} for name, spec, _ in variants]
-    for row, (_, _, cfg) in zip(rows, variants):
-        res, row["first_s"] = call(cfg)
+    for row, (_, spec, cfg) in zip(rows, variants):
+        res, row["first_s"] = call(cfg, spec)
         sm = _bench.summary(res)
         row.update(success=sm["success"], median_joint_path_rad=sm["median_joint_path_length_rad"], solved_by_stage=sm["stages"])
     for _ in range(args.repeats):
-        for row, (_, _, cfg) in zip(rows, variants):
-            row["warm_s"].append(call(cfg)[1])
+        for row, (_, spec, cfg) in zip(rows, variants):
+            row["warm_s"].append(call(cfg, spec)[1])
             row["stage_s"] = dict(clock.seconds)
     print(f"{'variant':>10} {'first s':>8} {'warm s':>8} {'plans/s':>8} {'success':>8} {'path rad':>9} {'by stage':>15}  stages of the last call")
     for row in rows:

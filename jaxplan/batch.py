@@ -71,7 +71,11 @@ class PlannerConfig:
         12 → 15, table under-pick 12 → 15), 255 → 194 s. A pass of 16 extensions costs a launch-bound
         GPU little more than one of 1 (:mod:`jaxplan.rrt`), so there the trees need a quarter of the
         passes.
-      max_escapes: local-minimum escapes per problem.
+      max_escapes: local-minimum escapes per problem (rounds of the paper's A* escape, then APF again).
+        Where the trees solve what the escapes solve, fewer rounds are faster for the same answers: on
+        the H100, 4,096 table-top problems took 3.25 s with 3 rounds, 2.80 s with 1 and 2.28 s with 0,
+        92.4 % solved in each; on 128 orchard picks (2-core CPU) the escapes solved 9 problems and
+        cost no measurable time, 99.2 % either way (``experiments/18_config_ab.py``).
       rrt_retries: fresh IRRT trees for a problem whose IRRT path fails the final dense re-check (its
         edges are checked at ``rrt_params.resolution``, coarser than ``resolution``; at the millimetre
         margins of :func:`endpoint_margin` a gap between samples can hide a contact). A rejected

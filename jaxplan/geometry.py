@@ -313,19 +313,28 @@ def obstacle_contact(scene: Scene, centers: Array, radii: Array, margin: Array |
 def self_contact(arm: Arm, centers: Array) -> Array:
     """[...] bool: some self-collision pair (``arm.self_pair``) touches, ``|c_i − c_j|² <= (r_i + r_j)²``.
 
-    The yes/no of ``min(self_distances) <= 0``, computed as a dense S × S table of squared distances
-    from the centres' coordinate arrays against a table of squared radius sums (−1 off the pairs): one
-    elementwise fusion and a reduction, with no per-pair gathers and no square roots. On the 2-core CPU
-    (40-sphere UR5, 383 pairs, centres given) 4,096 configurations took 4.8 ms through the pair gathers.
+    The yes/no of ``min(self_distances) <= 0``, computed as dense rectangles of the S × S table of
+    squared distances (``arm.self_blocks``, the whole table when None) from the centres' coordinate
+    arrays, against a table of squared radius sums (−1 off the pairs): one elementwise fusion and a
+    reduction, with no per-pair gathers and no square roots. On the 2-core CPU (40-sphere UR5, 383
+    pairs, centres given) 4,096 configurations took 4.8 ms through the pair gathers. The rectangles
+    (458 of the 1,600 entries for that arm, :data:`jaxplan.kinematics.SELF_BLOCK_SLACK`) took
+    ``is_free`` of 16,384 configurations from 28.4 to 11.7 ms on that CPU and of 2²⁰ from 4.66 to
+    3.99 ms on an H200; ``plan_batch`` of 4,096 table-top problems on the H200 3.31 → 3.13 s.
     """
     if arm.self_pair.shape[0] == 0:
         return jnp.zeros(centers.shape[:-2], bool)
     i, j = arm.self_pair[:, 0], arm.self_pair[:, 1]
     S = centers.shape[-2]
     r = (arm.sphere_radius[i] + arm.sphere_radius[j]).astype(centers.dtype)
-    R2 = jnp.full((S, S), -1.0, centers.dtype).at[i, j].set(r * r).reshape((1,) * (centers.ndim - 2) + (S, S))
-    d2 = sum((a[..., :, None] - a[..., None, :]) ** 2 for a in _xyz(centers))  # [..., S, S]
-    return jnp.any(d2 <= R2, axis=(-2, -1))
+    R2 = jnp.full((S, S), -1.0, centers.dtype).at[jnp.minimum(i, j), jnp.maximum(i, j)].set(r * r)
+    x, lead = _xyz(centers), centers.shape[:-2]
+    R2 = R2.reshape((1,) * len(lead) + (S, S))
+    hits = [
+        (sum((a[..., r0:r1, None] - a[..., None, c0:c1]) ** 2 for a in x) <= R2[..., r0:r1, c0:c1]).reshape(lead + (-1,))
+        for r0, r1, c0, c1 in arm.self_blocks or ((0, S, 0, S),)
+    ]
+    return jnp.any(jnp.concatenate(hits, -1), -1)
 
 
 def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Array:

@@ -46,7 +46,7 @@ Array = jax.Array
         "sphere_link",
         "self_pair",
     ],
-    meta_fields=["name", "joint_names", "link_names"],
+    meta_fields=["name", "joint_names", "link_names", "self_blocks"],
 )
 @dataclasses.dataclass(frozen=True)
 class Arm:
@@ -64,6 +64,10 @@ class Arm:
       sphere_link: [S] int32, link index of each sphere (0 = base, ``i`` = link ``i``).
       self_pair: [P, 2] int32, sphere index pairs checked for self-collision.
       name: robot name; joint_names: n names; link_names: n + 1 names (base first).
+      self_blocks: static rectangles ``(r0, r1, c0, c1)`` of the S × S sphere table holding every pair
+        of ``self_pair`` (:func:`jaxplan.geometry.self_contact` tests them instead of all S² entries).
+        None derives them (:func:`self_pair_blocks`) from concrete pairs; given ones are checked to
+        hold every pair. An arm rebuilt from traced pairs keeps None: the whole table.
     """
 
     T_world_base: Array
@@ -81,6 +85,25 @@ class Arm:
     name: str = "arm"
     joint_names: tuple[str, ...] = ()
     link_names: tuple[str, ...] = ()
+    self_blocks: tuple[tuple[int, int, int, int], ...] | None = None
+
+    def __post_init__(self):
+        pairs = self.self_pair  # a leaf: JAX also rebuilds arms from tracers and placeholders, not checked
+        if not isinstance(pairs, (np.ndarray, jax.Array)) or isinstance(pairs, jax.core.Tracer) or pairs.ndim != 2:
+            return
+        pairs = np.asarray(pairs)
+        if self.self_blocks is None:
+            object.__setattr__(self, "self_blocks", self_pair_blocks(pairs))
+            return
+        lo, hi = pairs.min(1), pairs.max(1)
+        table = np.zeros((int(hi.max(initial=0)) + 1,) * 2, bool)
+        for r0, r1, c0, c1 in self.self_blocks:
+            table[r0:r1, c0:c1] = True
+        out = ~table[lo, hi]
+        if out.any():
+            k = int(np.argmax(out))
+            raise RobotModelError(f"self_blocks {self.self_blocks} leave out the self pair ({lo[k]}, {hi[k]}); every pair "
+                                  "(min(i, j), max(i, j)) must lie in a rectangle (r0, r1, c0, c1), or pass None to derive them")
 
     @property
     def n_joints(self) -> int:
@@ -93,7 +116,9 @@ class Arm:
         return self.sphere_radius.shape[-1]
 
     def replace(self, **kw) -> Arm:
-        """Returns a copy with fields replaced."""
+        """Returns a copy with fields replaced (new ``self_pair`` get their own ``self_blocks`` unless given)."""
+        if "self_pair" in kw:
+            kw.setdefault("self_blocks", None)
         return dataclasses.replace(self, **kw)
 
 
@@ -352,6 +377,39 @@ def default_self_pairs(
         and (min(sphere_link[i], sphere_link[j]), max(sphere_link[i], sphere_link[j])) not in allowed
     ]
     return np.asarray(pairs, dtype=np.int32).reshape(-1, 2)
+
+
+#: Entries of the sphere table a merged rectangle of :func:`self_pair_blocks` may test beyond its
+#: two parts (one rectangle less is one slice and product less in the check). On the 40-sphere
+#: MotionBenchMaker UR5 (383 pairs) 0 gives 5 rectangles of 383 entries, 16 gives 3 of 458, a large
+#: slack one of 722, against the whole table's 1,600: ``is_free`` against 20 spheres on the 2-core
+#: CPU, 4,096 / 16,384 / 65,536 configurations, 2.51 / 11.7 / 83.5 ms with the 3 rectangles against
+#: 3.06 / 28.4 / 116.4 ms for the whole table (median of 9 alternated calls; 1 or 5 rectangles
+#: within 10 % of 3).
+SELF_BLOCK_SLACK = 16
+
+
+def self_pair_blocks(self_pair: np.ndarray, slack: int = SELF_BLOCK_SLACK) -> tuple[tuple[int, int, int, int], ...]:
+    """Rectangles ``(r0, r1, c0, c1)`` of the S × S sphere table (rows ``r0:r1``, columns ``c0:c1``)
+    holding every pair ``(min(i, j), max(i, j))`` of ``self_pair`` [P, 2].
+
+    Each row i spans the columns of its partners ``j > i``; consecutive rows merge while the merged
+    rectangle tests at most ``slack`` entries more than the two apart. Spheres listed link by link and
+    pairs between non-adjacent links give a few tall rectangles over the upper triangle's far corner.
+    """
+    pairs = np.asarray(self_pair, np.int64).reshape(-1, 2)
+    lo, hi = pairs.min(1), pairs.max(1)
+    blocks: list[tuple[int, int, int, int]] = []
+    for r in np.unique(lo):
+        c0, c1 = int(hi[lo == r].min()), int(hi[lo == r].max()) + 1
+        if blocks:
+            a, b, d0, d1 = blocks[-1]
+            merged = (a, int(r) + 1, min(d0, c0), max(d1, c1))
+            if (merged[1] - a) * (merged[3] - merged[2]) <= (b - a) * (d1 - d0) + (c1 - c0) + slack:
+                blocks[-1] = merged
+                continue
+        blocks.append((int(r), int(r) + 1, c0, c1))
+    return tuple(blocks)
 
 
 def make_arm(

@@ -161,6 +161,40 @@ def test_contact_tests_agree_with_the_minimum_distances(ur5, rng):
     assert not np.any(G.self_contact(no_pairs, jp.kinematics.sphere_centers(no_pairs, q[0])))
 
 
+def test_self_contact_rectangles_hold_every_pair(ur5, rng):
+    """``arm.self_blocks`` (derived from any pair list: spheres in any order, pairs either way round)
+    hold every pair, and self_contact over them answers what the pair distances say; an arm rebuilt
+    from traced pairs has no rectangles and tests the whole table, with the same answers."""
+    perm = rng.permutation(ur5.n_spheres)  # spheres no longer listed link by link
+    new_index = np.argsort(perm)
+    pairs = new_index[np.asarray(ur5.self_pair)]
+    flip = rng.random(len(pairs)) < 0.5
+    pairs[flip] = pairs[flip, ::-1]
+    arm = ur5.replace(
+        sphere_center=ur5.sphere_center[perm], sphere_radius=ur5.sphere_radius[perm], sphere_link=ur5.sphere_link[perm],
+        self_pair=jnp.asarray(pairs, jnp.int32),
+    )
+    for a in (ur5, arm):
+        table = np.zeros((a.n_spheres, a.n_spheres), bool)
+        for r0, r1, c0, c1 in a.self_blocks:
+            table[r0:r1, c0:c1] = True
+        p = np.asarray(a.self_pair)
+        assert table[p.min(1), p.max(1)].all()
+    assert sum((r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in ur5.self_blocks) < ur5.n_spheres**2 / 2
+    c = jp.kinematics.sphere_centers(arm, jnp.asarray(rng.uniform(-3, 3, (400, 6)), jnp.float32))
+    expected = np.asarray(jnp.min(G.self_distances(arm, c), -1) <= 0.0)
+    assert 20 < expected.sum() < 380, "both answers must occur"
+    np.testing.assert_array_equal(G.self_contact(arm, c), expected)
+    traced = jax.jit(lambda p, c: (G.self_contact(arm.replace(self_pair=p), c), arm.replace(self_pair=p).self_blocks is None))
+    whole, no_blocks = traced(arm.self_pair, c)
+    assert no_blocks
+    np.testing.assert_array_equal(whole, expected)
+    S = arm.n_spheres
+    np.testing.assert_array_equal(G.self_contact(arm.replace(self_blocks=((0, S, 0, S),)), c), expected)
+    with pytest.raises(jp.RobotModelError, match="leave out the self pair"):
+        arm.replace(self_blocks=arm.self_blocks[:-1])
+
+
 def test_link_clearance_and_vmap_over_scenes(ur5, rng):
     scenes = [_random_scene(rng) for _ in range(3)]
     batch = jp.scenes.stack(scenes)
