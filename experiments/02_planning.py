@@ -110,6 +110,7 @@ def main(argv=None) -> dict:
             med = float(np.median(times))
             row = {"set": name, "B": B, "astar_backend": config(args).astar.resolved_backend(), "first_s": first, "median_s": med, "min_s": float(min(times)),
                    "repeats": args.repeats, "plans_per_s": B / med, "stage_s": clock.seconds,  # stage_s: the last warm call
+                   "code": _bench.code_version(),  # per row: --append keeps rows of other code
                    **_bench.summary(res)}
             rows.append(row)
             ql, el = row["median_joint_path_length_rad"], row["median_ee_path_length_m"]
@@ -152,7 +153,7 @@ def single_latency(ps: dict, name: str, args) -> dict:
     print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
     return {"set": name, "n": args.latency_n, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
             "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"], "times_s": times,
-            "first_times_s": first}
+            "first_times_s": first, "code": _bench.code_version()}
 
 
 def combined(kept: dict, rows: list, latency: list, sets: dict) -> dict:

@@ -112,11 +112,14 @@ def code(r: dict[str, Any]) -> str:
     return f"measured {r['measured_at']} {what}, package source {r.get('source_sha', '?')}"
 
 
-def where(r: dict[str, Any], device: str | None = None) -> str:
-    """The targets table's ``where``: the device, and the date and commit when recorded."""
+def where(r: dict[str, Any], device: str | None = None, row: dict[str, Any] | None = None) -> str:
+    """The targets table's ``where``: the device, and the date and commit when recorded (a row's own
+    ``code`` record first: experiment 02's ``--append`` keeps rows measured on other code)."""
     out = device or r["device"]
-    if r.get("measured_at"):
-        out += f", {r['measured_at'][:10]}" + (f", {r['git_commit'][:7]}" if r.get("git_commit") else "")
+    c = (row or {}).get("code") or r
+    if c.get("measured_at"):
+        out += f", {c['measured_at'][:10]}" + (f", {c['git_commit'][:7]}" if c.get("git_commit") else "")
+        out += f" + local changes (source {c.get('source_sha', '?')})" if c.get("git_commit") and c.get("git_dirty") else ""
     return out
 
 
@@ -318,13 +321,13 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
         x, r = max(g, key=lambda t: t[0]["B"])
         ok = x["plans_per_s"] >= 40_000 and (cpu_success is None or x["success"] >= cpu_success)
         add("GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's",
-            f"{num(x['plans_per_s'])} plans/s at B = {num(x['B'])}, success {pct(x['success'])} (CPU {pct(cpu_success)})", where(r), ok)
+            f"{num(x['plans_per_s'])} plans/s at B = {num(x['B'])}, success {pct(x['success'])} (CPU {pct(cpu_success)})", where(r, row=x), ok)
     else:
         add("GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's", "-", "-", None)
     lat_g = _newest([(x, r) for r in _get(results, "02_planning", True) for x in r.get("latency", []) if x["set"] == "tabletop20"])
     if lat_g:
         x, r = lat_g[0]
-        add("GPU single problem: median ≤ 10 ms", f"{ms(x['median_s'])} (p95 {ms(x['p95_s'])}), tabletop20", where(r), x["median_s"] <= 0.010)
+        add("GPU single problem: median ≤ 10 ms", f"{ms(x['median_s'])} (p95 {ms(x['p95_s'])}), tabletop20", where(r, row=x), x["median_s"] <= 0.010)
     else:
         add("GPU single problem: median ≤ 10 ms", "-", "-", None)
     c = _newest([(x, r) for r in _get(results, "01_collision_throughput", True) for x in r["rows"]
@@ -341,13 +344,13 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
     if lat_c:
         best = {x["set"]: ms(x["median_s"]) for x, _ in lat_c}
         x, r = min(lat_c, key=lambda t: t[0]["median_s"])
-        add("CPU single problem: median ≤ 5 ms warm", ", ".join(f"{k} {v}" for k, v in best.items()), where(r, r["device"] + f" ({r['cpu_count']} cores)"),
+        add("CPU single problem: median ≤ 5 ms warm", ", ".join(f"{k} {v}" for k, v in best.items()), where(r, r["device"] + f" ({r['cpu_count']} cores)", row=x),
             x["median_s"] <= 0.005)
     else:
         add("CPU single problem: median ≤ 5 ms warm", "-", "-", None)
     b256 = [(x, r) for r in _get(results, "02_planning", False) for x in r["rows"] if x["B"] == 256]
     if b256:
-        add("CPU batch of 256: ≥ 1,000 plans/s", ", ".join(f"{x['set']} {num(x['plans_per_s'])}/s" for x, _ in b256), where(b256[0][1]),
+        add("CPU batch of 256: ≥ 1,000 plans/s", ", ".join(f"{x['set']} {num(x['plans_per_s'])}/s" for x, _ in b256), where(b256[0][1], row=b256[0][0]),
             all(x["plans_per_s"] >= 1000 for x, _ in b256))
     else:
         big = [(x, r) for r in _get(results, "02_planning", False) for x in r["rows"]]

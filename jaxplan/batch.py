@@ -256,9 +256,12 @@ def _rrt_grow_batch(arm, scene, qs, qg, params, state, until, *, config: RRTConf
 APF_ROUNDS = (16, 32, 64, 128, 256)
 
 #: Passes after which the IRRT stage sets aside the solved (or exhausted) trees and regroups the rest
-#: into a smaller bucket, instead of growing every tree in lockstep with the slowest (doubling, then
-#: ``RRTConfig.max_iters``).
-RRT_ROUNDS = (32, 64, 128, 256, 512, 1024, 2048)
+#: into a smaller bucket, instead of growing every tree in lockstep with the slowest (about 1.5x
+#: apart, then doubling, then ``RRTConfig.max_iters``). Against doubling from 32 (2-core CPU, 128
+#: table-top problems, 3 alternated warm calls in one process, the same trees): the tree rows computed
+#: per problem, padding and finished trees included, 30,471 → 27,621, the call 12.1 → 11.4 s; a round
+#: every 16 passes computed 26,671 rows in 12.2 s (41 calls, more regrouping).
+RRT_ROUNDS = (16, 32, 48, 64, 96, 128, 192, 256, 320, 512, 1024, 2048)
 
 
 @jit(static_argnames=("scene_axis", "n_out", "do_smooth", "mesh"))
