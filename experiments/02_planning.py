@@ -168,7 +168,8 @@ def combined(kept: dict, rows: list, latency: list, sets: dict) -> dict:
 
 
 def _kept(out_dir: str, dev: dict) -> dict:
-    """The earlier run of ``--append``: ``<out>/02_planning.json`` if it was measured on this device kind."""
+    """The earlier run of ``--append``: ``<out>/02_planning.json`` if it was measured on this device kind,
+    each row and latency that has no ``code`` record of its own stamped with that run's."""
     import json
 
     path = os.path.join(out_dir, NAME + ".json")
@@ -178,6 +179,9 @@ def _kept(out_dir: str, dev: dict) -> dict:
         old = json.load(f)
     if old.get("device") != dev["device"]:
         raise SystemExit(f"--append: {path} was measured on {old.get('device')!r}, this run is on {dev['device']!r}")
+    code = {k: old[k] for k in ("measured_at", "git_commit", "git_dirty", "source_sha") if k in old}
+    for r in old.get("rows", []) + old.get("latency", []):
+        r.setdefault("code", code)
     return old
 
 
