@@ -175,13 +175,15 @@ def test_cold_warm_at_several_batch_sizes_reads_every_size(tmp_path):
 
 def test_report_names_when_and_on_what_code(tmp_path):
     """A result that recorded its date and commit shows them (machine line and targets table); one
-    written before the JSON kept them says so instead of showing nothing."""
+    written before the JSON kept them says so instead of showing nothing; a row with its own code
+    record (02's ``--append`` keeps rows of earlier runs) shows its own."""
     wb = _load()
     _write(tmp_path / "cpu", _outputs(False, plans_per_s=2.0, configs_per_s=5e4, latency_s=2.0))
     gpu = _outputs(True, plans_per_s=5e4, configs_per_s=3e9, latency_s=0.008)
     for d in gpu.values():
         d.update(measured_at="2026-12-17T23:05Z", git_commit=None, git_dirty=None, source_sha="8358effc6ebc")
     gpu["02_planning"].update(git_commit="ee06f79abcde", git_dirty=True)
+    gpu["02_planning"]["latency"][0]["code"] = {"measured_at": "2026-12-16T08:00Z", "git_commit": "5a5a5a5a5a5a", "git_dirty": False}
     _write(tmp_path / "gpu", gpu)
     out = tmp_path / "BENCHMARKS.md"
     assert wb.main(["--results", str(tmp_path / "cpu"), str(tmp_path / "gpu"), "--out", str(out)]) == 0
@@ -191,7 +193,9 @@ def test_report_names_when_and_on_what_code(tmp_path):
     assert "measured 2026-12-17T23:05Z outside a git checkout, package source 8358effc6ebc" in text  # the device copy has no .git
     assert "date and code not recorded" in text  # the CPU outputs carry neither
     rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ") and "verdict" not in line}
-    assert "gpu:NVIDIA H100 80GB HBM3, 2026-12-17, ee06f79 |" in rows["GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's"]
+    assert "gpu:NVIDIA H100 80GB HBM3, 2026-12-17, ee06f79 + local changes (source 8358effc6ebc) |" in rows[
+        "GPU `plan_batch`, full batch, tabletop20: ≥ 40,000 plans/s, success ≥ CPU's"]
+    assert "gpu:NVIDIA H100 80GB HBM3, 2026-12-16, 5a5a5a5 |" in rows["GPU single problem: median ≤ 10 ms"]
     assert "gpu:NVIDIA H100 80GB HBM3, 2026-12-17 |" in rows["GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s"]
     assert "| cpu:cpu (2 cores) |" in rows["CPU single problem: median ≤ 5 ms warm"]
 

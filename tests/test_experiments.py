@@ -71,7 +71,8 @@ def test_fruit_families_merge_runs_of_disjoint_families(tmp_path):
 
 def test_planning_append_keeps_the_rows_it_does_not_remeasure(tmp_path):
     """A GPU sweep split over device calls: ``--append`` keeps the earlier run's other batch sizes and
-    its latency, replaces a re-measured row, and refuses a file measured on another device."""
+    its latency, replaces a re-measured row, stamps what it keeps with the earlier run's code (where
+    a row has none of its own), and refuses a file measured on another device."""
     mod = _load("02_planning")
     kept = {"command": "python a", "sets": {"tabletop20": {"describe": "x"}},
             "rows": [{"set": "tabletop20", "B": 256, "median_s": 7.0}, {"set": "tabletop20", "B": 1024, "median_s": 30.0}],
@@ -82,8 +83,13 @@ def test_planning_append_keeps_the_rows_it_does_not_remeasure(tmp_path):
     assert out["batches"] == [256, 1024, 4096] and out["latency"] == kept["latency"]
     assert out["command"].startswith("python a ; ")
     assert mod.combined(kept, [], [{"set": "tabletop20", "median_s": 0.2}], {})["latency"] == [{"set": "tabletop20", "median_s": 0.2}]
-    (tmp_path / "02_planning.json").write_text(json.dumps({**kept, "device": "gpu:NVIDIA H200"}))
-    assert mod._kept(str(tmp_path), {"device": "gpu:NVIDIA H200"})["rows"] == kept["rows"]
+    earlier = {"measured_at": "2026-12-20T10:00Z", "git_commit": "abc1234", "git_dirty": False, "source_sha": "f00"}
+    own = {"measured_at": "2026-12-19T09:00Z", "git_commit": "0123abc"}
+    rows = [kept["rows"][0], {**kept["rows"][1], "code": own}]
+    (tmp_path / "02_planning.json").write_text(json.dumps({**kept, "rows": rows, "device": "gpu:NVIDIA H200", **earlier}))
+    got = mod._kept(str(tmp_path), {"device": "gpu:NVIDIA H200"})
+    assert got["rows"] == [{**kept["rows"][0], "code": earlier}, {**kept["rows"][1], "code": own}]
+    assert got["latency"] == [{**kept["latency"][0], "code": earlier}]
     with pytest.raises(SystemExit, match="measured on"):
         mod._kept(str(tmp_path), {"device": "cpu:cpu"})
 
