@@ -88,6 +88,14 @@ class Arm:
     self_blocks: tuple[tuple[int, int, int, int], ...] | None = None
 
     def __post_init__(self):
+        if self.self_blocks is not None:  # static metadata: a hashable tuple of 4-int tuples
+            try:
+                blocks = tuple(tuple(int(v) for v in b) for b in self.self_blocks)
+            except (TypeError, ValueError):
+                blocks = None
+            if blocks is None or any(len(b) != 4 or b[0] < 0 or b[2] < 0 for b in blocks):
+                raise RobotModelError(f"self_blocks must be rectangles (r0, r1, c0, c1) of sphere indices >= 0, got {self.self_blocks!r}")
+            object.__setattr__(self, "self_blocks", blocks)
         pairs = self.self_pair  # a leaf: JAX also rebuilds arms from tracers and placeholders, not checked
         if not isinstance(pairs, (np.ndarray, jax.Array)) or isinstance(pairs, jax.core.Tracer) or pairs.ndim != 2:
             return

@@ -193,6 +193,10 @@ def test_self_contact_rectangles_hold_every_pair(ur5, rng):
     np.testing.assert_array_equal(G.self_contact(arm.replace(self_blocks=((0, S, 0, S),)), c), expected)
     with pytest.raises(jp.RobotModelError, match="leave out the self pair"):
         arm.replace(self_blocks=arm.self_blocks[:-1])
+    for bad in ([(0, S, 0)], [(0, S, -1, S)], ["rows"]):
+        with pytest.raises(jp.RobotModelError, match="must be rectangles"):
+            arm.replace(self_blocks=bad)
+    assert arm.replace(self_blocks=[[0, S, 0, S]]).self_blocks == ((0, S, 0, S),)  # lists become hashable tuples
 
 
 def test_link_clearance_and_vmap_over_scenes(ur5, rng):
