@@ -61,7 +61,11 @@ class PlannerConfig:
         ``"apf"`` (classic repulsive eq. 7, no escape), ``"iapf"`` (improved repulsive + temporary
         target reached by the field itself, no A*), ``"astar"`` (joint-space A* alone), ``"rrt"``,
         ``"irrt"``.
-      apf, astar, rrt: stage configurations. The trees (``rrt`` and ``fallback``) extend K = 16
+      apf, astar, rrt: stage configurations. The escape's lattice edges (0.1 rad) are checked at one
+        interior point, 0.05 rad apart as the trees' edges are (every path is re-checked densely at
+        ``resolution`` before it counts): against 3 points, half the A* rows, and on the 2-core CPU
+        (``experiments/18_config_ab.py``, B = 128) table-top 11.12 → 10.33 s and orchard 35.14 →
+        35.23 s, the same problems solved by the same stages. The trees (``rrt`` and ``fallback``) extend K = 16
         samples a pass for 375 passes (:attr:`RRTConfig.extensions`; the paper's IRRT extends one, and
         jaxplan's default was 1,500 passes of one). Measured on the 2-core CPU, the two defaults in one
         process: 128 table-top problems in one ``plan_batch`` 20.7 s warm either way (median of 3),
@@ -101,7 +105,7 @@ class PlannerConfig:
 
     method: str = "research"
     apf: APFConfig = APFConfig()
-    astar: AStarConfig = AStarConfig(max_nodes=200, max_path=128)
+    astar: AStarConfig = AStarConfig(max_nodes=200, max_path=128, edge_samples=1)
     rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=375, max_path=128, extensions=16)
     max_escapes: int = 3
     rrt_retries: int = 2
