@@ -269,7 +269,8 @@ def test_memory_estimate_counts_the_device_astar_per_problem():
     d64, d512 = (memory.estimate(arm, scene, b, dev).stages["astar"] for b in (64, 512))
     assert h64 == h512 and d512 == 8 * d64
     rows, slots, lookup = jp.astar.device_rows(dev.astar, 6)
-    assert rows == 4 * 12 * 4 + 4 * 12 and slots == 1 + 200 * 12  # E·O·(1 + edge samples) + E·(goal samples − 1)
+    es = dev.astar.edge_samples  # the planner's escape checks 1 interior point an edge
+    assert es == 1 and rows == 4 * 12 * (1 + es) + 4 * 12 and slots == 1 + 200 * 12  # E·O·(1 + edge samples) + E·(goal samples − 1)
     assert lookup == 4 * 12 * slots
     big = dataclasses.replace(dev, astar=dataclasses.replace(dev.astar, max_nodes=3000))  # the A* stage dominates
     assert memory.estimate(arm, scene, 64, big).stage == "astar"
