@@ -256,10 +256,10 @@ def _rrt_grow_batch(arm, scene, qs, qg, params, state, until, *, config: RRTConf
 
 #: Steps after which the APF stage sets aside the finished runs and regroups the rest into a smaller
 #: bucket, instead of stepping every run in lockstep with the slowest (64 table-top runs: median 27
-#: steps, max 203); about 1.5x apart. Against doubling from 16 (128 orchard picks, 2-core CPU, 2
-#: alternated warm calls in one process, the same runs): steps computed per problem, padding and
-#: finished runs included, 164.1 → 151.6, the APF stage 14.7 → 13.6 s, the call 34.2 → 32.9 s.
-APF_ROUNDS = (16, 24, 32, 48, 64, 96, 128, 192, 256)
+#: steps, max 203). Rounds about 1.5x apart computed fewer steps (128 orchard picks: 164.1 → 151.6 a
+#: problem, the call 34.2 → 32.9 s on the 2-core CPU) but reach more bucket sizes: a sweep's second
+#: grid then compiled the APF program for two more sizes (one with doubling), so the doubling stays.
+APF_ROUNDS = (16, 32, 64, 128, 256)
 
 #: Passes after which the IRRT stage sets aside the solved (or exhausted) trees and regroups the rest
 #: into a smaller bucket, instead of growing every tree in lockstep with the slowest (about 1.5x
