@@ -72,15 +72,10 @@ def _xla_flops(compiled) -> float | None:
         return None
 
 
-def whole_table(arm: jp.Arm) -> jp.Arm:
-    """``arm`` testing its whole S × S self-collision table (the layout before ``Arm.self_blocks``)."""
-    return arm.replace(self_blocks=((0, arm.n_spheres, 0, arm.n_spheres),))
-
-
 CHECKS = {
     "is_free": lambda arm, s, q: jp.is_free(arm, s, q, 0.01),
     "clearance": lambda arm, s, q: jp.clearance(arm, s, q),
-    "is_free_whole_table": lambda arm, s, q: jp.is_free(whole_table(arm), s, q, 0.01),
+    "is_free_whole_table": lambda arm, s, q: jp.is_free(_bench.whole_self_table(arm), s, q, 0.01),
 }
 
 

@@ -69,7 +69,7 @@ def arm_override(arm: jp.Arm, spec: str) -> jp.Arm:
             continue
         if (path.strip(), val.strip()) != ("arm.self_blocks", "whole"):
             raise SystemExit(f"unknown arm override {item!r} in variant {spec!r} (known: arm.self_blocks=whole)")
-        arm = arm.replace(self_blocks=((0, arm.n_spheres, 0, arm.n_spheres),))
+        arm = _bench.whole_self_table(arm)
     return arm
 
 

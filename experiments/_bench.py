@@ -65,6 +65,12 @@ def bench_arm(urdf: str | None = None, srdf: str | None = None, which: str = "au
     return jp.arms.ur5(), "arms.ur5() (D-H preset)"
 
 
+def whole_self_table(arm):
+    """``arm`` testing its whole S × S self-collision table (the layout before ``Arm.self_blocks``): the
+    baseline of that layout's A/B runs (01's ``is_free_whole_table``, 18's ``arm.self_blocks=whole``)."""
+    return arm.replace(self_blocks=((0, arm.n_spheres, 0, arm.n_spheres),))
+
+
 def smoke_cache() -> str | None:
     """For ``--small`` runs only: JAX's persistent compilation cache in ``<tmp>/jaxplan_smoke_xla``.
 
