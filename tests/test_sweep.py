@@ -159,28 +159,35 @@ def test_bad_sweep_input_raises(ur5):
 @pytest.mark.slow
 def test_3x3x3_gains_over_64_problems_trace_the_core_once(ur5):
     """The issue's check at full size: 27 settings x 64 problems in one chunk; the APF core traces once
-    per bucket its rounds regroup into (never per setting): a second sweep of other gains traces nothing."""
+    per bucket its rounds regroup into (never per setting): a second sweep of other gains traces only
+    for a bucket size the first never reached (its stuck problems regroup differently)."""
     scene, qs, qg = _problems()
     rng = np.random.default_rng(0)
     qs64 = np.tile(qs, (22, 1))[:64] + rng.uniform(-0.02, 0.02, (64, 6))
     qg64 = np.tile(qg, (22, 1))[:64] + rng.uniform(-0.02, 0.02, (64, 6))
-    traces = []
-    orig = batch.apf_advance
+    traces, sizes = [], []
+    orig_core, orig_batch = batch.apf_advance, batch._apf_advance_batch
 
     def counting(*a, **k):
         traces.append(1)  # runs once per trace of _apf_advance_batch, never per call
-        return orig(*a, **k)
+        return orig_core(*a, **k)
 
-    batch._apf_advance_batch.clear_cache()
-    batch.apf_advance = counting
+    def recording(arm, scene, state, qg, *a, **k):
+        sizes.append(qg.shape[0])  # the bucket of this call
+        return orig_batch(arm, scene, state, qg, *a, **k)
+
+    orig_batch.clear_cache()
+    batch.apf_advance, batch._apf_advance_batch = counting, recording
     try:
         res = jp.sweep(ur5, scene, qs64, qg64, GRID_3X3X3, key=KEY, config=CFG)
-        first = len(traces)
+        first, first_sizes = len(traces), set(sizes)
         jp.sweep(ur5, scene, qs64, qg64, {k: [v * 1.1 for v in vals] for k, vals in GRID_3X3X3.items()}, key=KEY, config=CFG)
     finally:
-        batch.apf_advance = orig
+        batch.apf_advance, batch._apf_advance_batch = orig_core, orig_batch
     assert len(res.rows) == 27 * 64
-    assert 1 <= first <= len(batch.APF_ROUNDS) + 1 and len(traces) == first
+    assert first == len(first_sizes) and len(traces) == len(set(sizes))  # one trace per bucket size, none per setting
+    assert len(traces) - first == len(set(sizes) - first_sizes)
+    assert all(batch.bucket(n) == n for n in sizes)  # every call runs at a bucket size
 
 
 def _cli(out, cache, *extra):
