@@ -45,8 +45,10 @@ one = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg, params=params, devi
 four = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg, params=params)  # default: every device
 same = {f: bool(np.array_equal(getattr(one, f), getattr(four, f))) for f in ("path", "n_waypoints", "status", "success")}
 same.update({k: bool(np.array_equal(one.stats[k], four.stats[k], equal_nan=True)) for k in one.stats if k not in ("planning_time", "batch_time")})
-diff = {"path": float(np.max(np.abs(one.path - four.path)))}
-diff.update({k: float(np.nanmax(np.abs(one.stats[k] - four.stats[k]), initial=0.0)) for k in one.stats
+def rel(a, b):  # largest difference relative to the value's size (paths in rad, times in s)
+    return float(np.nanmax(np.abs(a - b) / np.maximum(1.0, np.abs(a)), initial=0.0))
+diff = {"path": rel(one.path, four.path)}
+diff.update({k: rel(one.stats[k], four.stats[k]) for k in one.stats
              if one.stats[k].dtype.kind == "f" and k not in ("planning_time", "batch_time")})
 out = {"same": same, "diff": diff, "seen": json.loads(json.dumps(seen)), "status": one.status.tolist(), "stage": one.stats["stage"].tolist()}
 if len(sys.argv) > 3:  # a sweep over a batched scene (one scene per problem), rows split over 2 devices
@@ -103,7 +105,8 @@ def test_sharded_research_pipeline_equals_one_device():
     """Trap problems: temporary targets, A* escapes and IRRT run sharded too; results unchanged."""
     out = _run("research")
     # Every discrete outcome is identical; float32 paths agree to 1e-5 rad (the vmap == loop tolerance
-    # of test_planner): smoothing and IRRT on a 1-row slice per device and on the 4-row batch may
+    # of test_planner) and the other float stats to 1e-5 of their size (an execution time of several
+    # seconds to ~1e-5 s): smoothing and IRRT on a 1-row slice per device and on the 4-row batch may
     # round differently in XLA's batched kernels.
     discrete = ("n_waypoints", "status", "success", "apf_steps", "escapes", "astar_nodes", "rrt_iterations", "stage", "smoothed")
     assert all(out["same"][k] for k in discrete), out["same"]
