@@ -3,7 +3,10 @@
 Two checks (``--checks``): ``is_free`` (the yes/no test every planner stage runs, with a 0.01 m
 obstacle margin) and ``clearance`` (the signed minimum distance, what the field and a user's
 ``jax.grad`` need); on request a third, ``is_free_whole_table``: ``is_free`` testing the whole S × S
-self-collision table instead of the arm's ``self_blocks`` (the A/B of that layout).
+self-collision table instead of the arm's ``self_blocks`` (the A/B of that layout), and
+``is_fused``: :func:`jaxplan.fused.is_free`, the same test as one Pallas kernel (``--fused-block``
+configurations a program, ``--fused-warps`` warps; on a machine without a GPU it runs in Pallas'
+interpreter, so its CPU rows time the interpreter, not the kernel).
 
 Arm: the MotionBenchMaker UR5 sphere model (``arms.from_urdf(ur5_spherized.urdf, srdf=ur5.srdf)``,
 40 spheres, SRDF self-collision pairs) when the file is found (``$JAXPLAN_MBM_DIR``,
@@ -76,13 +79,17 @@ CHECKS = {
     "is_free": lambda arm, s, q: jp.is_free(arm, s, q, 0.01),
     "clearance": lambda arm, s, q: jp.clearance(arm, s, q),
     "is_free_whole_table": lambda arm, s, q: jp.is_free(_bench.whole_self_table(arm), s, q, 0.01),
+    "is_fused": lambda arm, s, q, block=jp.fused.BLOCK, warps=4: jp.fused.is_free(arm, s, q, 0.01, block=block, num_warps=warps),
 }
+FUSED = ("is_fused",)  # checks that tile their own batch (no lax.map chunks)
 
 
-def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, check: str = "clearance") -> dict:
+def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, check: str = "clearance", **kw) -> dict:
     def one(s, q):
-        return CHECKS[check](arm, s, q)
+        return CHECKS[check](arm, s, q, **kw)
 
+    if check in FUSED:
+        chunk = batch
     f = jax.jit(one if batch <= chunk else lambda s, q: jax.lax.map(lambda x: one(s, x), q, batch_size=chunk))
     q = jax.random.uniform(jax.random.PRNGKey(seed), (batch, arm.n_joints), minval=arm.lower, maxval=arm.upper)
     t0 = time.perf_counter()
@@ -94,9 +101,13 @@ def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, che
     reps = repeats if warm < 1.0 else max(2, min(repeats, int(8.0 / warm)))  # big CPU batches: fewer repeats
     _, times = _bench.timed(lambda: jax.block_until_ready(compiled(scene, q)), reps)
     med = float(np.median(times))
-    xla = _xla_flops(compiled) if batch <= chunk else None
-    return {"check": check, "batch": batch, "compile_s": compile_s, "median_s": med, "min_s": float(min(times)), "repeats": reps,
-            "configs_per_s": batch / med, "xla_flops_per_config": xla / batch if xla else None}
+    xla = _xla_flops(compiled) if batch <= chunk and check not in FUSED else None
+    out = {"check": check, "batch": batch, "compile_s": compile_s, "median_s": med, "min_s": float(min(times)), "repeats": reps,
+           "configs_per_s": batch / med, "xla_flops_per_config": xla / batch if xla else None}
+    if check in FUSED:  # the same answers as jaxplan.is_free on these configurations?
+        ref = jax.jit(lambda s, q: jax.lax.map(lambda x: CHECKS["is_free"](arm, s, x), q, batch_size=min(batch, 1 << 16)))(scene, q)
+        out["disagree_with_is_free"] = int(np.sum(np.asarray(compiled(scene, q)) != np.asarray(ref)))
+    return out
 
 
 def main(argv=None) -> dict:
@@ -108,6 +119,8 @@ def main(argv=None) -> dict:
     p.add_argument("--chunk", type=int, default=1 << 16, help="configurations per fused call (lax.map past it)")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
     p.add_argument("--checks", nargs="+", choices=list(CHECKS), default=["is_free", "clearance"])
+    p.add_argument("--fused-block", type=int, default=jp.fused.BLOCK, help="is_fused: configurations a kernel program")
+    p.add_argument("--fused-warps", type=int, default=4, help="is_fused: GPU warps a kernel program")
     p.add_argument("--urdf", default=None)
     p.add_argument("--srdf", default=None)
     p.add_argument("--peak-tflops", type=float, default=None, help="FP32 peak to use for the roofline fraction")
@@ -126,12 +139,14 @@ def main(argv=None) -> dict:
         scene = random_scene(arm, n_obs, seed=n_obs)
         fl = analytic_flops(arm, n_obs)
         for check, b in ((c, b) for c in args.checks for b in batches):
-            r = measure(arm, scene, b, args.repeats, args.chunk, check=check)
-            r.update(obstacles=n_obs, flops_per_config=fl, achieved_flops=fl * r["configs_per_s"])
+            kw = {"block": args.fused_block, "warps": args.fused_warps} if check in FUSED else {}
+            r = measure(arm, scene, b, args.repeats, args.chunk, check=check, **kw)
+            r.update(kw, obstacles=n_obs, flops_per_config=fl, achieved_flops=fl * r["configs_per_s"])
             r["roofline_fraction"] = r["achieved_flops"] / peak if peak else None
             rows.append(r)
             pct = f"{100 * r['roofline_fraction']:.2f}" if peak else "-"
-            print(f"{check:>9} {n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {fl:>9} {pct:>7}")
+            dis = f" {r['disagree_with_is_free']} differ from is_free" if "disagree_with_is_free" in r else ""
+            print(f"{check:>9} {n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {fl:>9} {pct:>7}{dis}")
             _write(args, arm, arm_label, peak, dev, rows)  # after every batch: a run cut short keeps what it measured
     return _write(args, arm, arm_label, peak, dev, rows)
 
@@ -151,7 +166,7 @@ def _write(args, arm, arm_label, peak, dev, rows) -> dict:
     }
     _bench.write_json(args.out, NAME, out)
     with open(os.path.join(args.out, NAME + ".csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         w.writeheader()
         w.writerows(rows)
     return out

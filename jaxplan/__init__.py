@@ -11,6 +11,7 @@ Main entry points:
   sweep, monte_carlo   gain sweeps and Monte-Carlo runs over many problems, resumable row logs
   potential, APFParams the field of eq. 12, differentiable (``jax.grad``) in q and in the gains
   fk, clearance, is_free, ik   kinematics, distances, collision and pick-pose IK, all broadcasting
+  fused.is_free        the same collision test as one GPU kernel, for large flat batches
   validate             an independent MuJoCo (native or MJX) check of planned paths
   arms, scenes, problems       the UR5 and URDF arms; orchard, table-top and MotionBenchMaker scenes
 
@@ -39,6 +40,7 @@ from . import arms as arms
 from . import astar as astar
 from . import batch as batch
 from . import compiling as compiling
+from . import fused as fused
 from . import geometry as geometry
 from . import kinematics as kinematics
 from . import mbm as mbm

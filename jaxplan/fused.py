@@ -1,0 +1,323 @@
+"""One-pass collision check: FK, sphere centres, obstacle and self-pair tests fused in one GPU kernel.
+
+:func:`jaxplan.geometry.is_free` is a composition of array programs (FK, the centres, per-kind
+distance tables, the self-pair rectangles) that XLA runs as several fusions, each writing its
+result to memory for the next: on an H200 at 2²⁰ configurations the frames and centres alone took
+31 % of the call (the optimisation log), and its throughput stays near 2.6·10⁸ configurations/s
+while the arithmetic would allow several times that. :func:`is_free` here is the same test as one
+Pallas kernel: each program holds a block of configurations, one per GPU thread, and every
+intermediate — the chain of eq. 1–2's transforms, each sphere's centre, each test — lives in
+registers; only the joint angles are read and one flag a configuration is written.
+
+- The arm is baked into the kernel as constants (the joints' Rodrigues terms, eq. 2, the spheres'
+  local centres and radii, the self pairs): products by the zeros of the fixed transforms vanish at
+  trace time, so FK costs ~200 operations a configuration. The arm must therefore be concrete (not
+  traced); the scene and the margin are data, so one compiled kernel serves every scene of the
+  same capacities.
+- The obstacle tests are the yes/no forms of :mod:`jaxplan.geometry`'s signed distances, without
+  square roots where the sign of ``d − r − margin`` does not need one: a sphere or capsule is hit
+  when the squared distance is within ``(R + r + margin)²``; a box (or cylinder) when the squared
+  length of its per-axis excesses is within ``(r + margin)²`` (inside, every excess is ≤ 0); an
+  ellipsoid when its normalised radius is within ``1 + (r + margin) / a_min`` (the lower bound that
+  :func:`jaxplan.geometry.point_ellipsoid` returns); the ground when ``z − r <= z_ground + margin``.
+  Self pairs: ``|c_i − c_j|² <= (r_i + r_j)²``, as :func:`jaxplan.geometry.self_contact`.
+- On a GPU the kernel runs through Pallas' Triton backend; elsewhere it runs in Pallas' interpreter
+  (the same kernel body as ordinary JAX operations: slow, for tests and for machines without a GPU).
+
+It answers as :func:`jaxplan.geometry.is_free` does, up to float32 rounding within ~1 µm of a
+contact (the tests compare the two away from that band, and with MuJoCo through the distances).
+It is a yes/no test for flat batches against one scene: no gradient, no ``vmap`` over scenes (use
+:func:`jaxplan.geometry.is_free` there).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import InputError
+from .kinematics import Arm
+from .scene import Scene
+
+Array = jax.Array
+
+#: Configurations a kernel program checks (one a GPU thread with the default 4 warps).
+BLOCK = 128
+
+# Fields of each kind's obstacle table (:func:`obstacle_tables`), the active flag last; the tables'
+# rows are padded to a power of two for Triton's block shapes.
+_FIELDS = {"sphere": 5, "capsule": 8, "box": 16, "cylinder": 15, "ellipsoid": 17}
+
+
+def _pow2(n: int) -> int:
+    return 1 << max(0, int(n) - 1).bit_length()
+
+
+# ---------------------------------------------------------------------------------------------
+# Constant-folding scalars: a term is a Python float (an arm constant) or a traced [BLOCK] array.
+
+
+def _mul(a: Any, b: Any) -> Any:
+    if isinstance(a, float) and a == 0.0 or isinstance(b, float) and b == 0.0:
+        return 0.0
+    if isinstance(a, float) and a == 1.0:
+        return b
+    if isinstance(b, float) and b == 1.0:
+        return a
+    return a * b
+
+
+def _sum(terms: list[Any]) -> Any:
+    consts = sum(t for t in terms if isinstance(t, float))
+    arrays = [t for t in terms if not isinstance(t, float)]
+    if not arrays:
+        return float(consts)
+    out = functools.reduce(lambda x, y: x + y, arrays)
+    return out + consts if consts != 0.0 else out
+
+
+def _compose(T: list[list[Any]], A: np.ndarray | list[list[Any]]) -> list[list[Any]]:
+    """``T @ A`` for affine 3×4 row blocks (the bottom row 0 0 0 1 implied)."""
+    A = [[float(x) if isinstance(x, (np.floating, float, int)) else x for x in row] for row in A]
+    return [[_sum([_mul(T[r][k], A[k][c]) for k in range(3)] + ([T[r][3]] if c == 3 else [])) for c in range(4)] for r in range(3)]
+
+
+# ---------------------------------------------------------------------------------------------
+# The arm's constants (host, from a concrete arm).
+
+
+def _arm_constants(arm: Arm) -> dict[str, Any]:
+    """The numbers the kernel is traced with: float64 numpy, rounded to float32 where they enter."""
+    try:
+        f = {k: np.asarray(getattr(arm, k), np.float64) for k in ("T_world_base", "T_parent_joint", "axis", "T_link_tool",
+                                                                   "sphere_center", "sphere_radius", "lower", "upper")}
+        links, pairs = np.asarray(arm.sphere_link, np.int64), np.asarray(arm.self_pair, np.int64)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError) as e:
+        raise InputError("fused.is_free bakes the arm into its kernel, so the arm must be concrete (not traced); "
+                         "use jaxplan.is_free under jit/grad of the arm") from e
+    P, PK, PK2 = [], [], []
+    for T, w in zip(f["T_parent_joint"], f["axis"]):
+        K = np.zeros((4, 4))
+        K[:3, :3] = [[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]]
+        P.append(T), PK.append(T @ K), PK2.append(T @ K @ K)
+    r32 = lambda x: np.asarray(x, np.float32).astype(np.float64)
+    base = r32(f["T_world_base"])
+    origin = base[:3, 3].copy()
+    base[:3, 3] = 0.0  # the kernel works about the base's origin (the scene is shifted to match)
+    return {"P": r32(P), "PK": r32(PK), "PK2": r32(PK2), "base": base, "origin": origin, "tool": r32(f["T_link_tool"]),
+            "center": r32(f["sphere_center"]), "radius": r32(f["sphere_radius"]), "link": links, "pairs": pairs,
+            "lower": r32(f["lower"]), "upper": r32(f["upper"])}
+
+
+# ---------------------------------------------------------------------------------------------
+# The scene as kernel tables (traceable).
+
+
+def _active(mask: Array) -> Array:
+    return mask.astype(jnp.float32)
+
+
+def obstacle_tables(scene: Scene, origin: np.ndarray | None = None) -> dict[str, Array]:
+    """Each primitive kind with slots as a [rows, pow2(capacity)] float32 table, fields down the rows.
+
+    sphere: centre xyz, radius; capsule: a xyz, b − a xyz, radius; box: centre xyz, rotation
+    (row-major, box → world), half extents; cylinder: centre, rotation, radius, half length;
+    ellipsoid: centre, rotation, radii, 1 / min radius. The last field is the slot's active flag. A
+    kind without slots has no table. ``"ground"`` is [2, 1]: ``z``, present. Positions are relative
+    to ``origin`` [3] (default 0).
+    """
+    f32 = lambda x: jnp.asarray(x, jnp.float32)
+    o = jnp.zeros(3, jnp.float32) if origin is None else f32(origin)
+    at = lambda x: f32(x) - o[None]
+    cols = {
+        "sphere": lambda: [at(scene.sphere_center), f32(scene.sphere_radius)[:, None], _active(scene.sphere_mask)[:, None]],
+        "capsule": lambda: [at(scene.capsule_a), f32(scene.capsule_b) - f32(scene.capsule_a), f32(scene.capsule_radius)[:, None],
+                            _active(scene.capsule_mask)[:, None]],
+        "box": lambda: [at(scene.box_center), f32(scene.box_rot).reshape(-1, 9), f32(scene.box_half), _active(scene.box_mask)[:, None]],
+        "cylinder": lambda: [at(scene.cylinder_center), f32(scene.cylinder_rot).reshape(-1, 9), f32(scene.cylinder_radius)[:, None],
+                             f32(scene.cylinder_half_length)[:, None], _active(scene.cylinder_mask)[:, None]],
+        "ellipsoid": lambda: [at(scene.ellipsoid_center), f32(scene.ellipsoid_rot).reshape(-1, 9), f32(scene.ellipsoid_radii),
+                              1.0 / jnp.maximum(jnp.min(f32(scene.ellipsoid_radii), -1, keepdims=True), 1e-12),
+                              _active(scene.ellipsoid_mask)[:, None]],
+    }
+    out = {}
+    for kind, make in cols.items():
+        n = scene.capacity(kind)
+        if n == 0:
+            continue
+        t = jnp.concatenate(make(), axis=-1).T  # [fields, n]
+        assert t.shape[0] == _FIELDS[kind], (kind, t.shape)
+        rows = _pow2(t.shape[0])
+        out[kind] = jnp.zeros((rows, _pow2(n)), jnp.float32).at[: t.shape[0], :n].set(t)
+    out["ground"] = jnp.stack([f32(scene.ground_z) - o[2], _active(scene.has_ground)])[:, None]
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The kernel.
+
+
+def _centres(c: dict[str, Any], q: list[Array]) -> list[tuple[Any, Any, Any]]:
+    """Eq. 1–2 unrolled on [BLOCK] joint angles: every sphere's world centre (3 [BLOCK] arrays)."""
+    T = [[float(x) for x in row] for row in c["base"][:3]]
+    frames = [T]
+    for i, qi in enumerate(q):
+        s, v = jnp.sin(qi), 1.0 - jnp.cos(qi)
+        A = [[_sum([float(c["P"][i][r][k]), _mul(s, float(c["PK"][i][r][k])), _mul(v, float(c["PK2"][i][r][k]))]) for k in range(4)]
+             for r in range(3)]
+        T = _compose(T, A)
+        frames.append(T)
+    frames.append(_compose(T, c["tool"][:3]))
+    out = []
+    for o, l in zip(c["center"], c["link"]):
+        F = frames[int(l)]
+        out.append(tuple(_sum([_mul(F[r][k], float(o[k])) for k in range(3)] + [F[r][3]]) for r in range(3)))
+    return out
+
+
+def _kernel(c: dict[str, Any], kinds: tuple[str, ...], q_ref, margin_ref, *refs):
+    *tables, out_ref = refs
+    tab = dict(zip(kinds, tables))
+    n = len(c["lower"])
+    q = [q_ref[i, :] for i in range(n)]
+    m = margin_ref[0, 0]
+    ok = functools.reduce(jnp.logical_and, [(qi >= float(c["lower"][i])) & (qi <= float(c["upper"][i])) for i, qi in enumerate(q)])
+    cen = _centres(c, q)
+    radius = [float(r) for r in c["radius"]]
+    for k, (x, y, z) in enumerate(cen):  # a sphere of a link without joints above it is a constant
+        x, y, z = (jnp.full_like(q[0], v) if isinstance(v, float) else v for v in (x, y, z))
+        cen[k] = (x, y, z, 0.5 * (x * x + y * y + z * z - radius[k] * radius[k]))  # and a_p = (|p|² − r²) / 2
+    hit = jnp.zeros(q[0].shape, jnp.int32)
+
+    def over_slots(kind: str, test, hit):
+        ref = tab[kind]
+        rows = _FIELDS[kind]
+        prep = preps.get(kind, lambda v: v)
+
+        def body(j, hit):
+            v = [ref[i, j] for i in range(rows)]
+            act = v[-1] > 0.5
+            v = prep(v)
+            h = functools.reduce(jnp.logical_or, [test(v, p, r) for p, r in zip(cen, radius)])
+            return hit | (h & act).astype(jnp.int32)
+
+        return jax.lax.fori_loop(0, ref.shape[1], body, hit)
+
+    def sq(d):
+        return d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+
+    def local(p, v):  # Rᵀ (p − centre), rotation row-major in v[3:12]
+        d = (p[0] - v[0], p[1] - v[1], p[2] - v[2])
+        return tuple(d[0] * v[3 + k] + d[1] * v[6 + k] + d[2] * v[9 + k] for k in range(3))
+
+    def sphere_prep(v):  # per slot: the centre, R + m and b = (|c|² − (R + m)²) / 2
+        Rm = v[3] + m
+        return v[:3] + [Rm, 0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - Rm * Rm)]
+
+    def sphere(v, p, r):  # |p − c|² <= (R + m + r)²  <=>  p·c + (R + m)·r − a_p >= b
+        return p[0] * v[0] + (p[1] * v[1] + (p[2] * v[2] + (v[3] * r - p[3]))) >= v[4]
+
+    def capsule(v, p, r):
+        pa = (p[0] - v[0], p[1] - v[1], p[2] - v[2])
+        ab2 = jnp.maximum(v[3] * v[3] + v[4] * v[4] + v[5] * v[5], 1e-12)
+        s = jnp.clip((pa[0] * v[3] + pa[1] * v[4] + pa[2] * v[5]) / ab2, 0.0, 1.0)
+        t = v[6] + m + r
+        return sq((pa[0] - s * v[3], pa[1] - s * v[4], pa[2] - s * v[5])) <= t * t
+
+    def box(v, p, r):
+        lp = local(p, v)
+        e = [jnp.maximum(jnp.abs(lp[k]) - v[12 + k], 0.0) for k in range(3)]
+        t = m + r
+        return sq(e) <= t * t
+
+    def cylinder(v, p, r):
+        lp = local(p, v)
+        er = jnp.maximum(jnp.sqrt(lp[0] * lp[0] + lp[1] * lp[1]) - v[12], 0.0)
+        ez = jnp.maximum(jnp.abs(lp[2]) - v[13], 0.0)
+        t = m + r
+        return er * er + ez * ez <= t * t
+
+    def ellipsoid(v, p, r):
+        lp = local(p, v)
+        s2 = sq(tuple(lp[k] / v[12 + k] for k in range(3)))
+        t = 1.0 + (m + r) * v[15]
+        return s2 <= t * t
+
+    preps = {"sphere": sphere_prep}
+    tests = {"sphere": sphere, "capsule": capsule, "box": box, "cylinder": cylinder, "ellipsoid": ellipsoid}
+    for kind in kinds[:-1]:
+        hit = over_slots(kind, tests[kind], hit)
+    g = tab["ground"]
+    gz, present = g[0, 0], g[1, 0] > 0.5
+    ground = functools.reduce(jnp.logical_or, [p[2] - r <= gz + m for p, r in zip(cen, radius)])
+    hit = hit | (ground & present).astype(jnp.int32)
+    for i, j in c["pairs"]:  # |c_i − c_j|² <= (r_i + r_j)²  <=>  c_i·c_j >= a_i + a_j − r_i r_j
+        a, b = cen[i], cen[j]
+        hit = hit | (a[0] * b[0] + (a[1] * b[1] + (a[2] * b[2] - (a[3] + (b[3] - radius[i] * radius[j])))) >= 0.0).astype(jnp.int32)
+    out_ref[:] = (ok & (hit == 0)).astype(jnp.int32)
+
+
+def _on_gpu() -> bool:
+    return jax.default_backend() == "gpu"
+
+
+def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, block: int = BLOCK, num_warps: int = 4,
+            interpret: bool | None = None) -> Array:
+    """[...] bool: :func:`jaxplan.geometry.is_free` (limits, obstacle clearance ``> margin``, no self-contact) in one kernel.
+
+    Args:
+      arm: a concrete arm (its numbers become kernel constants).
+      scene: one unbatched scene.
+      q: [..., n] joint angles, rad; any number of configurations (padded to whole blocks).
+      margin: obstacle margin, m (>= 0).
+      block: configurations per kernel program (a power of two).
+      num_warps: GPU warps per program (Triton).
+      interpret: run Pallas' interpreter instead of the GPU kernel; default: only where no GPU is.
+
+    Raises:
+      InputError: q not [..., n]; a batched scene; a Python margin below 0 or NaN; ``block`` not a
+        power of two; a traced arm.
+    """
+    from jax.experimental import pallas as pl
+
+    q = jnp.asarray(q)
+    n = arm.n_joints
+    if q.ndim == 0 or q.shape[-1] != n:
+        raise InputError(f"q must be [..., {n}] rad (one angle per joint), got shape {q.shape}")
+    if np.ndim(scene.ground_z) != 0:
+        raise InputError(f"fused.is_free checks against one scene; got a batch of {np.shape(scene.ground_z)[0]} "
+                         "(use jaxplan.is_free with vmap for a scene per configuration)")
+    if isinstance(margin, (int, float, np.number)) and not margin >= 0:
+        raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
+    if not (isinstance(block, int) and block >= 1 and block & (block - 1) == 0):
+        raise InputError(f"block must be a power of two >= 1, got {block!r}")
+    c = _arm_constants(arm)
+    lead = q.shape[:-1]
+    N = int(np.prod(lead, dtype=np.int64))
+    Np = max(block, -(-N // block) * block)
+    qT = jnp.zeros((_pow2(n), Np), jnp.float32).at[:n, :N].set(q.reshape(N, n).astype(jnp.float32).T)
+    tables = obstacle_tables(scene, c["origin"])
+    kinds = tuple(tables)  # the primitive kinds with slots, then "ground"
+    margin_arr = jnp.full((1, 1), margin, jnp.float32)
+    interpret = not _on_gpu() if interpret is None else interpret
+    kwargs = {}
+    if not interpret:
+        from jax.experimental.pallas import triton as plt
+
+        kwargs["compiler_params"] = plt.CompilerParams(num_warps=num_warps, num_stages=1)
+    whole = lambda shape: pl.BlockSpec(shape, lambda i: (0,) * len(shape))
+    out = pl.pallas_call(
+        functools.partial(_kernel, c, kinds),
+        out_shape=jax.ShapeDtypeStruct((Np,), jnp.int32),
+        grid=(Np // block,),
+        in_specs=[pl.BlockSpec((qT.shape[0], block), lambda i: (0, i)), whole((1, 1))] + [whole(t.shape) for t in tables.values()],
+        out_specs=pl.BlockSpec((block,), lambda i: (i,)),
+        interpret=interpret,
+        name="jaxplan_fused_is_free",
+        **kwargs,
+    )(qT, margin_arr, *tables.values())
+    return out[:N].reshape(lead) > 0

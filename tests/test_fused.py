@@ -1,0 +1,97 @@
+"""jaxplan.fused.is_free (the one-kernel collision test) answers as jaxplan.is_free and as MuJoCo.
+
+On the CPU the kernel runs in Pallas' interpreter: the same kernel body, so these tests check its
+arithmetic (FK unrolled on arm constants, the no-square-root contact tests, the tables, the block
+padding); the GPU's Triton build of it is measured, and compared with ``is_free`` on 2^20
+configurations, by ``experiments/01_collision_throughput.py --checks is_fused``.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_geometry import _mujoco_contact_counts, _random_scene
+
+import jaxplan as jp
+from jaxplan import fused
+from jaxplan import geometry as G
+
+
+def _moved_base(arm):
+    """The arm with its base moved and turned (the kernel works about the base's origin)."""
+    c, s = np.cos(0.7), np.sin(0.7)
+    T = np.array([[c, -s, 0.0, 0.3], [s, c, 0.0, -0.2], [0.0, 0.0, 1.0, 0.1], [0.0, 0.0, 0.0, 1.0]])
+    return arm.replace(T_world_base=jnp.asarray(T @ np.asarray(arm.T_world_base), jnp.float32))
+
+
+def _distances(arm, scene, q):
+    c = jp.kinematics.sphere_centers(arm, q)
+    return (np.asarray(jnp.min(G.nearest_obstacle_distances(scene, c, arm.sphere_radius), -1)),
+            np.asarray(jnp.min(G.self_distances(arm, c), -1)))
+
+
+def test_agrees_with_is_free_and_mujoco_on_every_kind(ur5, rng):
+    """Random configurations (some outside the limits) against every primitive kind and the ground,
+    margins 0 and 0.03 m: the answers of ``is_free`` wherever the distances are not within 1e-5 m of
+    the threshold, and none free that MuJoCo finds in contact."""
+    arm = _moved_base(ur5)
+    scene = _random_scene(rng)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    q = rng.uniform(lo - 0.3, hi + 0.3, (700, 6)).astype(np.float32)  # 700: five blocks, the last part-filled
+    check = jax.jit(lambda s, q, m: fused.is_free(arm, s, q, m))
+    d_obs, d_self = _distances(arm, scene, q)
+    for m in (0.0, 0.03):
+        got, want = np.asarray(check(scene, q, m)), np.asarray(jp.is_free(arm, scene, q, m))
+        clear = (np.abs(d_obs - m) > 1e-5) & (np.abs(d_self) > 1e-5)
+        np.testing.assert_array_equal(got[clear], want[clear])
+        assert got.shape == (700,) and clear.mean() > 0.99
+    within = np.all((q >= lo) & (q <= hi), -1)
+    # Every cause occurs: out of the limits, obstacle contact only, self-contact only, and free.
+    assert (~within).sum() > 20 and (within & (d_obs <= 0) & (d_self > 0)).sum() > 20
+    assert (within & (d_obs > 0) & (d_self <= 0)).sum() > 5 and got.sum() > 20
+    free = np.where(np.asarray(check(scene, q, 0.0)))[0][:60]
+    assert np.all(_mujoco_contact_counts(arm, scene, q[free]) == 0), "free in the kernel, in contact in MuJoCo"
+
+
+def test_contact_threshold_is_the_margin(ur5):
+    """An obstacle sphere 0.2 mm beyond radius + margin of the tool's sphere is clear; 0.2 mm inside, hit."""
+    q = jnp.asarray([0.3, -1.2, 1.4, -0.4, 1.2, 0.2], jnp.float32)
+    c = np.asarray(jp.kinematics.sphere_centers(ur5, q))
+    k = int(np.argmax(np.linalg.norm(c - c.mean(0), axis=-1)))  # the sphere farthest out
+    out = (c[k] - c.mean(0)) / np.linalg.norm(c[k] - c.mean(0))
+    R, m = 0.05, 0.01
+    for gap, free in ((2e-4, True), (-2e-4, False)):
+        centre = c[k] + out * (float(ur5.sphere_radius[k]) + R + m + gap)
+        scene = jp.scenes.from_primitives(spheres=([centre], [R]))
+        assert bool(jp.is_free(ur5, scene, q, m)) == free
+        assert bool(fused.is_free(ur5, scene, q, m)) == free
+
+
+def test_shapes_and_a_scene_without_obstacles(ur5, rng):
+    """Any leading shape (one configuration, [2, 3]); no obstacles and no ground: limits and self-contact only."""
+    scene = jp.scenes.from_primitives()
+    q = rng.uniform(-3.3, 3.3, (2, 3, 6)).astype(np.float32)
+    got = fused.is_free(ur5, scene, q)
+    assert got.shape == (2, 3) and got.dtype == jnp.bool_
+    np.testing.assert_array_equal(got, jp.is_free(ur5, scene, q))
+    assert fused.is_free(ur5, scene, q[0, 0]).shape == ()
+    many = rng.uniform(-3.0, 3.0, (200, 6)).astype(np.float32)
+    _, d_self = _distances(ur5, scene, many)
+    got, want = np.asarray(fused.is_free(ur5, scene, many)), np.asarray(jp.is_free(ur5, scene, many))
+    np.testing.assert_array_equal(got[np.abs(d_self) > 1e-5], want[np.abs(d_self) > 1e-5])
+    assert 10 < got.sum() < 190  # self-contacts occur
+
+
+def test_bad_input_is_named(ur5):
+    scene = jp.scenes.from_primitives(spheres=([[0.5, 0.0, 0.3]], [0.1]))
+    q = jnp.zeros((4, 6))
+    with pytest.raises(jp.InputError, match=r"q must be \[\.\.\., 6\]"):
+        fused.is_free(ur5, scene, jnp.zeros((4, 5)))
+    with pytest.raises(jp.InputError, match="margin must be"):
+        fused.is_free(ur5, scene, q, -0.01)
+    with pytest.raises(jp.InputError, match="block must be a power of two"):
+        fused.is_free(ur5, scene, q, block=100)
+    with pytest.raises(jp.InputError, match="one scene; got a batch of 2"):
+        fused.is_free(ur5, jp.scenes.stack([scene, scene]), q)
+    with pytest.raises(jp.InputError, match="arm must be concrete"):
+        jax.jit(lambda a: fused.is_free(a, scene, q))(ur5)
