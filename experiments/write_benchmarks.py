@@ -138,15 +138,18 @@ def is_gpu(r: dict[str, Any]) -> bool:
 def section_01(r: dict[str, Any]) -> str:
     rows = [[x.get("check", "clearance"), x["obstacles"], num(x["batch"]), num(x["compile_s"]), ms(x["median_s"]), num(x["configs_per_s"]), num(x.get("flops_per_config")),
              num(x.get("xla_flops_per_config")), num(x["achieved_flops"] / 1e9 if x.get("achieved_flops") else None),
-             pct(x.get("roofline_fraction"))] for x in r["rows"]]
+             pct(x.get("roofline_fraction")), num(x.get("disagree_with_is_free"))] for x in r["rows"]]
     return head(r) + "\n".join([
         f"Arm: `{r['arm']}` ({r.get('arm_source', '')}), {r.get('n_spheres')} spheres, {r.get('self_pairs')} self-collision pairs; "
         f"obstacles: random spheres; configurations uniform within the joint limits; fused chunk {num(r.get('chunk'))} configurations. "
         "Compile time is measured apart (`lower().compile()`); run time is the median of warm calls. FLOP/config: the analytic count "
         "of useful arithmetic (FK, sphere centres, sphere–obstacle and self distances) and XLA's count of the compiled HLO. "
-        "Checks: `is_free` (yes/no with a 0.01 m margin, what the planner runs) and `clearance` (the signed minimum distance).",
+        "Checks: `is_free` (yes/no with a 0.01 m margin, what the planner runs), `clearance` (the signed minimum distance) and "
+        "`is_fused` (`jaxplan.fused.is_free`: the `is_free` test as one Pallas kernel; its last column counts the configurations "
+        "of the batch where it answered otherwise than `is_free`; on a CPU it runs in Pallas' interpreter).",
         "",
-        table(["check", "obstacles", "batch", "compile s", "run (median)", "configs/s", "FLOP/config", "XLA FLOP/config", "GFLOP/s", "of FP32 peak"], rows),
+        table(["check", "obstacles", "batch", "compile s", "run (median)", "configs/s", "FLOP/config", "XLA FLOP/config", "GFLOP/s", "of FP32 peak",
+               "differ from is_free"], rows),
     ])
 
 

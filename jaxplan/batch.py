@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import fused
 from . import sharding as _sh
 from . import smoothing
 from ._checks import _check_key, as_float_array, check_arm, check_count, check_plan_call
@@ -101,6 +102,10 @@ class PlannerConfig:
       smooth: run shortcut + B-spline smoothing on solved paths.
       resolution: joint-space resolution of every dense JAX re-check, rad (∞-norm).
       validate: ``"none"``, ``"native"`` (MuJoCo) or ``"mjx"``: solved paths must also pass it.
+      collision: how the stages test configurations: ``"xla"`` (:func:`jaxplan.geometry.is_free` as
+        XLA programs) or ``"fused"`` (the arm baked into :mod:`jaxplan.fused`'s one-kernel test,
+        :func:`jaxplan.fused.with_kernel`: a GPU kernel; on a CPU it runs in Pallas' interpreter, far
+        slower, which the tests use). The field's distances and gradients are XLA programs either way.
     """
 
     method: str = "research"
@@ -115,10 +120,13 @@ class PlannerConfig:
     smooth: bool = True
     resolution: float = 0.02
     validate: str = "none"
+    collision: str = "xla"
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.collision not in ("xla", "fused"):
+            raise ConfigError(f"collision must be 'xla' or 'fused', got {self.collision!r}")
         if self.validate not in ("none", "native", "mjx"):
             raise ConfigError(f"validate must be 'none', 'native' or 'mjx', got {self.validate!r}")
         for name, lo in (("rrt_retries", 0), ("capacity", 2)):
@@ -500,6 +508,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         raise ConfigError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
     B, W = len(qs), config.capacity
     method = config.method
+    if config.collision == "fused" and arm.collision_kernel is None:
+        arm = fused.with_kernel(arm)
     params = _check_apf_params(APFParams() if params is None else params, B)
     if rrt_params is None:
         rrt_params = plain_rrt_params() if method == "rrt" else RRTParams()

@@ -33,6 +33,7 @@ It is a yes/no test for flat batches against one scene: no gradient, no ``vmap``
 from __future__ import annotations
 
 import functools
+import hashlib
 from typing import Any
 
 import jax
@@ -97,8 +98,8 @@ def _arm_constants(arm: Arm) -> dict[str, Any]:
                                                                    "sphere_center", "sphere_radius", "lower", "upper")}
         links, pairs = np.asarray(arm.sphere_link, np.int64), np.asarray(arm.self_pair, np.int64)
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError) as e:
-        raise InputError("fused.is_free bakes the arm into its kernel, so the arm must be concrete (not traced); "
-                         "use jaxplan.is_free under jit/grad of the arm") from e
+        raise InputError("fused.is_free bakes the arm into its kernel, so the arm must be concrete (not traced) or carry "
+                         "its collision_kernel (fused.with_kernel(arm) before jit); or use jaxplan.is_free") from e
     P, PK, PK2 = [], [], []
     for T, w in zip(f["T_parent_joint"], f["axis"]):
         K = np.zeros((4, 4))
@@ -111,6 +112,43 @@ def _arm_constants(arm: Arm) -> dict[str, Any]:
     return {"P": r32(P), "PK": r32(PK), "PK2": r32(PK2), "base": base, "origin": origin, "tool": r32(f["T_link_tool"]),
             "center": r32(f["sphere_center"]), "radius": r32(f["sphere_radius"]), "link": links, "pairs": pairs,
             "lower": r32(f["lower"]), "upper": r32(f["upper"])}
+
+
+class ArmKernel:
+    """An arm's numbers as the kernel's constants: a static (hashable) field of :class:`~jaxplan.Arm`.
+
+    Equal, and hashed, by content (a digest of the constants), so jit reuses a program for equal
+    arms and compiles anew for another.
+    """
+
+    def __init__(self, arm: Arm):
+        self.constants = _arm_constants(arm)
+        h = hashlib.sha256()
+        for k in sorted(self.constants):
+            h.update(k.encode() + np.ascontiguousarray(self.constants[k]).tobytes())
+        self.digest = h.hexdigest()[:16]
+
+    def __hash__(self) -> int:
+        return hash(self.digest)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, ArmKernel) and other.digest == self.digest
+
+    def __repr__(self) -> str:
+        return f"ArmKernel({self.digest})"
+
+
+def with_kernel(arm: Arm) -> Arm:
+    """``arm`` whose :func:`jaxplan.geometry.is_free` runs this module's kernel (host; a concrete arm).
+
+    The kernel then serves every collision test the arm goes through, also inside jitted programs
+    where the arm is traced: the planner's stages (``PlannerConfig(collision="fused")``). Replacing
+    any of the arm's arrays drops it (``Arm.replace``).
+
+    Raises:
+      InputError: a traced arm.
+    """
+    return arm.replace(collision_kernel=ArmKernel(arm))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -270,7 +308,8 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
     """[...] bool: :func:`jaxplan.geometry.is_free` (limits, obstacle clearance ``> margin``, no self-contact) in one kernel.
 
     Args:
-      arm: a concrete arm (its numbers become kernel constants).
+      arm: a concrete arm (its numbers become kernel constants), or one with a ``collision_kernel``
+        (:func:`with_kernel`), which may be traced.
       scene: one unbatched scene.
       q: [..., n] joint angles, rad; any number of configurations (padded to whole blocks).
       margin: obstacle margin, m (>= 0).
@@ -280,7 +319,7 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
 
     Raises:
       InputError: q not [..., n]; a batched scene; a Python margin below 0 or NaN; ``block`` not a
-        power of two; a traced arm.
+        power of two; a traced arm without a ``collision_kernel``.
     """
     from jax.experimental import pallas as pl
 
@@ -295,7 +334,7 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
         raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
     if not (isinstance(block, int) and block >= 1 and block & (block - 1) == 0):
         raise InputError(f"block must be a power of two >= 1, got {block!r}")
-    c = _arm_constants(arm)
+    c = (arm.collision_kernel or ArmKernel(arm)).constants
     lead = q.shape[:-1]
     N = int(np.prod(lead, dtype=np.int64))
     Np = max(block, -(-N // block) * block)

@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import fused
 from .errors import InputError
 from .kinematics import Arm, fk, point_gradients, sphere_centers
 from .scene import Scene
@@ -350,11 +351,16 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Ar
     configurations, 12.6 → 3.7 ms (640: 2.4 → 1.0 ms) with :func:`jaxplan.kinematics.sphere_centers`'
     matrix product (the optimisation log in BENCHMARKS.md).
 
+    An arm with a ``collision_kernel`` (:func:`jaxplan.fused.with_kernel`) runs the same test as one
+    kernel (:func:`jaxplan.fused.is_free`) against an unbatched scene.
+
     Raises:
       InputError: a Python or numpy ``margin`` below 0 or NaN (a traced margin is not checked).
     """
     if isinstance(margin, (int, float, np.number)) and not margin >= 0:
         raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
+    if arm.collision_kernel is not None and np.ndim(scene.ground_z) == 0:
+        return fused.is_free(arm, scene, q, margin)
     c = sphere_centers(arm, q)
     hit = obstacle_contact(scene, c, arm.sphere_radius.astype(c.dtype), margin) | self_contact(arm, c)
     return within_limits(arm, q) & ~hit

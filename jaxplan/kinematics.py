@@ -30,6 +30,9 @@ from .errors import ConfigError, InputError, RobotModelError
 Array = jax.Array
 
 
+_META = ("name", "joint_names", "link_names", "self_blocks", "collision_kernel")
+
+
 @functools.partial(
     jax.tree_util.register_dataclass,
     data_fields=[
@@ -46,7 +49,7 @@ Array = jax.Array
         "sphere_link",
         "self_pair",
     ],
-    meta_fields=["name", "joint_names", "link_names", "self_blocks"],
+    meta_fields=list(_META),
 )
 @dataclasses.dataclass(frozen=True)
 class Arm:
@@ -68,6 +71,10 @@ class Arm:
         of ``self_pair`` (:func:`jaxplan.geometry.self_contact` tests them instead of all S² entries).
         None derives them (:func:`self_pair_blocks`) from concrete pairs; given ones are checked to
         hold every pair. An arm rebuilt from traced pairs keeps None: the whole table.
+      collision_kernel: None, or the arm's numbers baked into :mod:`jaxplan.fused`'s one-kernel
+        collision test (:func:`jaxplan.fused.with_kernel`); then :func:`jaxplan.geometry.is_free`
+        runs that kernel, also where the arm is traced (inside the planner's programs). ``replace``
+        of any array field drops it.
     """
 
     T_world_base: Array
@@ -86,6 +93,7 @@ class Arm:
     joint_names: tuple[str, ...] = ()
     link_names: tuple[str, ...] = ()
     self_blocks: tuple[tuple[int, int, int, int], ...] | None = None
+    collision_kernel: ArmKernel | None = None  # noqa: F821 - jaxplan.fused.ArmKernel (fused imports this module)
 
     def __post_init__(self):
         if self.self_blocks is not None:  # static metadata: a hashable tuple of 4-int tuples
@@ -124,9 +132,12 @@ class Arm:
         return self.sphere_radius.shape[-1]
 
     def replace(self, **kw) -> Arm:
-        """Returns a copy with fields replaced (new ``self_pair`` get their own ``self_blocks`` unless given)."""
+        """Returns a copy with fields replaced (new ``self_pair`` get their own ``self_blocks`` unless given;
+        new arrays drop the ``collision_kernel`` baked from the old ones unless one is given)."""
         if "self_pair" in kw:
             kw.setdefault("self_blocks", None)
+        if set(kw) & {f.name for f in dataclasses.fields(self)} - set(_META):
+            kw.setdefault("collision_kernel", None)
         return dataclasses.replace(self, **kw)
 
 

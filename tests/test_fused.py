@@ -95,3 +95,40 @@ def test_bad_input_is_named(ur5):
         fused.is_free(ur5, jp.scenes.stack([scene, scene]), q)
     with pytest.raises(jp.InputError, match="arm must be concrete"):
         jax.jit(lambda a: fused.is_free(a, scene, q))(ur5)
+    with pytest.raises(jp.ConfigError, match="collision must be 'xla' or 'fused'"):
+        jp.PlannerConfig(collision="triton")
+
+
+def test_an_arm_carrying_its_kernel_runs_it_also_when_traced(ur5, rng):
+    """``fused.with_kernel``: ``jaxplan.is_free`` of that arm runs the kernel (a pallas_call), also with
+    the arm a jit argument; the answers are the XLA test's; new arrays drop the kernel."""
+    arm = fused.with_kernel(ur5)
+    scene = jp.scenes.from_primitives(spheres=([[0.4, 0.1, 0.3], [-0.2, 0.4, 0.5]], [0.1, 0.15]), ground_z=-0.2)
+    q = jnp.asarray(rng.uniform(-3.0, 3.0, (300, 6)), jnp.float32)
+    check = lambda a, q: jp.is_free(a, scene, q, 0.01)  # noqa: E731
+    assert "pallas_call" in str(jax.make_jaxpr(check)(arm, q)) and "pallas_call" not in str(jax.make_jaxpr(check)(ur5, q))
+    d_obs, d_self = _distances(ur5, scene, q)
+    clear = (np.abs(d_obs - 0.01) > 1e-5) & (np.abs(d_self) > 1e-5)
+    got, want = np.asarray(jax.jit(check)(arm, q)), np.asarray(check(ur5, q))
+    np.testing.assert_array_equal(got[clear], want[clear])
+    assert 20 < want.sum() < 280
+    assert fused.with_kernel(ur5).collision_kernel == arm.collision_kernel
+    assert fused.with_kernel(jp.arms.paper_arm()).collision_kernel != arm.collision_kernel
+    assert arm.replace(lower=arm.lower - 0.1).collision_kernel is None and arm.replace(name="x").collision_kernel is not None
+
+
+@pytest.mark.slow
+def test_planner_with_the_fused_test_plans_the_same_paths(ur5):
+    """``PlannerConfig(collision="fused")``: every stage's is_free through the kernel (here Pallas'
+    interpreter); four table-top problems get the same paths, stages and statuses as with XLA's test."""
+    import dataclasses
+
+    scene, pr, _ = jp.scenes.tabletop_set(2, 6, n_per_scene=2, seed=0, arm=ur5)
+    res = {c: jp.plan_batch(ur5, scene, pr.q_start, pr.q_goal, key=jax.random.PRNGKey(0),
+                            config=dataclasses.replace(jp.PlannerConfig(), collision=c)) for c in ("xla", "fused")}
+    a, b = res["xla"], res["fused"]
+    assert a.success.all()
+    for f in ("status", "n_waypoints"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    np.testing.assert_array_equal(a.stats["stage"], b.stats["stage"])
+    np.testing.assert_allclose(a.path, b.path, atol=1e-5)
