@@ -79,7 +79,7 @@ CHECKS = {
     "is_free": lambda arm, s, q: jp.is_free(arm, s, q, 0.01),
     "clearance": lambda arm, s, q: jp.clearance(arm, s, q),
     "is_free_whole_table": lambda arm, s, q: jp.is_free(_bench.whole_self_table(arm), s, q, 0.01),
-    "is_fused": lambda arm, s, q, block=jp.fused.BLOCK, warps=4: jp.fused.is_free(arm, s, q, 0.01, block=block, num_warps=warps),
+    "is_fused": lambda arm, s, q, block=None, warps=None: jp.fused.is_free(arm, s, q, 0.01, block=block, num_warps=warps),
 }
 FUSED = ("is_fused",)  # checks that tile their own batch (no lax.map chunks)
 
@@ -119,8 +119,8 @@ def main(argv=None) -> dict:
     p.add_argument("--chunk", type=int, default=1 << 16, help="configurations per fused call (lax.map past it)")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
     p.add_argument("--checks", nargs="+", choices=list(CHECKS), default=["is_free", "clearance"])
-    p.add_argument("--fused-block", type=int, default=jp.fused.BLOCK, help="is_fused: configurations a kernel program")
-    p.add_argument("--fused-warps", type=int, default=4, help="is_fused: GPU warps a kernel program")
+    p.add_argument("--fused-block", type=int, default=None, help="is_fused: configurations a kernel program (default: the kernel's)")
+    p.add_argument("--fused-warps", type=int, default=None, help="is_fused: GPU warps a kernel program (default: the kernel's)")
     p.add_argument("--urdf", default=None)
     p.add_argument("--srdf", default=None)
     p.add_argument("--peak-tflops", type=float, default=None, help="FP32 peak to use for the roofline fraction")

@@ -46,7 +46,8 @@ from .scene import Scene
 
 Array = jax.Array
 
-#: Configurations a kernel program checks (one a GPU thread with the default 4 warps).
+#: Most configurations a kernel program checks (one a GPU thread with 4 warps); a call of fewer
+#: (a planner stage's few dozen rows a problem) takes the power of two that holds them, at least 16.
 BLOCK = 128
 
 # Fields of each kind's obstacle table (:func:`obstacle_tables`), the active flag last; the tables'
@@ -303,7 +304,7 @@ def _on_gpu() -> bool:
     return jax.default_backend() == "gpu"
 
 
-def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, block: int = BLOCK, num_warps: int = 4,
+def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, block: int | None = None, num_warps: int | None = None,
             interpret: bool | None = None) -> Array:
     """[...] bool: :func:`jaxplan.geometry.is_free` (limits, obstacle clearance ``> margin``, no self-contact) in one kernel.
 
@@ -313,8 +314,9 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
       scene: one unbatched scene.
       q: [..., n] joint angles, rad; any number of configurations (padded to whole blocks).
       margin: obstacle margin, m (>= 0).
-      block: configurations per kernel program (a power of two).
-      num_warps: GPU warps per program (Triton).
+      block: configurations per kernel program (a power of two; default :data:`BLOCK`, or the power of
+        two that holds the call's configurations where that is fewer, at least 16).
+      num_warps: GPU warps per program (Triton; default one per 32 configurations of a block).
       interpret: run Pallas' interpreter instead of the GPU kernel; default: only where no GPU is.
 
     Raises:
@@ -332,11 +334,13 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
                          "(use jaxplan.is_free with vmap for a scene per configuration)")
     if isinstance(margin, (int, float, np.number)) and not margin >= 0:
         raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
-    if not (isinstance(block, int) and block >= 1 and block & (block - 1) == 0):
-        raise InputError(f"block must be a power of two >= 1, got {block!r}")
-    c = (arm.collision_kernel or ArmKernel(arm)).constants
     lead = q.shape[:-1]
     N = int(np.prod(lead, dtype=np.int64))
+    block = min(BLOCK, max(16, _pow2(N))) if block is None else block
+    if not (isinstance(block, int) and block >= 1 and block & (block - 1) == 0):
+        raise InputError(f"block must be a power of two >= 1, got {block!r}")
+    num_warps = max(1, block // 32) if num_warps is None else num_warps
+    c = (arm.collision_kernel or ArmKernel(arm)).constants
     Np = max(block, -(-N // block) * block)
     qT = jnp.zeros((_pow2(n), Np), jnp.float32).at[:n, :N].set(q.reshape(N, n).astype(jnp.float32).T)
     tables = obstacle_tables(scene, c["origin"])
