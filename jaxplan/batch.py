@@ -53,6 +53,10 @@ METHODS = ("research", "apf", "iapf", "astar", "rrt", "irrt")
 Progress = Callable[[str, int, int], None]
 
 
+#: :attr:`PlannerConfig.collision` choices.
+COLLISIONS = ("auto", "xla", "fused")
+
+
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
     """Static configuration of the pipeline (hashable; changing it may recompile).
@@ -103,9 +107,14 @@ class PlannerConfig:
       resolution: joint-space resolution of every dense JAX re-check, rad (∞-norm).
       validate: ``"none"``, ``"native"`` (MuJoCo) or ``"mjx"``: solved paths must also pass it.
       collision: how the stages test configurations: ``"xla"`` (:func:`jaxplan.geometry.is_free` as
-        XLA programs) or ``"fused"`` (the arm baked into :mod:`jaxplan.fused`'s one-kernel test,
+        XLA programs), ``"fused"`` (the arm baked into :mod:`jaxplan.fused`'s one-kernel test,
         :func:`jaxplan.fused.with_kernel`: a GPU kernel; on a CPU it runs in Pallas' interpreter, far
-        slower, which the tests use). The field's distances and gradients are XLA programs either way.
+        slower, which the tests use) or ``"auto"`` (the default: ``"fused"`` where the planner's
+        devices are GPUs, else ``"xla"``). The field's distances and gradients are XLA programs
+        either way. On an H200, 4,096 table-top problems (``experiments/18_config_ab.py``, one
+        process, warm calls alternated): 2.90 → **2.10 s** warm, the same 92.4 % solved by the same
+        stages with the same median path; the first call compiles longer, 58 → 187 s (a Triton kernel
+        per stage program and bucket; the persistent compilation cache keeps them for the next process).
     """
 
     method: str = "research"
@@ -120,13 +129,13 @@ class PlannerConfig:
     smooth: bool = True
     resolution: float = 0.02
     validate: str = "none"
-    collision: str = "xla"
+    collision: str = "auto"
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise ConfigError(f"method must be one of {METHODS}, got {self.method!r}")
-        if self.collision not in ("xla", "fused"):
-            raise ConfigError(f"collision must be 'xla' or 'fused', got {self.collision!r}")
+        if self.collision not in COLLISIONS:
+            raise ConfigError(f"collision must be one of {COLLISIONS}, got {self.collision!r}")
         if self.validate not in ("none", "native", "mjx"):
             raise ConfigError(f"validate must be 'none', 'native' or 'mjx', got {self.validate!r}")
         for name, lo in (("rrt_retries", 0), ("capacity", 2)):
@@ -152,6 +161,15 @@ class PlannerConfig:
         if fb is not None and dataclasses.replace(fb, bidirectional=self.rrt.bidirectional) == self.rrt:
             return fb
         return self.rrt
+
+
+def fused_collision(config: PlannerConfig, mesh: Any = None) -> bool:
+    """Whether the stages run :mod:`jaxplan.fused`'s kernel (:attr:`PlannerConfig.collision`): ``"fused"``,
+    or ``"auto"`` where the planner's devices (``mesh``'s, else JAX's default) are GPUs."""
+    if config.collision != "auto":
+        return config.collision == "fused"
+    device = mesh.devices.flat[0] if mesh is not None else jax.devices()[0]
+    return device.platform == "gpu"
 
 
 def for_method(method: str, **kw) -> PlannerConfig:
@@ -508,7 +526,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         raise ConfigError(f"on_invalid must be 'raise' or 'status', got {on_invalid!r}")
     B, W = len(qs), config.capacity
     method = config.method
-    if config.collision == "fused" and arm.collision_kernel is None:
+    if fused_collision(config, mesh) and arm.collision_kernel is None:
         arm = fused.with_kernel(arm)
     params = _check_apf_params(APFParams() if params is None else params, B)
     if rrt_params is None:

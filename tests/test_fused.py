@@ -95,7 +95,7 @@ def test_bad_input_is_named(ur5):
         fused.is_free(ur5, jp.scenes.stack([scene, scene]), q)
     with pytest.raises(jp.InputError, match="arm must be concrete"):
         jax.jit(lambda a: fused.is_free(a, scene, q))(ur5)
-    with pytest.raises(jp.ConfigError, match="collision must be 'xla' or 'fused'"):
+    with pytest.raises(jp.ConfigError, match="collision must be one of"):
         jp.PlannerConfig(collision="triton")
 
 
@@ -132,3 +132,14 @@ def test_planner_with_the_fused_test_plans_the_same_paths(ur5):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
     np.testing.assert_array_equal(a.stats["stage"], b.stats["stage"])
     np.testing.assert_allclose(a.path, b.path, atol=1e-5)
+
+
+def test_the_planner_picks_the_kernel_on_gpus_only():
+    """``collision="auto"`` (the default) runs the kernel where the planner's devices are GPUs."""
+    from jaxplan import batch
+
+    on_gpu = jax.devices()[0].platform == "gpu"
+    assert batch.fused_collision(jp.PlannerConfig()) == on_gpu
+    assert batch.fused_collision(jp.PlannerConfig(collision="fused")) and not batch.fused_collision(jp.PlannerConfig(collision="xla"))
+    mesh = jax.sharding.Mesh(np.array(jax.devices("cpu")[:1]), ("batch",))
+    assert not batch.fused_collision(jp.PlannerConfig(), mesh)
