@@ -118,7 +118,8 @@ def main(argv=None) -> dict:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--chunk", type=int, default=1 << 16, help="configurations per fused call (lax.map past it)")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto")
-    p.add_argument("--checks", nargs="+", choices=list(CHECKS), default=["is_free", "clearance"])
+    p.add_argument("--checks", nargs="+", choices=list(CHECKS), default=None,
+                   help="default: is_free and clearance, and is_fused on a GPU (elsewhere it would time Pallas' interpreter)")
     p.add_argument("--fused-block", type=int, default=None, help="is_fused: configurations a kernel program (default: the kernel's)")
     p.add_argument("--fused-warps", type=int, default=None, help="is_fused: GPU warps a kernel program (default: the kernel's)")
     p.add_argument("--urdf", default=None)
@@ -130,6 +131,8 @@ def main(argv=None) -> dict:
         args.max_batch, args.obstacles, args.repeats = 64, [8], 2
     arm, arm_label = _bench.bench_arm(args.urdf, args.srdf, args.arm)
     dev = _bench.device_info()
+    if args.checks is None:
+        args.checks = ["is_free", "clearance"] + (["is_fused"] if dev.get("platform") == "gpu" else [])
     peak = args.peak_tflops * 1e12 if args.peak_tflops else dev["fp32_peak_flops"]
     batches = [b for b in BATCHES if b <= args.max_batch]
     rows = []

@@ -12,7 +12,7 @@
 # 02h re-runs 02's table-top set with the host A* backend ($OUT/host_astar), the device backend's baseline;
 # 02c times the single problem with XLA command buffers for whole loops ($OUT/cmdbuf); 17 compares
 # K extensions per IRRT pass (SUITE_KS ["1 16 64"]).
-# Each step has its own time limit (seconds: T01 [75], T02 [240], T02H [200], T02C [90], T17 [150], T03 [60], T05 [120]), so one slow
+# Each step has its own time limit (seconds: T01 [150], T02 [240], T02H [200], T02C [90], T17 [150], T03 [60], T05 [120]), so one slow
 # step cannot take the others' time; 01 and 02 write their JSON after every scene / problem set, so
 # a step cut short keeps what it measured.
 set -u
@@ -43,7 +43,7 @@ step() {  # step NN SECONDS command...
   echo "== $nn done in $(( $(date +%s) - t )) s (exit $rc$( [ "$rc" = 124 ] && echo ': time limit, partial output kept' ))"
 }
 
-step 01 "${T01:-75}" python3 experiments/01_collision_throughput.py --out "$OUT" --max-batch "${SUITE_COLLISION_MAX_BATCH:-1048576}" \
+step 01 "${T01:-150}" python3 experiments/01_collision_throughput.py --out "$OUT" --max-batch "${SUITE_COLLISION_MAX_BATCH:-1048576}" \
   --chunk 1048576 --repeats 5
 # shellcheck disable=SC2086
 step 02 "${T02:-240}" python3 experiments/02_planning.py --out "$OUT" --batches ${SUITE_BATCHES:-1 1024 16384} \

@@ -33,9 +33,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import fused
+from . import fused, smoothing
 from . import sharding as _sh
-from . import smoothing
 from ._checks import _check_key, as_float_array, check_arm, check_count, check_plan_call
 from .apf import APFConfig, apf_advance, apf_init, apf_result, apf_running, temporary_target
 from .astar import AStarConfig, astar_batch
