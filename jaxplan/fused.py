@@ -46,6 +46,12 @@ from .scene import Scene
 
 Array = jax.Array
 
+#: Fewest configurations a call of :func:`jaxplan.geometry.is_free` sends through the kernel for an arm
+#: with a ``collision_kernel``; smaller calls (a start/goal check, the host A*'s one row per problem)
+#: run XLA's test, which costs them no more, and need no Triton kernel of their own to compile (on an
+#: H200 each took ~3 s to compile; 4 of the planner's 9 call sites are such calls).
+MIN_ROWS = 16
+
 #: Most configurations a kernel program checks (one a GPU thread with 4 warps); a call of fewer
 #: (a planner stage's few dozen rows a problem) takes the power of two that holds them, at least 16.
 BLOCK = 128

@@ -352,14 +352,15 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Ar
     matrix product (the optimisation log in BENCHMARKS.md).
 
     An arm with a ``collision_kernel`` (:func:`jaxplan.fused.with_kernel`) runs the same test as one
-    kernel (:func:`jaxplan.fused.is_free`) against an unbatched scene.
+    kernel (:func:`jaxplan.fused.is_free`) against an unbatched scene, for calls of at least
+    :data:`jaxplan.fused.MIN_ROWS` configurations.
 
     Raises:
       InputError: a Python or numpy ``margin`` below 0 or NaN (a traced margin is not checked).
     """
     if isinstance(margin, (int, float, np.number)) and not margin >= 0:
         raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
-    if arm.collision_kernel is not None and np.ndim(scene.ground_z) == 0:
+    if arm.collision_kernel is not None and np.ndim(scene.ground_z) == 0 and int(np.prod(np.shape(q)[:-1])) >= fused.MIN_ROWS:
         return fused.is_free(arm, scene, q, margin)
     c = sphere_centers(arm, q)
     hit = obstacle_contact(scene, c, arm.sphere_radius.astype(c.dtype), margin) | self_contact(arm, c)

@@ -100,13 +100,15 @@ def test_bad_input_is_named(ur5):
 
 
 def test_an_arm_carrying_its_kernel_runs_it_also_when_traced(ur5, rng):
-    """``fused.with_kernel``: ``jaxplan.is_free`` of that arm runs the kernel (a pallas_call), also with
-    the arm a jit argument; the answers are the XLA test's; new arrays drop the kernel."""
+    """``fused.with_kernel``: ``jaxplan.is_free`` of that arm runs the kernel (a pallas_call) for calls of
+    at least ``MIN_ROWS`` configurations, also with the arm a jit argument; the answers are the XLA
+    test's; new arrays drop the kernel."""
     arm = fused.with_kernel(ur5)
     scene = jp.scenes.from_primitives(spheres=([[0.4, 0.1, 0.3], [-0.2, 0.4, 0.5]], [0.1, 0.15]), ground_z=-0.2)
     q = jnp.asarray(rng.uniform(-3.0, 3.0, (300, 6)), jnp.float32)
     check = lambda a, q: jp.is_free(a, scene, q, 0.01)
     assert "pallas_call" in str(jax.make_jaxpr(check)(arm, q)) and "pallas_call" not in str(jax.make_jaxpr(check)(ur5, q))
+    assert "pallas_call" not in str(jax.make_jaxpr(check)(arm, q[: fused.MIN_ROWS - 1]))  # a small call runs XLA's test
     d_obs, d_self = _distances(ur5, scene, q)
     clear = (np.abs(d_obs - 0.01) > 1e-5) & (np.abs(d_self) > 1e-5)
     got, want = np.asarray(jax.jit(check)(arm, q)), np.asarray(check(ur5, q))
