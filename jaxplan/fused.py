@@ -26,8 +26,8 @@ registers; only the joint angles are read and one flag a configuration is writte
 
 It answers as :func:`jaxplan.geometry.is_free` does, up to float32 rounding within ~1 µm of a
 contact (the tests compare the two away from that band, and with MuJoCo through the distances).
-It is a yes/no test for flat batches against one scene: no gradient, no ``vmap`` over scenes (use
-:func:`jaxplan.geometry.is_free` there).
+It is a yes/no test (no gradient) of any batch of configurations against one scene; under ``vmap``
+(a scene and configurations per problem, as in the planner's stages) Pallas adds a grid axis.
 """
 
 from __future__ import annotations
