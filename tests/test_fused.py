@@ -145,3 +145,15 @@ def test_the_planner_picks_the_kernel_on_gpus_only():
     assert batch.fused_collision(jp.PlannerConfig(collision="fused")) and not batch.fused_collision(jp.PlannerConfig(collision="xla"))
     mesh = jax.sharding.Mesh(np.array(jax.devices("cpu")[:1]), ("batch",))
     assert not batch.fused_collision(jp.PlannerConfig(), mesh)
+
+
+def test_vmap_over_scenes_equals_a_loop(ur5, rng):
+    """One scene, configurations and margin per problem under vmap (the planner's stages): each row is
+    the call on that problem alone."""
+    scenes = [jp.scenes.from_primitives(spheres=(rng.uniform(-0.6, 0.6, (5, 3)), rng.uniform(0.05, 0.1, 5)), ground_z=-0.3) for _ in range(3)]
+    q = jnp.asarray(rng.uniform(-3.0, 3.0, (3, 50, 6)), jnp.float32)
+    m = jnp.asarray([0.0, 0.01, 0.02], jnp.float32)
+    got = jax.jit(jax.vmap(lambda s, q, m: fused.is_free(ur5, s, q, m)))(jp.scenes.stack(scenes), q, m)
+    for i, s in enumerate(scenes):
+        np.testing.assert_array_equal(got[i], fused.is_free(ur5, s, q[i], m[i]))
+    assert 10 < int(got.sum()) < 140
