@@ -113,7 +113,8 @@ class PlannerConfig:
         either way. On an H200, 4,096 table-top problems (``experiments/18_config_ab.py``, one
         process, warm calls alternated): 2.90 → **2.10 s** warm, the same 92.4 % solved by the same
         stages with the same median path; the first call compiles longer, 58 → 187 s (a Triton kernel
-        per stage program and bucket; the persistent compilation cache keeps them for the next process).
+        per stage program and bucket; JAX's persistent compilation cache stores them with the programs,
+        not yet timed; :data:`jaxplan.fused.MIN_ROWS` since spares the smallest calls a kernel).
     """
 
     method: str = "research"
