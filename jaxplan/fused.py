@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
-from .kinematics import Arm
+from .kinematics import Arm, joint_rodrigues
 from .scene import Scene
 
 Array = jax.Array
@@ -101,17 +101,14 @@ def _compose(T: list[list[Any]], A: np.ndarray | list[list[Any]]) -> list[list[A
 def _arm_constants(arm: Arm) -> dict[str, Any]:
     """The numbers the kernel is traced with: float64 numpy, rounded to float32 where they enter."""
     try:
-        f = {k: np.asarray(getattr(arm, k), np.float64) for k in ("T_world_base", "T_parent_joint", "axis", "T_link_tool",
-                                                                   "sphere_center", "sphere_radius", "lower", "upper")}
+        f = {k: np.asarray(getattr(arm, k), np.float64) for k in ("T_world_base", "T_link_tool", "sphere_center", "sphere_radius",
+                                                                   "lower", "upper")}
         links, pairs = np.asarray(arm.sphere_link, np.int64), np.asarray(arm.self_pair, np.int64)
+        with jax.ensure_compile_time_eval():  # a concrete arm closed over by a jitted caller: computed now
+            P, PK, PK2 = (np.asarray(M, np.float64) for M in joint_rodrigues(arm, jnp.float32))  # eq. 2's terms, as fk has them
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError) as e:
         raise InputError("fused.is_free bakes the arm into its kernel, so the arm must be concrete (not traced) or carry "
                          "its collision_kernel (fused.with_kernel(arm) before jit); or use jaxplan.is_free") from e
-    P, PK, PK2 = [], [], []
-    for T, w in zip(f["T_parent_joint"], f["axis"]):
-        K = np.zeros((4, 4))
-        K[:3, :3] = [[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]]
-        P.append(T), PK.append(T @ K), PK2.append(T @ K @ K)
     r32 = lambda x: np.asarray(x, np.float32).astype(np.float64)
     base = r32(f["T_world_base"])
     origin = base[:3, 3].copy()
