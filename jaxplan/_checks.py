@@ -52,6 +52,18 @@ def check_positive(a: np.ndarray, name: str, *, strict: bool = True, max_value: 
         raise InputError(f"{name} must be <= {max_value} (absurd size), got {v}")
 
 
+def check_joint_angles(q: Any, n: int) -> None:
+    """``q`` is [..., n] (one angle per joint); a static shape, so this may run under jit."""
+    if np.ndim(q) == 0 or np.shape(q)[-1] != n:
+        raise InputError(f"q must be [..., {n}] rad (one angle per joint), got shape {np.shape(q)}")
+
+
+def check_clearance_margin(margin: Any) -> None:
+    """A Python or numpy ``margin`` is a clearance >= 0 m (a traced one is not checked)."""
+    if isinstance(margin, (int, float, np.number)) and not margin >= 0:
+        raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
+
+
 def check_arm(arm: Any) -> Any:
     """Returns ``arm`` if it is a jaxplan :class:`~jaxplan.kinematics.Arm`, else raises :class:`InputError`."""
     from .kinematics import Arm

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._checks import check_clearance_margin, check_joint_angles
 from .errors import InputError
 from .kinematics import Arm, joint_rodrigues
 from .scene import Scene
@@ -330,13 +331,11 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
 
     q = jnp.asarray(q)
     n = arm.n_joints
-    if q.ndim == 0 or q.shape[-1] != n:
-        raise InputError(f"q must be [..., {n}] rad (one angle per joint), got shape {q.shape}")
+    check_joint_angles(q, n)
     if np.ndim(scene.ground_z) != 0:
         raise InputError(f"fused.is_free checks against one scene; got a batch of {np.shape(scene.ground_z)[0]} "
                          "(use jaxplan.is_free with vmap for a scene per configuration)")
-    if isinstance(margin, (int, float, np.number)) and not margin >= 0:
-        raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
+    check_clearance_margin(margin)
     lead = q.shape[:-1]
     N = int(np.prod(lead, dtype=np.int64))
     block = min(BLOCK, max(16, _pow2(N))) if block is None else block

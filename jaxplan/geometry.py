@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import fused
-from .errors import InputError
+from ._checks import check_clearance_margin
 from .kinematics import Arm, fk, point_gradients, sphere_centers
 from .scene import Scene
 
@@ -358,8 +358,7 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0) -> Ar
     Raises:
       InputError: a Python or numpy ``margin`` below 0 or NaN (a traced margin is not checked).
     """
-    if isinstance(margin, (int, float, np.number)) and not margin >= 0:
-        raise InputError(f"margin must be a clearance >= 0 m, got {margin!r}")
+    check_clearance_margin(margin)
     if arm.collision_kernel is not None and np.ndim(scene.ground_z) == 0 and int(np.prod(np.shape(q)[:-1])) >= fused.MIN_ROWS:
         return fused.is_free(arm, scene, q, margin)
     c = sphere_centers(arm, q)

@@ -24,8 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import as_float_array
-from .errors import ConfigError, InputError, RobotModelError
+from ._checks import as_float_array, check_joint_angles
+from .errors import ConfigError, RobotModelError
 
 Array = jax.Array
 
@@ -238,8 +238,7 @@ def fk(arm: Arm, q: Array) -> Array:
     """
     q = jnp.asarray(q)
     n = arm.n_joints
-    if q.ndim == 0 or q.shape[-1] != n:  # a static shape: raising here is fine under jit too
-        raise InputError(f"q must be [..., {n}] rad (one angle per joint), got shape {q.shape}")
+    check_joint_angles(q, n)
     dtype = jnp.result_type(q.dtype, arm.T_parent_joint.dtype)
     q = q.astype(dtype)
     P, PK, PK2 = (M.reshape((1,) * (q.ndim - 1) + M.shape) for M in joint_rodrigues(arm, dtype))
