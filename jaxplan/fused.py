@@ -222,7 +222,16 @@ def _centres(c: dict[str, Any], q: list[Array]) -> list[tuple[Any, Any, Any]]:
     return out
 
 
-def _kernel(c: dict[str, Any], kinds: tuple[str, ...], q_ref, margin_ref, *refs):
+def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q_ref, margin_ref, *refs):
+    """One block of configurations: one int32 flag of contact, or-ed with each test's answer.
+
+    ``slots``: each kind's capacity, the loop's static trip count (the tables' columns are padded to
+    a power of two). Measured on an H100 at 2²⁰ configurations (``experiments/19_kernel_ab.py``, the
+    forms in one process): accumulating the answers into that integer ran 1.4–1.6x faster than one
+    boolean reduction of all the self pairs, and 1.3–1.8x faster than float ``g >= 0`` maxima (as
+    chains or as balanced trees); a loop to a traced count of the slots in use, 1.1–1.3x slower
+    than to the static capacity.
+    """
     *tables, out_ref = refs
     tab = dict(zip(kinds, tables))
     n = len(c["lower"])
@@ -236,7 +245,7 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], q_ref, margin_ref, *refs)
         cen[k] = (x, y, z, 0.5 * (x * x + y * y + z * z - radius[k] * radius[k]))  # and a_p = (|p|² − r²) / 2
     hit = jnp.zeros(q[0].shape, jnp.int32)
 
-    def over_slots(kind: str, test, hit):
+    def over_slots(kind: str, n_slots: int, test, hit):
         ref = tab[kind]
         rows = _FIELDS[kind]
         prep = preps.get(kind, lambda v: v)
@@ -248,7 +257,7 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], q_ref, margin_ref, *refs)
             h = functools.reduce(jnp.logical_or, [test(v, p, r) for p, r in zip(cen, radius)])
             return hit | (h & act).astype(jnp.int32)
 
-        return jax.lax.fori_loop(0, ref.shape[1], body, hit)
+        return jax.lax.fori_loop(0, n_slots, body, hit)  # the scene's capacity, not the table's padding
 
     def sq(d):
         return d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
@@ -292,8 +301,8 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], q_ref, margin_ref, *refs)
 
     preps = {"sphere": sphere_prep}
     tests = {"sphere": sphere, "capsule": capsule, "box": box, "cylinder": cylinder, "ellipsoid": ellipsoid}
-    for kind in kinds[:-1]:
-        hit = over_slots(kind, tests[kind], hit)
+    for kind, n_slots in zip(kinds[:-1], slots):
+        hit = over_slots(kind, n_slots, tests[kind], hit)
     g = tab["ground"]
     gz, present = g[0, 0], g[1, 0] > 0.5
     ground = functools.reduce(jnp.logical_or, [p[2] - r <= gz + m for p, r in zip(cen, radius)])
@@ -356,7 +365,7 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
         kwargs["compiler_params"] = plt.CompilerParams(num_warps=num_warps, num_stages=1)
     whole = lambda shape: pl.BlockSpec(shape, lambda i: (0,) * len(shape))
     out = pl.pallas_call(
-        functools.partial(_kernel, c, kinds),
+        functools.partial(_kernel, c, kinds, tuple(scene.capacity(k) for k in kinds[:-1])),
         out_shape=jax.ShapeDtypeStruct((Np,), jnp.int32),
         grid=(Np // block,),
         in_specs=[pl.BlockSpec((qT.shape[0], block), lambda i: (0, i)), whole((1, 1))] + [whole(t.shape) for t in tables.values()],

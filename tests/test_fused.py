@@ -150,10 +150,29 @@ def test_the_planner_picks_the_kernel_on_gpus_only():
 def test_vmap_over_scenes_equals_a_loop(ur5, rng):
     """One scene, configurations and margin per problem under vmap (the planner's stages): each row is
     the call on that problem alone."""
-    scenes = [jp.scenes.from_primitives(spheres=(rng.uniform(-0.6, 0.6, (5, 3)), rng.uniform(0.05, 0.1, 5)), ground_z=-0.3) for _ in range(3)]
+    # Different obstacle counts in one common capacity: each program loops over its own scene's slots.
+    scenes = [jp.scenes.pad(jp.scenes.from_primitives(spheres=(rng.uniform(-0.6, 0.6, (k, 3)), rng.uniform(0.05, 0.1, k)), ground_z=-0.3),
+                            {"sphere": 7}) for k in (5, 2, 7)]
     q = jnp.asarray(rng.uniform(-3.0, 3.0, (3, 50, 6)), jnp.float32)
     m = jnp.asarray([0.0, 0.01, 0.02], jnp.float32)
     got = jax.jit(jax.vmap(lambda s, q, m: fused.is_free(ur5, s, q, m)))(jp.scenes.stack(scenes), q, m)
     for i, s in enumerate(scenes):
         np.testing.assert_array_equal(got[i], fused.is_free(ur5, s, q[i], m[i]))
     assert 10 < int(got.sum()) < 140
+
+
+def test_a_padded_scene_with_holes_answers_as_is_free(ur5, rng):
+    """The kernel loops over each kind's capacity (not its tables' power-of-two padding): a scene padded
+    to a larger capacity, with an inactive slot before its last obstacle, answers as ``is_free``, and
+    the obstacle in the last slot still counts."""
+    k = 6
+    base = jp.scenes.from_primitives(spheres=(rng.uniform(-0.6, 0.6, (k, 3)), rng.uniform(0.08, 0.14, k)),
+                                     boxes=(rng.uniform(-0.6, 0.6, (2, 3)), [np.eye(3)] * 2, rng.uniform(0.05, 0.1, (2, 3))))
+    scene = jp.scenes.pad(base, {"sphere": 13, "box": 5})
+    scene = scene.replace(sphere_mask=jnp.asarray(scene.sphere_mask).at[2].set(False))
+    q = jnp.asarray(rng.uniform(np.asarray(ur5.lower), np.asarray(ur5.upper), (600, 6)), jnp.float32)
+    got = np.asarray(fused.is_free(ur5, scene, q, 0.01))
+    np.testing.assert_array_equal(got, np.asarray(jp.is_free(ur5, scene, q, 0.01)))
+    # The last slot's sphere alone decides some configurations: without it they are free.
+    last_off = scene.replace(sphere_mask=jnp.asarray(scene.sphere_mask).at[k - 1].set(False))
+    assert (np.asarray(fused.is_free(ur5, last_off, q, 0.01)) & ~got).sum() > 0

@@ -1,0 +1,108 @@
+"""A/B of forms of the one-kernel collision test (:mod:`jaxplan.fused`), all in one process.
+
+Each variant is a copy of ``jaxplan/fused.py`` (``label=path``, e.g. the file of an earlier commit:
+``git show <rev>:jaxplan/fused.py > old_fused.py``), optionally with ``is_free`` keywords
+(``label=path:block=64,num_warps=2``). Every variant checks the same configurations (uniform within
+the joint limits) against 01's random-sphere scenes; the warm calls of the variants alternate, so a
+drift of the machine reaches them all alike. Per variant and batch: compile time (apart), the median
+warm call, configurations per second, the ratio to the first variant, and how many configurations it
+answers otherwise than :func:`jaxplan.is_free`.
+
+``--second-program``: the compile time of a second jitted program around the same kernel (the first
+variant), to see whether a kernel compiled once is reused by the next program that calls it.
+
+  python experiments/19_kernel_ab.py --variants new=jaxplan/fused.py old=old_fused.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _bench
+
+import jaxplan as jp
+
+NAME = "19_kernel_ab"
+_random_scene = importlib.import_module("01_collision_throughput").random_scene
+
+
+def load_variant(spec: str):
+    """``label=path[:k=v,...]`` → (label, module, keywords of its ``is_free``)."""
+    label, rest = spec.split("=", 1)
+    path, _, kw = rest.partition(":")
+    name = f"jaxplan._ab_{label}"  # inside the package, so the copy's relative imports resolve
+    s = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(s)
+    sys.modules[name] = mod
+    s.loader.exec_module(mod)
+    kwargs = {k: int(v) for k, v in (x.split("=") for x in kw.split(",") if x)}
+    return label, mod, kwargs
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--variants", nargs="+", required=True)
+    p.add_argument("--batches", type=int, nargs="+", default=[1 << 16, 1 << 20])
+    p.add_argument("--obstacles", type=int, nargs="+", default=[20])
+    p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--second-program", action="store_true")
+    p.add_argument("--out", default="experiments/results")
+    args = p.parse_args(argv)
+    arm, arm_label = _bench.bench_arm()
+    dev = _bench.device_info()
+    variants = [load_variant(v) for v in args.variants]
+    rows, extra = [], {}
+    print(f"{arm.name}: {arm.n_spheres} spheres, {int(arm.self_pair.shape[0])} self pairs; {dev['device']}")
+    print(f"{'variant':>12} {'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>9} {'configs/s':>11} {'ratio':>6} {'differ':>6}")
+    for n_obs in args.obstacles:
+        scene = _random_scene(arm, n_obs, seed=n_obs)
+        for b in args.batches:
+            q = jax.random.uniform(jax.random.PRNGKey(b), (b, arm.n_joints), minval=arm.lower, maxval=arm.upper)
+            ref = np.asarray(jax.jit(lambda s, q: jax.lax.map(lambda x: jp.is_free(arm, s, x, 0.01), q, batch_size=min(b, 1 << 16)))(scene, q))
+            compiled, here = [], []
+            for label, mod, kw in variants:
+                f = jax.jit(lambda s, q, mod=mod, kw=kw: mod.is_free(arm, s, q, 0.01, **kw))
+                t0 = time.perf_counter()
+                c = f.lower(scene, q).compile()
+                here.append({"variant": label, "file": mod.__file__, "kwargs": kw, "obstacles": n_obs, "batch": b,
+                             "compile_s": time.perf_counter() - t0, "disagree_with_is_free": int(np.sum(np.asarray(c(scene, q)) != ref))})
+                compiled.append(c)
+            times = [[] for _ in variants]
+            for _ in range(args.repeats):  # alternate the variants
+                for i, c in enumerate(compiled):
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(c(scene, q))
+                    times[i].append(time.perf_counter() - t0)
+            for r, t in zip(here, times):
+                r.update(times_s=t, median_s=float(np.median(t)), configs_per_s=b / float(np.median(t)))
+                r["ratio_to_first"] = here[0]["median_s"] / r["median_s"]
+                print(f"{r['variant']:>12} {n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>9.3f} {r['configs_per_s']:>11.3g} "
+                      f"{r['ratio_to_first']:>6.2f} {r['disagree_with_is_free']:>6}")
+            rows += here
+            _bench.write_json(args.out, NAME, {"experiment": NAME, "command": _bench.command_line(), "arm": arm.name,
+                                               "arm_source": arm_label, **dev, "rows": rows, **extra})
+    if args.second_program:
+        label, mod, kw = variants[0]
+        scene = _random_scene(arm, args.obstacles[0], seed=args.obstacles[0])
+        q = jnp.zeros((args.batches[0], arm.n_joints), jnp.float32)
+        g = jax.jit(lambda s, q: mod.is_free(arm, s, q, 0.01, **kw) & (jnp.sum(q, -1) > -100.0))
+        t0 = time.perf_counter()
+        g.lower(scene, q).compile()
+        extra["second_program_compile_s"] = time.perf_counter() - t0
+        print(f"a second program around {label}'s kernel (batch {args.batches[0]}): compile {extra['second_program_compile_s']:.2f} s")
+    out = {"experiment": NAME, "command": _bench.command_line(), "arm": arm.name, "arm_source": arm_label, **dev, "rows": rows, **extra}
+    _bench.write_json(args.out, NAME, out)
+    return out
+
+
+if __name__ == "__main__":
+    main()
