@@ -59,6 +59,7 @@ def main(argv=None) -> dict:
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto", help="table-top arm")
     p.add_argument("--astar-backend", choices=["auto", "host", "device"], default="auto",
                    help="where the A* escape runs (AStarConfig.backend; auto: device on a GPU, host on the CPU)")
+    p.add_argument("--collision", choices=list(jp.batch.COLLISIONS), default="auto", help="PlannerConfig.collision")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
@@ -108,7 +109,7 @@ def main(argv=None) -> dict:
             first = time.perf_counter() - t0
             res, times = _bench.timed(call, args.repeats)
             med = float(np.median(times))
-            row = {"set": name, "B": B, "astar_backend": config(args).astar.resolved_backend(), "first_s": first, "median_s": med, "min_s": float(min(times)),
+            row = {"set": name, "B": B, "astar_backend": config(args).astar.resolved_backend(), "collision": args.collision, "first_s": first, "median_s": med, "min_s": float(min(times)),
                    "repeats": args.repeats, "plans_per_s": B / med, "stage_s": clock.seconds,  # stage_s: the last warm call
                    "code": _bench.code_version(),  # per row: --append keeps rows of other code
                    **_bench.summary(res)}
@@ -123,8 +124,9 @@ def main(argv=None) -> dict:
 
 
 def config(args) -> jp.PlannerConfig:
-    """The research method's default configuration, with the A* escape on ``--astar-backend``."""
-    cfg = jp.PlannerConfig()
+    """The research method's default configuration, with the A* escape on ``--astar-backend`` and the
+    collision test of ``--collision``."""
+    cfg = jp.PlannerConfig(collision=args.collision)
     return dataclasses.replace(cfg, astar=dataclasses.replace(cfg.astar, backend=args.astar_backend))
 
 
@@ -151,7 +153,7 @@ def single_latency(ps: dict, name: str, args) -> dict:
         qlen.append(float(r.stats["joint_path_length"]) if bool(r.success) else np.nan)
     st = _bench.stats(times)
     print(f"{name:>12} single problem: median {1e3 * st['median']:.1f} ms, p95 {1e3 * st['p95']:.1f} ms, success {np.mean(ok):.2f}")
-    return {"set": name, "n": args.latency_n, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
+    return {"set": name, "n": args.latency_n, "collision": args.collision, "median_s": st["median"], "p95_s": st["p95"], "min_s": st["min"],
             "success": float(np.mean(ok)), "median_joint_path_length_rad": _bench.stats(qlen)["median"], "times_s": times,
             "first_times_s": first, "code": _bench.code_version()}
 

@@ -114,7 +114,10 @@ class PlannerConfig:
         process, warm calls alternated): 2.90 → **2.10 s** warm, the same 92.4 % solved by the same
         stages with the same median path; the first call compiles longer, 58 → 187 s (a Triton kernel
         per stage program and bucket; JAX's persistent compilation cache stores them with the programs,
-        not yet timed; :data:`jaxplan.fused.MIN_ROWS` since spares the smallest calls a kernel).
+        not yet timed; :data:`jaxplan.fused.MIN_ROWS` since spares the smallest calls a kernel). On
+        an H100 (02), 16,384 table-top problems with the kernel: 7.52 s warm (2,178 plans/s), first
+        call 323 s; one problem at a time: 227 ms median with the kernel, 234 ms without (12
+        problems, one process each, same machine).
     """
 
     method: str = "research"
