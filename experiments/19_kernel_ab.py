@@ -12,6 +12,7 @@ answers otherwise than :func:`jaxplan.is_free`.
 variant), to see whether a kernel compiled once is reused by the next program that calls it.
 
   python experiments/19_kernel_ab.py --variants new=jaxplan/fused.py old=old_fused.py
+  python experiments/19_kernel_ab.py --small        # smoke test: the installed kernel alone
 """
 
 from __future__ import annotations
@@ -50,13 +51,18 @@ def load_variant(spec: str):
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--variants", nargs="+", required=True)
+    p.add_argument("--variants", nargs="+", default=None, help="label=path[:k=v,...]; default: the installed jaxplan/fused.py")
     p.add_argument("--batches", type=int, nargs="+", default=[1 << 16, 1 << 20])
     p.add_argument("--obstacles", type=int, nargs="+", default=[20])
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--second-program", action="store_true")
+    p.add_argument("--small", action="store_true", help="tiny sizes for the smoke test")
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
+    if args.small:
+        args.batches, args.obstacles, args.repeats = [64], [8], 2
+    if not args.variants:
+        args.variants = [f"current={jp.fused.__file__}"]
     arm, arm_label = _bench.bench_arm()
     dev = _bench.device_info()
     variants = [load_variant(v) for v in args.variants]
