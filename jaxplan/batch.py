@@ -205,11 +205,32 @@ def bucket(n: int) -> int:
 SUBSET_BUCKET = {"cpu": 16, "accelerator": 256}
 
 
-def subset_bucket(n: int, B: int) -> int:
+#: Most rows (problems) one stage call runs, per platform (``None``: no limit). On the CPU 16: a
+#: subset of more runs as several calls of 16 rows, padded to a multiple of 16 rather than to a
+#: bucket, so each stage program compiles for one size whatever the batch (a batch of 64 compiled 110
+#: programs for its buckets 16 … 64, one of 16 33); the CPU pays for its rows, not its calls, and
+#: the cross-call regrouping of the rounds keeps the stragglers together. On an accelerator a stage
+#: is bound by its sequential steps, so the whole subset runs as one call. With a device mesh, no
+#: limit (the mesh splits the rows).
+CALL_ROWS = {"cpu": 16, "accelerator": None}
+
+
+def _platform() -> str:
+    return "cpu" if jax.default_backend() == "cpu" else "accelerator"
+
+
+def call_rows(mesh: Any = None) -> int | None:
+    """The platform's :data:`CALL_ROWS` for a planner on one device; ``None`` with a mesh."""
+    return CALL_ROWS[_platform()] if mesh is None else None
+
+
+def subset_bucket(n: int, B: int, cap: int | None = None) -> int:
     """Padded size of a subset of n problems of a batch of B: :func:`bucket`, at least
-    ``min(SUBSET_BUCKET[platform], bucket(B))`` (so a single problem still runs unpadded)."""
-    floor = SUBSET_BUCKET["cpu" if jax.default_backend() == "cpu" else "accelerator"]
-    return max(bucket(n), min(floor, bucket(B)))
+    ``min(SUBSET_BUCKET[platform], bucket(B))`` (so a single problem still runs unpadded); past a
+    call cap (:data:`CALL_ROWS`) the next multiple of the cap instead (the subset runs in calls of
+    ``cap`` rows)."""
+    size = max(bucket(n), min(SUBSET_BUCKET[_platform()], bucket(B)))
+    return -(-int(n) // cap) * cap if cap is not None and size > cap else size
 
 
 def _scene_batched(scene: Scene) -> bool:
@@ -395,6 +416,15 @@ def _contact_text(arm: Arm, scene: Scene, q: np.ndarray, i: int) -> str:
         return ""
 
 
+def _is_key(x: Any) -> bool:
+    return jax.dtypes.issubdtype(getattr(x, "dtype", np.float32), jax.dtypes.prng_key)
+
+
+def _host_rows(tree: Any) -> Any:
+    """Every leaf on the host as numpy (a view of a CPU array), typed PRNG keys left as JAX arrays."""
+    return jax.tree.map(lambda x: x if _is_key(x) else np.asarray(x), tree)
+
+
 def _pad_rows(x: np.ndarray, size: int) -> np.ndarray:
     return np.concatenate([x, np.repeat(x[-1:], size - len(x), 0)]) if size > len(x) else x
 
@@ -561,9 +591,22 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         if len(seg):
             tip[i] = seg[-1]
 
+    cap = call_rows(mesh)
+
+    def call(fn: Callable, in_axes: tuple[int | None, ...], *args: Any, **kw: Any) -> Any:
+        """``fn(*args, **kw)`` in calls of at most ``cap`` rows: the arguments of ``in_axes`` 0 sliced
+        along their rows, the outputs' rows joined (numpy); one call where no cap applies."""
+        P = len(jax.tree.leaves(args[in_axes.index(0)])[0])
+        if cap is None or P <= cap:
+            return fn(*args, **kw)
+        args = [a if x is None else _host_rows(a) for a, x in zip(args, in_axes)]  # CPU arrays: views
+        outs = [_host_rows(fn(*[a if x is None else jax.tree.map(lambda y: y[lo : lo + cap], a) for a, x in zip(args, in_axes)], **kw))
+                for lo in range(0, P, cap)]
+        return jax.tree.map(lambda *xs: (jnp if _is_key(xs[0]) else np).concatenate(xs), *outs)
+
     def sub(idx: np.ndarray):
         """Scene of the problems ``idx`` and their row indices, padded to a bucket (a multiple of the devices)."""
-        P = _sh.padded_size(subset_bucket(len(idx), B), mesh)
+        P = _sh.padded_size(subset_bucket(len(idx), B, cap), mesh)
         pidx = _pad_rows(idx, P)
         return (_sh.put(_take(scene, pidx), mesh) if batched else shared_scene), pidx
 
@@ -578,7 +621,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     def regroup(problems: np.ndarray, pos: np.ndarray, P: int, s: Scene, state: Any):
         """The rows ``pos`` (problems ``problems``) of a P-row stage ``state`` moved into the smallest
         bucket that holds them, when that is smaller; returns (state, scene, P, pos)."""
-        P2 = _sh.padded_size(subset_bucket(len(problems), B), mesh)
+        P2 = _sh.padded_size(subset_bucket(len(problems), B, cap), mesh)
         if P2 >= P:
             return state, s, P, pos
         rows_kept = _pad_rows(pos, P2)
@@ -592,10 +635,11 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         s, pidx = sub(idx)
         P = len(pidx)
         b, p, m = rows(q_to, P), take(params, pidx), rows(m_b[idx], P)
-        st = _apf_init_batch(arm, s, rows(q_from, P), b, p, m, config=config.apf, scene_axis=ax, mesh=mesh)
+        st = call(_apf_init_batch, (None, ax, 0, 0, 0, 0), arm, s, rows(q_from, P), b, p, m, config=config.apf, scene_axis=ax, mesh=mesh)
         out, live, pos = None, np.arange(len(idx)), np.arange(len(idx))  # unfinished runs and their rows
         for until in [u for u in APF_ROUNDS if u < config.apf.max_steps] + [config.apf.max_steps]:
-            st, r, running = _apf_advance_batch(arm, s, st, b, p, m, np.int32(until), config=config.apf, scene_axis=ax, mesh=mesh)
+            st, r, running = call(_apf_advance_batch, (None, ax, 0, 0, 0, 0, None), arm, s, st, b, p, m, np.int32(until), config=config.apf,
+                                  scene_axis=ax, mesh=mesh)
             r, running = _sh.host((r, running))
             if out is None:
                 out = jax.tree.map(lambda x: np.array(x[: len(idx)]), r)
@@ -632,10 +676,12 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         s, pidx = sub(idx)
         P = len(pidx)
         a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(prm, pidx)
-        st = _rrt_init_batch(arm, s, a, b, take(tk, pidx), p, rows(two[idx], P, bool), config=cfg, scene_axis=ax, mesh=mesh)
+        st = call(_rrt_init_batch, (None, ax, 0, 0, 0, 0, 0), arm, s, a, b, take(tk, pidx), p, rows(two[idx], P, bool), config=cfg,
+                  scene_axis=ax, mesh=mesh)
         live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
         for until in [u for u in RRT_ROUNDS if u < cfg.max_iters] + [cfg.max_iters]:
-            st, rr, running = _rrt_grow_batch(arm, s, a, b, p, st, np.int32(until), config=cfg, scene_axis=ax, mesh=mesh)
+            st, rr, running = call(_rrt_grow_batch, (None, ax, 0, 0, 0, 0, None), arm, s, a, b, p, st, np.int32(until), config=cfg,
+                                   scene_axis=ax, mesh=mesh)
             rr, running = _sh.host((rr, running))
             fin_i, fin_j = live[~running[pos]], pos[~running[pos]]
             stats["rrt_iterations"][fin_i] += rr.iterations[fin_j]
@@ -676,8 +722,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             if len(short):
                 s, pidx = sub(short)
                 P = len(pidx)
-                free = _sh.host(_segment_batch(arm, s, rows(tip[short], P), rows(qg[short], P),
-                                                 np.float32(config.resolution), rows(m_b[short], P), scene_axis=ax, mesh=mesh))[: len(short)]
+                free = _sh.host(call(_segment_batch, (None, ax, 0, 0, None, 0), arm, s, rows(tip[short], P), rows(qg[short], P),
+                                     np.float32(config.resolution), rows(m_b[short], P), scene_axis=ax, mesh=mesh))[: len(short)]
                 for i in short[free]:
                     extend(i, qg[i : i + 1])
                 status[short[~free]] = Status.LOCAL_MINIMUM
@@ -689,7 +735,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             q_here = tip[stuck]  # a copy; this round extended only problems now REACHED
             s, pidx = sub(stuck)
             P = len(pidx)
-            q_temp, _, _ = _temp_batch(arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx), rows(m_b[stuck], P), scene_axis=ax, mesh=mesh)
+            q_temp, _, _ = call(_temp_batch, (None, ax, 0, 0, 0, 0), arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx),
+                                rows(m_b[stuck], P), scene_axis=ax, mesh=mesh)
             q_temp = np.where(to_goal[stuck, None], qg[stuck], _sh.host(q_temp)[: len(stuck)])
             to_goal[stuck] = False
             stats["escapes"][stuck] += 1
@@ -740,8 +787,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     if method == "research" and len(reached):  # the field and lattice check sparsely: re-check, IRRT re-plans misses
         s, pidx = sub(reached)
         P = len(pidx)
-        free = _sh.host(_path_free_batch(arm, s, rows(path[reached], P), rows(count[reached], P, np.int32), np.float32(config.resolution),
-                                         rows(m_b[reached], P), scene_axis=ax, mesh=mesh))[: len(reached)]
+        free = _sh.host(call(_path_free_batch, (None, ax, 0, 0, None, 0), arm, s, rows(path[reached], P), rows(count[reached], P, np.int32),
+                             np.float32(config.resolution), rows(m_b[reached], P), scene_axis=ax, mesh=mesh))[: len(reached)]
         status[reached[~free]] = Status.PATH_IN_COLLISION
         reached = reached[free]
     t_done[reached] = time.perf_counter() - t_begin
@@ -764,8 +811,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     def finish(idx: np.ndarray) -> dict:
         s, pidx = sub(idx)
         P = len(pidx)
-        f = _finish_batch(arm, s, rows(path[idx], P), rows(count[idx], P, np.int32), take(keys, pidx),
-                          np.float32(config.resolution), rows(m_b[idx], P), scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
+        f = call(_finish_batch, (None, ax, 0, 0, 0, None, 0), arm, s, rows(path[idx], P), rows(count[idx], P, np.int32), take(keys, pidx),
+                 np.float32(config.resolution), rows(m_b[idx], P), scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
         return jax.tree.map(lambda x: np.array(x[: len(idx)]), _sh.host(f))
 
     tick("smooth", 0, B)

@@ -95,7 +95,12 @@ def _gather(tree: Any, idx: jax.Array) -> Any:
 def take_rows(tree: Any, idx: Any) -> Any:
     """Rows ``idx`` of every leaf of a batched pytree (a scene batch, per-problem gains, a stage's state)
     as one compiled gather: indexing leaf by leaf compiles one gather per leaf and shape, which a
-    planner call's many subset sizes made hundreds of small compiles (seconds on a GPU)."""
+    planner call's many subset sizes made hundreds of small compiles (seconds on a GPU). A tree of
+    numpy arrays (a CPU stage's state joined from several calls) is indexed on the host, compiling
+    nothing."""
+    leaves = jax.tree.leaves(tree)
+    if leaves and all(isinstance(x, np.ndarray) for x in leaves):
+        return jax.tree.map(lambda x: x[np.asarray(idx)], tree)
     return _gather(tree, np.asarray(idx, np.int32))
 
 

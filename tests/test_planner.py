@@ -197,6 +197,7 @@ def test_apf_rounds_equal_one_long_run(ur5, monkeypatch):
     qs, qg = np.concatenate([qs + s for s in shift]), np.concatenate([qg - s for s in shift[::-1]])  # 36 problems: buckets 48 … 16
     cfg = batch.for_method("iapf", smooth=False)  # APF, then APF again from the escape points
     key = jax.random.PRNGKey(3)
+    monkeypatch.setitem(batch.CALL_ROWS, "cpu", None)  # one call per subset (the bucket sizes below)
     monkeypatch.setattr(batch, "APF_ROUNDS", ())
     one = jp.plan_batch(ur5, scene, qs, qg, key=key, config=cfg)
     monkeypatch.setattr(batch, "APF_ROUNDS", (1, 2, 3, 5, 8, 13, 21, 34, 55))
@@ -210,6 +211,38 @@ def test_apf_rounds_equal_one_long_run(ur5, monkeypatch):
         np.testing.assert_array_equal(getattr(one, f), getattr(staged, f), err_msg=f)
     for k in ("apf_steps", "escapes"):
         np.testing.assert_array_equal(one.stats[k], staged.stats[k], err_msg=k)
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="CALL_ROWS caps the CPU's stage calls")
+def test_cpu_stage_calls_of_at_most_call_rows_plan_as_one_call(ur5, monkeypatch):
+    """On the CPU a subset of more than ``CALL_ROWS`` problems runs as calls of that many rows, its
+    rounds regrouped across the calls: no stage call has more rows, and the plans (paths, statuses,
+    stages, steps and passes) are those of one call per subset. 12 table-top problems in 2 scenes
+    (a scene per problem, sliced with the rows), every stage from APF to the fallback trees."""
+    scene, pr, _ = jp.scenes.tabletop_set(2, 20, n_per_scene=6, seed=0, arm=ur5)
+    names = ("_apf_init_batch", "_apf_advance_batch", "_temp_batch", "_segment_batch", "_path_free_batch", "_rrt_init_batch",
+             "_rrt_grow_batch", "_finish_batch")
+    sizes = {n: [] for n in names}
+    for n in names:
+        f = getattr(batch, n)
+        monkeypatch.setattr(batch, n, lambda *a, _f=f, _n=n, **k: sizes[_n].append(len(jax.tree.leaves(a[2])[0])) or _f(*a, **k))
+    run = lambda: jp.plan_batch(ur5, scene, pr.q_start, pr.q_goal, key=jax.random.PRNGKey(5), on_invalid="status")
+    monkeypatch.setitem(batch.CALL_ROWS, "cpu", None)
+    whole = run()
+    whole_sizes = {n: list(v) for n, v in sizes.items()}
+    for v in sizes.values():
+        v.clear()
+    monkeypatch.setitem(batch.CALL_ROWS, "cpu", 4)
+    capped = run()
+    assert max(max(v) for v in whole_sizes.values() if v) == 12 and max(max(v) for v in sizes.values() if v) == 4, (whole_sizes, sizes)
+    assert sizes["_rrt_grow_batch"] and sizes["_apf_advance_batch"], sizes  # the trees and the field both ran
+    assert whole_sizes["_finish_batch"][0] == 12 and sizes["_finish_batch"][:3] == [4, 4, 4]  # 12 rows as 3 calls of 4
+    for f in ("n_waypoints", "status", "success"):
+        np.testing.assert_array_equal(getattr(whole, f), getattr(capped, f), err_msg=f)
+    np.testing.assert_allclose(whole.path, capped.path, atol=1e-5)  # float32 rounding: XLA vectorises 4 and 12 rows differently
+    for k in ("stage", "apf_steps", "escapes", "rrt_iterations"):
+        np.testing.assert_array_equal(whole.stats[k], capped.stats[k], err_msg=k)
+    assert (whole.stats["stage"] >= 2).sum() >= 3, whole.stats["stage"]  # tree stages solved some
 
 
 def test_plan_batch_with_the_device_astar_equals_the_host_astar(ur5):
@@ -243,6 +276,9 @@ def test_buckets_bound_padding_and_the_number_of_compiled_sizes(monkeypatch):
     assert len(set(b[:4096].tolist())) == 2 * 12 and len(set(b.tolist())) == 2 * 14
     assert [batch.subset_bucket(k, 4096) for k in (1, 20, 300)] == [16, 24, 384]
     assert batch.subset_bucket(1, 1) == 1 and batch.subset_bucket(3, 6) == 6
+    # Past a call cap: the next multiple of it (the subset runs in calls of that many rows).
+    assert [batch.subset_bucket(k, 4096, cap=16) for k in (1, 16, 17, 20, 300)] == [16, 16, 32, 32, 304]
+    assert batch.subset_bucket(3, 6, cap=4) == 4 and batch.subset_bucket(5, 5, cap=4) == 8
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     assert [batch.subset_bucket(k, 4096) for k in (1, 20, 300)] == [256, 256, 384]
     assert batch.subset_bucket(3, 100) == 128
