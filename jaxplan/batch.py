@@ -14,8 +14,10 @@ and regrouping on the host between stages (DESIGN §2, "Batching rules"):
 4. shortcut + 4th-degree B-spline smoothing (vmapped), re-checked;
 5. statistics (lengths, execution time) and, if asked, validation in MuJoCo (MJX or native).
 
-Batches are padded to buckets (two sizes per octave, :func:`bucket`) so a new batch size rarely compiles anew, and every
-gain lives in traced pytrees, so a sweep over gains never recompiles: every leaf of ``params`` /
+Batches are padded to buckets (two sizes per octave, :func:`bucket`) so a new batch size rarely
+compiles anew; on the CPU a stage call runs at most :data:`CALL_ROWS` rows (a larger subset as
+several calls), so each stage compiles for one size whatever the batch. Every gain lives in traced
+pytrees, so a sweep over gains never recompiles: every leaf of ``params`` /
 ``rrt_params`` may be a scalar (shared) or a [B] array (one value per problem), and the stages always
 vmap over a [B] copy, so shared and per-problem gains run the same compiled programs
 (:func:`jaxplan.sweep.sweep` relies on it). With several devices the batch axis of every stage is
@@ -209,9 +211,11 @@ SUBSET_BUCKET = {"cpu": 16, "accelerator": 256}
 #: subset of more runs as several calls of 16 rows, padded to a multiple of 16 rather than to a
 #: bucket, so each stage program compiles for one size whatever the batch (a batch of 64 compiled 110
 #: programs for its buckets 16 … 64, one of 16 33); the CPU pays for its rows, not its calls, and
-#: the cross-call regrouping of the rounds keeps the stragglers together. On an accelerator a stage
-#: is bound by its sequential steps, so the whole subset runs as one call. With a device mesh, no
-#: limit (the mesh splits the rows).
+#: the rounds regroup their stragglers across the calls. Measured on the 2-core CPU (table-top
+#: problems, fresh processes): B = 64 first call 67–70 → 27–29 s, warm 6.6 / 7.6 → 7.0 / 7.2 s;
+#: B = 256 109 → 43 s, warm 20.7 → 20.6 s; the same plans (32-row calls: 64 s, 22.4 s warm). On an
+#: accelerator a stage is bound by its sequential steps, so the whole subset runs as one call. With a
+#: device mesh, no limit (the mesh splits the rows).
 CALL_ROWS = {"cpu": 16, "accelerator": None}
 
 
@@ -600,9 +604,9 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         if cap is None or P <= cap:
             return fn(*args, **kw)
         args = [a if x is None else _host_rows(a) for a, x in zip(args, in_axes)]  # CPU arrays: views
-        outs = [_host_rows(fn(*[a if x is None else jax.tree.map(lambda y: y[lo : lo + cap], a) for a, x in zip(args, in_axes)], **kw))
-                for lo in range(0, P, cap)]
-        return jax.tree.map(lambda *xs: (jnp if _is_key(xs[0]) else np).concatenate(xs), *outs)
+        outs = [fn(*[a if x is None else jax.tree.map(lambda y: y[lo : lo + cap], a) for a, x in zip(args, in_axes)], **kw)
+                for lo in range(0, P, cap)]  # all dispatched before the first is read
+        return jax.tree.map(lambda *xs: (jnp if _is_key(xs[0]) else np).concatenate(xs), *map(_host_rows, outs))
 
     def sub(idx: np.ndarray):
         """Scene of the problems ``idx`` and their row indices, padded to a bucket (a multiple of the devices)."""
