@@ -73,7 +73,7 @@ def main(argv=None) -> dict:
         scene = _random_scene(arm, n_obs, seed=n_obs)
         for b in args.batches:
             q = jax.random.uniform(jax.random.PRNGKey(b), (b, arm.n_joints), minval=arm.lower, maxval=arm.upper)
-            ref = np.asarray(jax.jit(lambda s, q: jax.lax.map(lambda x: jp.is_free(arm, s, x, 0.01), q, batch_size=min(b, 1 << 16)))(scene, q))
+            ref = np.asarray(jax.jit(lambda s, q, b=b: jax.lax.map(lambda x: jp.is_free(arm, s, x, 0.01), q, batch_size=min(b, 1 << 16)), static_argnames="b")(scene, q))
             compiled, here = [], []
             for label, mod, kw in variants:
                 f = jax.jit(lambda s, q, mod=mod, kw=kw: mod.is_free(arm, s, q, 0.01, **kw))

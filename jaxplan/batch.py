@@ -604,7 +604,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         if cap is None or P <= cap:
             return fn(*args, **kw)
         args = [a if x is None else _host_rows(a) for a, x in zip(args, in_axes)]  # CPU arrays: views
-        outs = [fn(*[a if x is None else jax.tree.map(lambda y: y[lo : lo + cap], a) for a, x in zip(args, in_axes)], **kw)
+        outs = [fn(*[a if x is None else jax.tree.map(lambda y, lo=lo: y[lo : lo + cap], a) for a, x in zip(args, in_axes)], **kw)
                 for lo in range(0, P, cap)]  # all dispatched before the first is read
         return jax.tree.map(lambda *xs: (jnp if _is_key(xs[0]) else np).concatenate(xs), *map(_host_rows, outs))
 
