@@ -248,13 +248,30 @@ def _take(scene: Scene, idx: np.ndarray) -> Scene:
 # ---------------------------------------------------------------------------------------------
 # Jitted, vmapped single-problem stages (compiled once per static arguments; jaxplan.compiling.jit).
 
+#: Each vmapped stage's arguments after (arm, scene): ``0`` a row per problem, ``None`` shared. The
+#: stages' maps and :func:`_plan_batch`'s row-capped calls (:data:`CALL_ROWS`) both read them.
+ROW_AXES = {
+    "_apf_init_batch": (0, 0, 0, 0),
+    "_apf_advance_batch": (0, 0, 0, 0, None),
+    "_temp_batch": (0, 0, 0, 0),
+    "_segment_batch": (0, 0, None, 0),
+    "_path_free_batch": (0, 0, None, 0),
+    "_rrt_init_batch": (0, 0, 0, 0, 0),
+    "_rrt_grow_batch": (0, 0, 0, 0, None),
+    "_finish_batch": (0, 0, 0, None, 0),
+}
+
+
+def _in_axes(name: str, scene_axis: int | None) -> tuple[int | None, ...]:
+    return (None, scene_axis) + ROW_AXES[name]
+
 
 @jit(static_argnames=("config", "scene_axis", "mesh"))
 def _apf_init_batch(arm, scene, qs, qg, params, margin, *, config: APFConfig, scene_axis, mesh=None):
     def one(arm, s, a, b, p, m):
         return apf_init(arm, s, a, b, p, m, config=config)
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, params, margin)
+    return _sh.batch_map(one, _in_axes("_apf_init_batch", scene_axis), mesh)(arm, scene, qs, qg, params, margin)
 
 
 @jit(static_argnames=("config", "scene_axis", "mesh"))
@@ -268,22 +285,22 @@ def _apf_advance_batch(arm, scene, state, qg, params, margin, until, *, config: 
         c = apf_advance(arm, s, c, b, p, m, until, config=config)
         return c, apf_result(c), apf_running(c, config)
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, state, qg, params, margin, until)
+    return _sh.batch_map(one, _in_axes("_apf_advance_batch", scene_axis), mesh)(arm, scene, state, qg, params, margin, until)
 
 
 @jit(static_argnames=("scene_axis", "mesh"))
 def _temp_batch(arm, scene, q, qg, params, margin, *, scene_axis, mesh=None):
-    return _sh.batch_map(temporary_target, (None, scene_axis, 0, 0, 0, 0), mesh)(arm, scene, q, qg, params, margin)
+    return _sh.batch_map(temporary_target, _in_axes("_temp_batch", scene_axis), mesh)(arm, scene, q, qg, params, margin)
 
 
 @jit(static_argnames=("scene_axis", "mesh"))
 def _segment_batch(arm, scene, qa, qb, resolution, margin, *, scene_axis, mesh=None):
-    return _sh.batch_map(smoothing.segment_free, (None, scene_axis, 0, 0, None, 0), mesh)(arm, scene, qa, qb, resolution, margin)
+    return _sh.batch_map(smoothing.segment_free, _in_axes("_segment_batch", scene_axis), mesh)(arm, scene, qa, qb, resolution, margin)
 
 
 @jit(static_argnames=("scene_axis", "mesh"))
 def _path_free_batch(arm, scene, path, n, resolution, margin, *, scene_axis, mesh=None):
-    return _sh.batch_map(smoothing.path_free, (None, scene_axis, 0, 0, None, 0), mesh)(arm, scene, path, n, resolution, margin)
+    return _sh.batch_map(smoothing.path_free, _in_axes("_path_free_batch", scene_axis), mesh)(arm, scene, path, n, resolution, margin)
 
 
 @jit(static_argnames=("config", "scene_axis", "mesh"))
@@ -291,7 +308,7 @@ def _rrt_init_batch(arm, scene, qs, qg, keys, params, two_trees, *, config: RRTC
     def one(arm, s, a, b, k, p, two):
         return rrt_init(arm, s, a, b, k, p, config, two)
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, 0), mesh)(arm, scene, qs, qg, keys, params, two_trees)
+    return _sh.batch_map(one, _in_axes("_rrt_init_batch", scene_axis), mesh)(arm, scene, qs, qg, keys, params, two_trees)
 
 
 @jit(static_argnames=("config", "scene_axis", "mesh"))
@@ -305,7 +322,7 @@ def _rrt_grow_batch(arm, scene, qs, qg, params, state, until, *, config: RRTConf
         st = rrt_grow(arm, s, a, b, p, config, st, until)
         return st, rrt_result(st, b, config), rrt_running(st, config)
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, 0, None), mesh)(arm, scene, qs, qg, params, state, until)
+    return _sh.batch_map(one, _in_axes("_rrt_grow_batch", scene_axis), mesh)(arm, scene, qs, qg, params, state, until)
 
 
 #: Steps after which the APF stage sets aside the finished runs and regroups the rest into a smaller
@@ -346,7 +363,7 @@ def _finish_batch(arm, scene, path, n, keys, resolution, margin, *, scene_axis, 
             execution_time=duration,
         )
 
-    return _sh.batch_map(one, (None, scene_axis, 0, 0, 0, None, 0), mesh)(arm, scene, path, n, keys, resolution, margin)
+    return _sh.batch_map(one, _in_axes("_finish_batch", scene_axis), mesh)(arm, scene, path, n, keys, resolution, margin)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -597,9 +614,11 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
 
     cap = call_rows(mesh)
 
-    def call(fn: Callable, in_axes: tuple[int | None, ...], *args: Any, **kw: Any) -> Any:
-        """``fn(*args, **kw)`` in calls of at most ``cap`` rows: the arguments of ``in_axes`` 0 sliced
-        along their rows, the outputs' rows joined (numpy); one call where no cap applies."""
+    def call(name: str, *args: Any, **kw: Any) -> Any:
+        """The stage ``name`` (a module function, looked up now) on ``args`` in calls of at most ``cap``
+        rows: the arguments its :data:`ROW_AXES` mark sliced along their rows, the outputs' rows
+        joined (numpy); one call where no cap applies."""
+        fn, in_axes = globals()[name], _in_axes(name, ax)
         P = len(jax.tree.leaves(args[in_axes.index(0)])[0])
         if cap is None or P <= cap:
             return fn(*args, **kw)
@@ -639,10 +658,10 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         s, pidx = sub(idx)
         P = len(pidx)
         b, p, m = rows(q_to, P), take(params, pidx), rows(m_b[idx], P)
-        st = call(_apf_init_batch, (None, ax, 0, 0, 0, 0), arm, s, rows(q_from, P), b, p, m, config=config.apf, scene_axis=ax, mesh=mesh)
+        st = call("_apf_init_batch", arm, s, rows(q_from, P), b, p, m, config=config.apf, scene_axis=ax, mesh=mesh)
         out, live, pos = None, np.arange(len(idx)), np.arange(len(idx))  # unfinished runs and their rows
         for until in [u for u in APF_ROUNDS if u < config.apf.max_steps] + [config.apf.max_steps]:
-            st, r, running = call(_apf_advance_batch, (None, ax, 0, 0, 0, 0, None), arm, s, st, b, p, m, np.int32(until), config=config.apf,
+            st, r, running = call("_apf_advance_batch", arm, s, st, b, p, m, np.int32(until), config=config.apf,
                                   scene_axis=ax, mesh=mesh)
             r, running = _sh.host((r, running))
             if out is None:
@@ -680,11 +699,11 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         s, pidx = sub(idx)
         P = len(pidx)
         a, b, p = rows(qs[idx], P), rows(qg[idx], P), take(prm, pidx)
-        st = call(_rrt_init_batch, (None, ax, 0, 0, 0, 0, 0), arm, s, a, b, take(tk, pidx), p, rows(two[idx], P, bool), config=cfg,
+        st = call("_rrt_init_batch", arm, s, a, b, take(tk, pidx), p, rows(two[idx], P, bool), config=cfg,
                   scene_axis=ax, mesh=mesh)
         live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
         for until in [u for u in RRT_ROUNDS if u < cfg.max_iters] + [cfg.max_iters]:
-            st, rr, running = call(_rrt_grow_batch, (None, ax, 0, 0, 0, 0, None), arm, s, a, b, p, st, np.int32(until), config=cfg,
+            st, rr, running = call("_rrt_grow_batch", arm, s, a, b, p, st, np.int32(until), config=cfg,
                                    scene_axis=ax, mesh=mesh)
             rr, running = _sh.host((rr, running))
             fin_i, fin_j = live[~running[pos]], pos[~running[pos]]
@@ -726,7 +745,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             if len(short):
                 s, pidx = sub(short)
                 P = len(pidx)
-                free = _sh.host(call(_segment_batch, (None, ax, 0, 0, None, 0), arm, s, rows(tip[short], P), rows(qg[short], P),
+                free = _sh.host(call("_segment_batch", arm, s, rows(tip[short], P), rows(qg[short], P),
                                      np.float32(config.resolution), rows(m_b[short], P), scene_axis=ax, mesh=mesh))[: len(short)]
                 for i in short[free]:
                     extend(i, qg[i : i + 1])
@@ -739,7 +758,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             q_here = tip[stuck]  # a copy; this round extended only problems now REACHED
             s, pidx = sub(stuck)
             P = len(pidx)
-            q_temp, _, _ = call(_temp_batch, (None, ax, 0, 0, 0, 0), arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx),
+            q_temp, _, _ = call("_temp_batch", arm, s, rows(q_here, P), rows(qg[stuck], P), take(params, pidx),
                                 rows(m_b[stuck], P), scene_axis=ax, mesh=mesh)
             q_temp = np.where(to_goal[stuck, None], qg[stuck], _sh.host(q_temp)[: len(stuck)])
             to_goal[stuck] = False
@@ -791,7 +810,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     if method == "research" and len(reached):  # the field and lattice check sparsely: re-check, IRRT re-plans misses
         s, pidx = sub(reached)
         P = len(pidx)
-        free = _sh.host(call(_path_free_batch, (None, ax, 0, 0, None, 0), arm, s, rows(path[reached], P), rows(count[reached], P, np.int32),
+        free = _sh.host(call("_path_free_batch", arm, s, rows(path[reached], P), rows(count[reached], P, np.int32),
                              np.float32(config.resolution), rows(m_b[reached], P), scene_axis=ax, mesh=mesh))[: len(reached)]
         status[reached[~free]] = Status.PATH_IN_COLLISION
         reached = reached[free]
@@ -815,7 +834,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
     def finish(idx: np.ndarray) -> dict:
         s, pidx = sub(idx)
         P = len(pidx)
-        f = call(_finish_batch, (None, ax, 0, 0, 0, None, 0), arm, s, rows(path[idx], P), rows(count[idx], P, np.int32), take(keys, pidx),
+        f = call("_finish_batch", arm, s, rows(path[idx], P), rows(count[idx], P, np.int32), take(keys, pidx),
                  np.float32(config.resolution), rows(m_b[idx], P), scene_axis=ax, n_out=W, do_smooth=config.smooth, mesh=mesh)
         return jax.tree.map(lambda x: np.array(x[: len(idx)]), _sh.host(f))
 
