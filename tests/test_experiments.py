@@ -34,7 +34,7 @@ def test_experiments_found():
 # Scripts whose --small run takes seconds. The others plan with the full pipeline, and compiling it
 # for each script's shapes takes minutes on a 2-core CPU, so their smoke runs are marked slow
 # (`pytest -m slow` runs them all).
-QUICK = {"01_collision_throughput", "19_kernel_ab"}
+QUICK = {"01_collision_throughput", "19_kernel_ab", "20_kernel_sass"}
 
 
 @pytest.mark.parametrize("name", [n if n in QUICK else pytest.param(n, marks=pytest.mark.slow) for n in NAMES])

@@ -176,3 +176,28 @@ def test_a_padded_scene_with_holes_answers_as_is_free(ur5, rng):
     # The last slot's sphere alone decides some configurations: without it they are free.
     last_off = scene.replace(sphere_mask=jnp.asarray(scene.sphere_mask).at[k - 1].set(False))
     assert (np.asarray(fused.is_free(ur5, last_off, q, 0.01)) & ~got).sum() > 0
+
+
+def test_self_pairs_in_any_order_and_orientation(ur5, rng):
+    """The kernel groups the self pairs by their first sphere and reduces each group as one maximum: the
+    same pairs shuffled, half of them written (j, i), answer as ``is_free`` of the arm as given, and a
+    single pair that is in contact still counts."""
+    pairs = np.asarray(ur5.self_pair)
+    mixed = pairs[rng.permutation(len(pairs))]
+    mixed[::2] = mixed[::2, ::-1]
+    arm = ur5.replace(self_pair=jnp.asarray(mixed))
+    scene = jp.scenes.from_primitives()
+    q = rng.uniform(np.asarray(ur5.lower), np.asarray(ur5.upper), (400, 6)).astype(np.float32)
+    got, want = np.asarray(fused.is_free(arm, scene, q)), np.asarray(jp.is_free(ur5, scene, q))
+    d_self = _distances(ur5, scene, q)[1]
+    clear = np.abs(d_self) > 1e-5
+    np.testing.assert_array_equal(got[clear], want[clear])
+    assert 20 < int(got.sum()) < 380  # both answers occur
+    # One pair alone: the arm whose only self pair is the one in contact flags exactly those configurations.
+    c = np.asarray(jp.kinematics.sphere_centers(ur5, q))
+    r = np.asarray(ur5.sphere_radius)
+    i, j = pairs[int(np.argmax([np.sum(np.linalg.norm(c[:, a] - c[:, b], axis=-1) < r[a] + r[b]) for a, b in pairs]))]
+    one = ur5.replace(self_pair=jnp.asarray([[j, i]]))
+    touch = np.linalg.norm(c[:, i] - c[:, j], axis=-1) - r[i] - r[j]
+    sure = np.abs(touch) > 1e-5
+    np.testing.assert_array_equal(np.asarray(fused.is_free(one, scene, q))[sure], (touch > 0)[sure])
