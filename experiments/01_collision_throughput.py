@@ -16,7 +16,8 @@ Configurations: uniform within the joint limits. Batches 1 … 1M; past ``--chun
 ``lax.map`` runs the fused kernel chunk by chunk (bounded memory).
 
 Each row: compile time (``jit(...).lower(q).compile()``, apart), the median of ``--repeats`` warm
-calls, configurations per second, the FLOPs per configuration (an analytic count of the useful
+calls (on a GPU after half a second of back-to-back calls, ``_bench.warm_up``, so the card has left
+its idle clock), configurations per second, the FLOPs per configuration (an analytic count of the useful
 arithmetic — FK, sphere centres, sphere–obstacle and self-pair distances — and XLA's own count
 from the compiled HLO), and the achieved fraction of the device's FP32 peak (the H100's 67
 TFLOP/s non-tensor FP32 unless the device kind says otherwise; on CPU an estimate from cores,
@@ -99,6 +100,7 @@ def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, che
     jax.block_until_ready(compiled(scene, q))
     warm = time.perf_counter() - t0
     reps = repeats if warm < 1.0 else max(2, min(repeats, int(8.0 / warm)))  # big CPU batches: fewer repeats
+    _bench.warm_up(lambda: jax.block_until_ready(compiled(scene, q)))
     _, times = _bench.timed(lambda: jax.block_until_ready(compiled(scene, q)), reps)
     med = float(np.median(times))
     xla = _xla_flops(compiled) if batch <= chunk and check not in FUSED else None

@@ -4,7 +4,8 @@ Each variant is a copy of ``jaxplan/fused.py`` (``label=path``, e.g. the file of
 ``git show <rev>:jaxplan/fused.py > old_fused.py``), optionally with ``is_free`` keywords
 (``label=path:block=64,num_warps=2``). Every variant checks the same configurations (uniform within
 the joint limits) against 01's random-sphere scenes; the warm calls of the variants alternate, so a
-drift of the machine reaches them all alike. Per variant and batch: compile time (apart), the median
+drift of the machine reaches them all alike, after half a second of them back to back on a GPU
+(``_bench.warm_up``: the card leaves its idle clock). Per variant and batch: compile time (apart), the median
 warm call, configurations per second, the ratio to the first variant, and how many configurations it
 answers otherwise than :func:`jaxplan.is_free`.
 
@@ -83,6 +84,7 @@ def main(argv=None) -> dict:
                              "compile_s": time.perf_counter() - t0, "disagree_with_is_free": int(np.sum(np.asarray(c(scene, q)) != ref))})
                 compiled.append(c)
             times = [[] for _ in variants]
+            _bench.warm_up(lambda: [jax.block_until_ready(c(scene, q)) for c in compiled])
             for _ in range(args.repeats):  # alternate the variants
                 for i, c in enumerate(compiled):
                     t0 = time.perf_counter()

@@ -165,6 +165,26 @@ def device_info() -> dict[str, Any]:
     }
 
 
+#: Seconds of back-to-back calls before a GPU timing: an idle GPU runs at a low clock (345 MHz seen on
+#: the device tool's H100, 1,980 MHz under load) and a few millisecond-long calls do not raise it, so
+#: without this a short kernel's timed calls ran at a clock between the two.
+GPU_WARM_UP_S = 0.5
+
+
+def warm_up(fn: Callable[[], Any], seconds: float | None = None) -> int:
+    """Calls ``fn`` (which must block until its result is ready) back to back for ``seconds`` (default
+    :data:`GPU_WARM_UP_S`) where JAX's default device is a GPU; elsewhere not at all. Returns the calls made."""
+    import jax
+
+    if jax.default_backend() != "gpu":
+        return 0
+    end, n = time.perf_counter() + (GPU_WARM_UP_S if seconds is None else seconds), 0
+    while time.perf_counter() < end:
+        fn()
+        n += 1
+    return n
+
+
 def timed(fn: Callable[[], Any], repeats: int) -> tuple[Any, list[float]]:
     """Runs ``fn`` ``repeats`` times; returns the last result and the wall times, s."""
     times, out = [], None

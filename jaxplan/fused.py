@@ -222,15 +222,37 @@ def _centres(c: dict[str, Any], q: list[Array]) -> list[tuple[Any, Any, Any]]:
     return out
 
 
+def _tree_max(xs: list[Array]) -> Array:
+    """The maximum of [BLOCK] arrays as a balanced tree (depth log2 of their number, not a chain)."""
+    while len(xs) > 1:
+        xs = [jnp.maximum(xs[k], xs[k + 1]) if k + 1 < len(xs) else xs[k] for k in range(0, len(xs), 2)]
+    return xs[0]
+
+
+def _pairs_by_first(pairs: np.ndarray) -> list[tuple[int, list[int]]]:
+    """Self pairs grouped by their first sphere, in order: ``[(i, [j, ...]), ...]``."""
+    out: dict[int, list[int]] = {}
+    for i, j in np.asarray(pairs, np.int64).tolist():
+        out.setdefault(i, []).append(j)
+    return sorted(out.items())
+
+
 def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q_ref, margin_ref, *refs):
     """One block of configurations: one int32 flag of contact, or-ed with each test's answer.
 
     ``slots``: each kind's capacity, the loop's static trip count (the tables' columns are padded to
-    a power of two). Measured on an H100 at 2²⁰ configurations (``experiments/19_kernel_ab.py``, the
-    forms in one process): accumulating the answers into that integer ran 1.4–1.6x faster than one
-    boolean reduction of all the self pairs, and 1.3–1.8x faster than float ``g >= 0`` maxima (as
-    chains or as balanced trees); a loop to a traced count of the slots in use, 1.1–1.3x slower
-    than to the static capacity.
+    a power of two). The self pairs come first, while only the centres are live: after the obstacle
+    loop their straight-line code spilled ~1.7 KB a thread to local memory in the ``triton``
+    package's build of the kernel for sm_90a (255 registers; ``experiments/20_kernel_sass.py``),
+    and none before it. Each sphere's pairs, and each sphere obstacle's spheres, reduce as a balanced
+    tree of maxima compared once (``max_j g_j >= t`` for ``g_j >= t``), not as a compare, a select
+    and an integer or per test: that build runs ~8,400 instructions a configuration against ~11,700
+    at 20 obstacles. On an H100 (``experiments/19_kernel_ab.py``, 2²⁰ configurations, one process)
+    the two forms' calls took 0.78 against 0.87 ms at 20 obstacles and the same at 64; the GPU's
+    compile of the kernel 5.4 against 6.6 s. Before (session 32, same experiment): the int32 flag
+    ran 1.4–1.6x faster than one boolean reduction of all the self pairs, and 1.3–1.8x faster than
+    float ``g >= 0`` maxima of every test after the obstacle loop; a loop to a traced count of the
+    slots in use, 1.1–1.3x slower than to the static capacity.
     """
     *tables, out_ref = refs
     tab = dict(zip(kinds, tables))
@@ -244,8 +266,12 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q
         x, y, z = (jnp.full_like(q[0], v) if isinstance(v, float) else v for v in (x, y, z))
         cen[k] = (x, y, z, 0.5 * (x * x + y * y + z * z - radius[k] * radius[k]))  # and a_p = (|p|² − r²) / 2
     hit = jnp.zeros(q[0].shape, jnp.int32)
+    for i, js in _pairs_by_first(c["pairs"]):  # |c_i − c_j|² <= (r_i + r_j)²  <=>  max_j c_i·c_j − (a_j − r_i r_j) >= a_i
+        a = cen[i]
+        g = _tree_max([a[0] * b[0] + (a[1] * b[1] + (a[2] * b[2] - (b[3] - radius[i] * radius[j]))) for j in js for b in [cen[j]]])
+        hit = hit | (g >= a[3]).astype(jnp.int32)
 
-    def over_slots(kind: str, n_slots: int, test, hit):
+    def over_slots(kind: str, n_slots: int, hit):
         ref = tab[kind]
         rows = _FIELDS[kind]
         prep = preps.get(kind, lambda v: v)
@@ -254,7 +280,11 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q
             v = [ref[i, j] for i in range(rows)]
             act = v[-1] > 0.5
             v = prep(v)
-            h = functools.reduce(jnp.logical_or, [test(v, p, r) for p, r in zip(cen, radius)])
+            if kind in scores:  # contact <=> some arm sphere scores >= the threshold: their maximum compared once
+                score, threshold = scores[kind]
+                h = _tree_max([score(v, p, r) for p, r in zip(cen, radius)]) >= threshold(v)
+            else:
+                h = functools.reduce(jnp.logical_or, [tests[kind](v, p, r) for p, r in zip(cen, radius)])
             return hit | (h & act).astype(jnp.int32)
 
         return jax.lax.fori_loop(0, n_slots, body, hit)  # the scene's capacity, not the table's padding
@@ -270,8 +300,8 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q
         Rm = v[3] + m
         return v[:3] + [Rm, 0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - Rm * Rm)]
 
-    def sphere(v, p, r):  # |p − c|² <= (R + m + r)²  <=>  p·c + (R + m)·r − a_p >= b
-        return p[0] * v[0] + (p[1] * v[1] + (p[2] * v[2] + (v[3] * r - p[3]))) >= v[4]
+    def sphere_score(v, p, r):  # |p − c|² <= (R + m + r)²  <=>  p·c + (R + m)·r − a_p >= b
+        return p[0] * v[0] + (p[1] * v[1] + (p[2] * v[2] + (v[3] * r - p[3])))
 
     def capsule(v, p, r):
         pa = (p[0] - v[0], p[1] - v[1], p[2] - v[2])
@@ -300,16 +330,14 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q
         return s2 <= t * t
 
     preps = {"sphere": sphere_prep}
-    tests = {"sphere": sphere, "capsule": capsule, "box": box, "cylinder": cylinder, "ellipsoid": ellipsoid}
+    scores = {"sphere": (sphere_score, lambda v: v[4])}
+    tests = {"capsule": capsule, "box": box, "cylinder": cylinder, "ellipsoid": ellipsoid}
     for kind, n_slots in zip(kinds[:-1], slots):
-        hit = over_slots(kind, n_slots, tests[kind], hit)
+        hit = over_slots(kind, n_slots, hit)
     g = tab["ground"]
     gz, present = g[0, 0], g[1, 0] > 0.5
     ground = functools.reduce(jnp.logical_or, [p[2] - r <= gz + m for p, r in zip(cen, radius)])
     hit = hit | (ground & present).astype(jnp.int32)
-    for i, j in c["pairs"]:  # |c_i − c_j|² <= (r_i + r_j)²  <=>  c_i·c_j >= a_i + a_j − r_i r_j
-        a, b = cen[i], cen[j]
-        hit = hit | (a[0] * b[0] + (a[1] * b[1] + (a[2] * b[2] - (a[3] + (b[3] - radius[i] * radius[j])))) >= 0.0).astype(jnp.int32)
     out_ref[:] = (ok & (hit == 0)).astype(jnp.int32)
 
 
