@@ -84,7 +84,7 @@ def main(argv=None) -> dict:
                              "compile_s": time.perf_counter() - t0, "disagree_with_is_free": int(np.sum(np.asarray(c(scene, q)) != ref))})
                 compiled.append(c)
             times = [[] for _ in variants]
-            _bench.warm_up(lambda: [jax.block_until_ready(c(scene, q)) for c in compiled])
+            _bench.warm_up(lambda cs=compiled, s=scene, x=q: [jax.block_until_ready(c(s, x)) for c in cs])
             for _ in range(args.repeats):  # alternate the variants
                 for i, c in enumerate(compiled):
                     t0 = time.perf_counter()
