@@ -136,7 +136,7 @@ def main(argv=None) -> dict:
     if args.checks is None:
         args.checks = ["is_free", "clearance"] + (["is_fused"] if dev.get("platform") == "gpu" else [])
     peak = args.peak_tflops * 1e12 if args.peak_tflops else dev["fp32_peak_flops"]
-    batches = [b for b in BATCHES if b <= args.max_batch]
+    batches = [b for b in BATCHES if b < args.max_batch] + [args.max_batch]  # a --max-batch off the ladder is measured too
     rows = []
     print(f"{arm.name}: {arm.n_spheres} spheres, {int(arm.self_pair.shape[0])} self pairs; {dev['device']}")
     print(f"{'check':>9} {'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>10} {'configs/s':>12} {'FLOP/cfg':>9} {'% peak':>7}")

@@ -12,7 +12,9 @@ obstacle loop's body, and an estimate of the instructions one configuration exec
 count plus the loop body once more per extra obstacle slot (the sine/cosine slow paths are counted
 though a joint angle within ±2π never takes them). The estimate is a compiler-side count, not a
 timing: ``experiments/19_kernel_ab.py`` on the GPU decides. The Triton and ptxas versions here need
-not be the ones inside the GPU machine's jaxlib.
+not be the ones inside the GPU machine's jaxlib, and they differ in effect: in session 33 this build
+of the landed form ran ~8,400 instructions a configuration against ~11,700 for the form before it,
+yet on an H100 (jax 0.11.2) the two kernels took 427 and 430 µs for 2²⁰ configurations (``ncu``).
 
   python experiments/20_kernel_sass.py                                  # the installed kernel
   python experiments/20_kernel_sass.py --variants new=jaxplan/fused.py old=old_fused.py

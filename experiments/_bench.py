@@ -165,9 +165,9 @@ def device_info() -> dict[str, Any]:
     }
 
 
-#: Seconds of back-to-back calls before a GPU timing: an idle GPU runs at a low clock (345 MHz seen on
-#: the device tool's H100, 1,980 MHz under load) and a few millisecond-long calls do not raise it, so
-#: without this a short kernel's timed calls ran at a clock between the two.
+#: Seconds of back-to-back calls before a GPU timing: an idle GPU sits at a low clock (345 MHz read on
+#: the device tool's H100 and H200 before a run, 1,980 MHz under load), and a timing of a few calls
+#: of a millisecond each would start from it.
 GPU_WARM_UP_S = 0.5
 
 

@@ -247,9 +247,11 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q
     and none before it. Each sphere's pairs, and each sphere obstacle's spheres, reduce as a balanced
     tree of maxima compared once (``max_j g_j >= t`` for ``g_j >= t``), not as a compare, a select
     and an integer or per test: that build runs ~8,400 instructions a configuration against ~11,700
-    at 20 obstacles. On an H100 (``experiments/19_kernel_ab.py``, 2²⁰ configurations, one process)
-    the two forms' calls took 0.78 against 0.87 ms at 20 obstacles and the same at 64; the GPU's
-    compile of the kernel 5.4 against 6.6 s. Before (session 32, same experiment): the int32 flag
+    at 20 obstacles. The GPU's own build (XLA's Triton) runs as fast as the form before, not faster
+    (2²⁰ configurations, 20 obstacles: H100 kernel 427 against 430 µs under ``ncu``, 255 registers
+    and 12.5 % occupancy for both, issue slots 79–81 % busy; calls 0.87 against 0.88 ms on an
+    H200, ``experiments/19_kernel_ab.py``), but it compiles faster: 5.3–5.4 against 6.5–7.0 s on
+    the H100, 7.6 against 11.3 s on the H200. Before (session 32, same experiment): the int32 flag
     ran 1.4–1.6x faster than one boolean reduction of all the self pairs, and 1.3–1.8x faster than
     float ``g >= 0`` maxima of every test after the obstacle loop; a loop to a traced count of the
     slots in use, 1.1–1.3x slower than to the static capacity.
