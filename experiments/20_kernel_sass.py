@@ -132,8 +132,8 @@ def main(argv=None) -> dict:
         row = {"variant": label, "file": mod.__file__, "kwargs": kw, "obstacles": args.obstacles,
                "ttir_ops": sum(1 for ln in ttir.splitlines() if re.match(r"\s+(%\S+ = )?\w+\.\w+", ln))}
         if has_triton:
-            block = kw.get("block", min(mod.BLOCK, max(16, 1 << (args.batch - 1).bit_length())))
-            row.update(sass_stats(ttir, kw.get("num_warps", max(1, block // 32)), scene.capacity("sphere")))
+            _, num_warps = jp.fused.launch_shape(args.batch, kw.get("block"), kw.get("num_warps"))
+            row.update(sass_stats(ttir, num_warps, scene.capacity("sphere")))
         rows.append(row)
         g = lambda k, row=row: str(row.get(k, "-"))
         print(f"{label:>12} {row['ttir_ops']:>7} {g('registers'):>5} {g('stack_bytes'):>8} {g('sass_instructions'):>6} "

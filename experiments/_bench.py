@@ -171,14 +171,14 @@ def device_info() -> dict[str, Any]:
 GPU_WARM_UP_S = 0.5
 
 
-def warm_up(fn: Callable[[], Any], seconds: float | None = None) -> int:
-    """Calls ``fn`` (which must block until its result is ready) back to back for ``seconds`` (default
-    :data:`GPU_WARM_UP_S`) where JAX's default device is a GPU; elsewhere not at all. Returns the calls made."""
+def warm_up(fn: Callable[[], Any]) -> int:
+    """Calls ``fn`` (which must block until its result is ready) back to back for :data:`GPU_WARM_UP_S`
+    where JAX's default device is a GPU; elsewhere not at all. Returns the calls made."""
     import jax
 
     if jax.default_backend() != "gpu":
         return 0
-    end, n = time.perf_counter() + (GPU_WARM_UP_S if seconds is None else seconds), 0
+    end, n = time.perf_counter() + GPU_WARM_UP_S, 0
     while time.perf_counter() < end:
         fn()
         n += 1

@@ -347,6 +347,20 @@ def _on_gpu() -> bool:
     return jax.default_backend() == "gpu"
 
 
+def launch_shape(n_configs: int, block: int | None = None, num_warps: int | None = None) -> tuple[int, int]:
+    """(configurations a kernel program, GPU warps a program) for a call of ``n_configs``: the given
+    values, else :func:`is_free`'s defaults (``BLOCK``, or the power of two that holds a smaller call,
+    at least 16; one warp per 32 configurations).
+
+    Raises:
+      InputError: ``block`` not a power of two.
+    """
+    block = min(BLOCK, max(16, _pow2(n_configs))) if block is None else block
+    if not (isinstance(block, int) and block >= 1 and block & (block - 1) == 0):
+        raise InputError(f"block must be a power of two >= 1, got {block!r}")
+    return block, max(1, block // 32) if num_warps is None else num_warps
+
+
 def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, block: int | None = None, num_warps: int | None = None,
             interpret: bool | None = None) -> Array:
     """[...] bool: :func:`jaxplan.geometry.is_free` (limits, obstacle clearance ``> margin``, no self-contact) in one kernel.
@@ -377,10 +391,7 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
     check_clearance_margin(margin)
     lead = q.shape[:-1]
     N = int(np.prod(lead, dtype=np.int64))
-    block = min(BLOCK, max(16, _pow2(N))) if block is None else block
-    if not (isinstance(block, int) and block >= 1 and block & (block - 1) == 0):
-        raise InputError(f"block must be a power of two >= 1, got {block!r}")
-    num_warps = max(1, block // 32) if num_warps is None else num_warps
+    block, num_warps = launch_shape(N, block, num_warps)
     c = (arm.collision_kernel or ArmKernel(arm)).constants
     Np = max(block, -(-N // block) * block)
     qT = jnp.zeros((_pow2(n), Np), jnp.float32).at[:n, :N].set(q.reshape(N, n).astype(jnp.float32).T)
