@@ -17,7 +17,9 @@ Configurations: uniform within the joint limits. Batches 1 … 1M; past ``--chun
 
 Each row: compile time (``jit(...).lower(q).compile()``, apart), the median of ``--repeats`` warm
 calls (on a GPU after half a second of back-to-back calls, ``_bench.warm_up``, so the card has left
-its idle clock), configurations per second, the FLOPs per configuration (an analytic count of the useful
+its idle clock), configurations per second, the same for a stream of calls (``--repeats`` calls
+enqueued back to back and waited for together, ``_bench.streamed``: a Monte-Carlo run's batches, where
+JAX's asynchronous dispatch hides each call's host launch and wake-up, ~0.25 ms on the H100), the FLOPs per configuration (an analytic count of the useful
 arithmetic — FK, sphere centres, sphere–obstacle and self-pair distances — and XLA's own count
 from the compiled HLO), and the achieved fraction of the device's FP32 peak (the H100's 67
 TFLOP/s non-tensor FP32 unless the device kind says otherwise; on CPU an estimate from cores,
@@ -103,9 +105,10 @@ def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, che
     _bench.warm_up(lambda: jax.block_until_ready(compiled(scene, q)))
     _, times = _bench.timed(lambda: jax.block_until_ready(compiled(scene, q)), reps)
     med = float(np.median(times))
+    stream = float(np.median(_bench.streamed(lambda: compiled(scene, q), reps, rounds=3 if reps * warm < 1.0 else 1)))
     xla = _xla_flops(compiled) if batch <= chunk and check not in FUSED else None
     out = {"check": check, "batch": batch, "compile_s": compile_s, "median_s": med, "min_s": float(min(times)), "repeats": reps,
-           "configs_per_s": batch / med, "xla_flops_per_config": xla / batch if xla else None}
+           "configs_per_s": batch / med, "streamed_s": stream, "streamed_configs_per_s": batch / stream, "xla_flops_per_config": xla / batch if xla else None}
     if check in FUSED:  # the same answers as jaxplan.is_free on these configurations?
         ref = jax.jit(lambda s, q: jax.lax.map(lambda x: CHECKS["is_free"](arm, s, x), q, batch_size=min(batch, 1 << 16)))(scene, q)
         out["disagree_with_is_free"] = int(np.sum(np.asarray(compiled(scene, q)) != np.asarray(ref)))
@@ -139,7 +142,7 @@ def main(argv=None) -> dict:
     batches = [b for b in BATCHES if b < args.max_batch] + [args.max_batch]  # a --max-batch off the ladder is measured too
     rows = []
     print(f"{arm.name}: {arm.n_spheres} spheres, {int(arm.self_pair.shape[0])} self pairs; {dev['device']}")
-    print(f"{'check':>9} {'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>10} {'configs/s':>12} {'FLOP/cfg':>9} {'% peak':>7}")
+    print(f"{'check':>9} {'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>10} {'configs/s':>12} {'streamed':>10} {'FLOP/cfg':>9} {'% peak':>7}")
     for n_obs in args.obstacles:
         scene = random_scene(arm, n_obs, seed=n_obs)
         fl = analytic_flops(arm, n_obs)
@@ -151,7 +154,7 @@ def main(argv=None) -> dict:
             rows.append(r)
             pct = f"{100 * r['roofline_fraction']:.2f}" if peak else "-"
             dis = f" {r['disagree_with_is_free']} differ from is_free" if "disagree_with_is_free" in r else ""
-            print(f"{check:>9} {n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {fl:>9} {pct:>7}{dis}")
+            print(f"{check:>9} {n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {r['streamed_configs_per_s']:>10.3g} {fl:>9} {pct:>7}{dis}")
             _write(args, arm, arm_label, peak, dev, rows)  # after every batch: a run cut short keeps what it measured
     return _write(args, arm, arm_label, peak, dev, rows)
 

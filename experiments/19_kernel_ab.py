@@ -6,8 +6,9 @@ Each variant is a copy of ``jaxplan/fused.py`` (``label=path``, e.g. the file of
 the joint limits) against 01's random-sphere scenes; the warm calls of the variants alternate, so a
 drift of the machine reaches them all alike, after half a second of them back to back on a GPU
 (``_bench.warm_up``: the card leaves its idle clock). Per variant and batch: compile time (apart), the median
-warm call, configurations per second, the ratio to the first variant, and how many configurations it
-answers otherwise than :func:`jaxplan.is_free`.
+warm call, configurations per second, the ratio to the first variant, the same for streams of calls
+(``--repeats`` calls enqueued back to back and waited for together, ``_bench.streamed``, three streams
+a variant, alternating), and how many configurations it answers otherwise than :func:`jaxplan.is_free`.
 
 ``--second-program``: the compile time of a second jitted program around the same kernel (the first
 variant), to see whether a kernel compiled once is reused by the next program that calls it.
@@ -69,7 +70,7 @@ def main(argv=None) -> dict:
     variants = [load_variant(v) for v in args.variants]
     rows, extra = [], {}
     print(f"{arm.name}: {arm.n_spheres} spheres, {int(arm.self_pair.shape[0])} self pairs; {dev['device']}")
-    print(f"{'variant':>12} {'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>9} {'configs/s':>11} {'ratio':>6} {'differ':>6}")
+    print(f"{'variant':>12} {'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>9} {'configs/s':>11} {'ratio':>6} {'stream ms':>9} {'ratio':>6} {'differ':>6}")
     for n_obs in args.obstacles:
         scene = _random_scene(arm, n_obs, seed=n_obs)
         for b in args.batches:
@@ -90,11 +91,17 @@ def main(argv=None) -> dict:
                     t0 = time.perf_counter()
                     jax.block_until_ready(c(scene, q))
                     times[i].append(time.perf_counter() - t0)
-            for r, t in zip(here, times):
-                r.update(times_s=t, median_s=float(np.median(t)), configs_per_s=b / float(np.median(t)))
+            stream = [[] for _ in variants]
+            for _ in range(3):  # streams of --repeats calls, the variants alternating
+                for i, c in enumerate(compiled):
+                    stream[i] += _bench.streamed(lambda c=c, s=scene, x=q: c(s, x), args.repeats)
+            for r, t, st in zip(here, times, stream):
+                r.update(times_s=t, median_s=float(np.median(t)), configs_per_s=b / float(np.median(t)),
+                         streamed_times_s=st, streamed_s=float(np.median(st)), streamed_configs_per_s=b / float(np.median(st)))
                 r["ratio_to_first"] = here[0]["median_s"] / r["median_s"]
+                r["streamed_ratio_to_first"] = here[0]["streamed_s"] / r["streamed_s"]
                 print(f"{r['variant']:>12} {n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>9.3f} {r['configs_per_s']:>11.3g} "
-                      f"{r['ratio_to_first']:>6.2f} {r['disagree_with_is_free']:>6}")
+                      f"{r['ratio_to_first']:>6.2f} {1e3 * r['streamed_s']:>9.3f} {r['streamed_ratio_to_first']:>6.2f} {r['disagree_with_is_free']:>6}")
             rows += here
             _bench.write_json(args.out, NAME, {"experiment": NAME, "command": _bench.command_line(), "arm": arm.name,
                                                "arm_source": arm_label, **dev, "rows": rows, **extra})

@@ -195,6 +195,20 @@ def timed(fn: Callable[[], Any], repeats: int) -> tuple[Any, list[float]]:
     return out, times
 
 
+def streamed(fn: Callable[[], Any], calls: int, rounds: int = 1) -> list[float]:
+    """Seconds a call of ``fn`` (which must *not* block) when ``calls`` calls are enqueued back to back
+    and waited for together, one figure a round: the throughput of a stream of batches, where JAX's
+    asynchronous dispatch hides each call's host launch and wake-up behind the device's work."""
+    import jax
+
+    times = []
+    for _ in range(max(1, rounds)):
+        t0 = time.perf_counter()
+        jax.block_until_ready([fn() for _ in range(max(1, calls))])
+        times.append((time.perf_counter() - t0) / max(1, calls))
+    return times
+
+
 def stats(x: Any) -> dict[str, float | None]:
     """Median, 95th percentile, min and count of a list of numbers (None when empty)."""
     a = np.asarray([v for v in np.ravel(np.asarray(x, float)) if np.isfinite(v)])

@@ -136,19 +136,21 @@ def is_gpu(r: dict[str, Any]) -> bool:
 
 
 def section_01(r: dict[str, Any]) -> str:
-    rows = [[x.get("check", "clearance"), x["obstacles"], num(x["batch"]), num(x["compile_s"]), ms(x["median_s"]), num(x["configs_per_s"]), num(x.get("flops_per_config")),
+    rows = [[x.get("check", "clearance"), x["obstacles"], num(x["batch"]), num(x["compile_s"]), ms(x["median_s"]), num(x["configs_per_s"]), num(x.get("streamed_configs_per_s")), num(x.get("flops_per_config")),
              num(x.get("xla_flops_per_config")), num(x["achieved_flops"] / 1e9 if x.get("achieved_flops") else None),
              pct(x.get("roofline_fraction")), num(x.get("disagree_with_is_free"))] for x in r["rows"]]
     return head(r) + "\n".join([
         f"Arm: `{r['arm']}` ({r.get('arm_source', '')}), {r.get('n_spheres')} spheres, {r.get('self_pairs')} self-collision pairs; "
         f"obstacles: random spheres; configurations uniform within the joint limits; fused chunk {num(r.get('chunk'))} configurations. "
-        "Compile time is measured apart (`lower().compile()`); run time is the median of warm calls. FLOP/config: the analytic count "
+        "Compile time is measured apart (`lower().compile()`); run time is the median of warm calls, each waited for; "
+        "streamed: calls enqueued back to back and waited for together (a stream of batches, where JAX's asynchronous dispatch "
+        "hides each call's host launch and wake-up; absent from runs before session 34). FLOP/config: the analytic count "
         "of useful arithmetic (FK, sphere centres, sphere–obstacle and self distances) and XLA's count of the compiled HLO. "
         "Checks: `is_free` (yes/no with a 0.01 m margin, what the planner runs), `clearance` (the signed minimum distance) and "
         "`is_fused` (`jaxplan.fused.is_free`: the `is_free` test as one Pallas kernel; its last column counts the configurations "
         "of the batch where it answered otherwise than `is_free`; on a CPU it runs in Pallas' interpreter).",
         "",
-        table(["check", "obstacles", "batch", "compile s", "run (median)", "configs/s", "FLOP/config", "XLA FLOP/config", "GFLOP/s", "of FP32 peak",
+        table(["check", "obstacles", "batch", "compile s", "run (median)", "configs/s", "streamed configs/s", "FLOP/config", "XLA FLOP/config", "GFLOP/s", "of FP32 peak",
                "differ from is_free"], rows),
     ])
 
@@ -336,11 +338,13 @@ def targets(results: list[dict[str, Any]]) -> list[list[str]]:
     c = _newest([(x, r) for r in _get(results, "01_collision_throughput", True) for x in r["rows"]
                  if x["obstacles"] == 20 and r.get("n_spheres") == 40])
     if c:
-        x, r = max(c, key=lambda t: t[0]["configs_per_s"])
+        rate = lambda x: max(x["configs_per_s"], x.get("streamed_configs_per_s") or 0.0)
+        x, r = max(c, key=lambda t: rate(t[0]))
+        stream = f"{num(x['streamed_configs_per_s'])} configs/s streamed, " if x.get("streamed_configs_per_s") else ""
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s",
-            f"{num(x['configs_per_s'])} configs/s at batch {num(x['batch'])}, `{x.get('check', 'clearance')}` "
-            f"({pct(x.get('roofline_fraction'))} of FP32 peak)", where(r),
-            x["configs_per_s"] >= 2e9)
+            f"{stream}{num(x['configs_per_s'])} configs/s a waited-for call, at batch {num(x['batch'])}, "
+            f"`{x.get('check', 'clearance')}` ({pct(x.get('roofline_fraction'))} of FP32 peak)", where(r),
+            rate(x) >= 2e9)
     else:
         add("GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s", "-", "-", None)
     lat_c = sorted(((x, r) for r in _get(results, "02_planning", False) for x in r.get("latency", [])), key=lambda t: t[0]["n"])

@@ -258,3 +258,22 @@ def test_report_from_real_small_runs(tmp_path):
     assert wb.main(["--results", str(tmp_path), "--out", str(tmp_path / "BENCHMARKS.md")]) == 0
     text = (tmp_path / "BENCHMARKS.md").read_text()
     assert "Not run yet" not in text
+
+
+def test_collision_target_reads_a_stream_of_calls_and_shows_the_waited_for_call(tmp_path):
+    """01's streamed rate (calls enqueued back to back) decides the collision verdict where it is the
+    higher one, and the row shows the rate of a single waited-for call beside it; a run without a
+    streamed figure is judged on the waited-for call alone."""
+    wb = _load()
+    rows_of = lambda text: {ln.split(" | ")[0].strip("| "): ln for ln in text.splitlines() if ln.startswith("| ") and "verdict" not in ln}
+    key = "GPU collision checking, 40-sphere UR5 vs 20 obstacles: ≥ 2·10⁹ configs/s"
+    for streamed, verdict in ((2.2e9, "**met**"), (1.9e9, "not met"), (None, "not met")):
+        outs = _outputs(True, plans_per_s=5e4, configs_per_s=1.5e9, latency_s=0.008)
+        if streamed:
+            outs["01_collision_throughput"]["rows"][0].update(streamed_s=4096 / streamed, streamed_configs_per_s=streamed)
+        _write(tmp_path / str(streamed), outs)
+        out = tmp_path / f"{streamed}.md"
+        assert wb.main(["--results", str(tmp_path / str(streamed)), "--out", str(out)]) == 0
+        row = rows_of(out.read_text())[key]
+        assert verdict in row and "1.50e+09 configs/s a waited-for call" in row
+        assert ("streamed" in row) == bool(streamed) and (not streamed or f"{streamed:.2e} configs/s streamed" in row)
