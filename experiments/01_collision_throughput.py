@@ -87,6 +87,18 @@ CHECKS = {
 FUSED = ("is_fused",)  # checks that tile their own batch (no lax.map chunks)
 
 
+def boundary_gap(arm: jp.Arm, scene: jp.Scene, q, margin: float) -> float:
+    """The largest, over configurations ``q``, of each one's nearest approach to a decision of
+    ``is_free``: ``min(|d_obstacle − margin|, |d_self|)`` over all its sphere tests, m (float32 distances).
+    Configurations that two checks answer differently should all lie within float32 rounding
+    of a contact (``jaxplan.fused``: ~1 µm)."""
+    c = np.asarray(jp.kinematics.sphere_centers(arm, q), np.float64)
+    d_obs = np.asarray(jp.geometry.obstacle_distances(scene, c.astype(np.float32), arm.sphere_radius), np.float64)
+    d_self = np.asarray(jp.geometry.self_distances(arm, c.astype(np.float32)), np.float64)
+    gap = np.minimum(np.abs(d_obs - margin).min(-1).min(-1), np.abs(d_self).min(-1))
+    return float(gap.max())
+
+
 def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, check: str = "clearance", **kw) -> dict:
     def one(s, q):
         return CHECKS[check](arm, s, q, **kw)
@@ -111,7 +123,9 @@ def measure(arm, scene, batch: int, repeats: int, chunk: int, seed: int = 0, che
            "configs_per_s": batch / med, "streamed_s": stream, "streamed_configs_per_s": batch / stream, "xla_flops_per_config": xla / batch if xla else None}
     if check in FUSED:  # the same answers as jaxplan.is_free on these configurations?
         ref = jax.jit(lambda s, q: jax.lax.map(lambda x: CHECKS["is_free"](arm, s, x), q, batch_size=min(batch, 1 << 16)))(scene, q)
-        out["disagree_with_is_free"] = int(np.sum(np.asarray(compiled(scene, q)) != np.asarray(ref)))
+        differ = np.flatnonzero(np.asarray(compiled(scene, q)) != np.asarray(ref))
+        out["disagree_with_is_free"] = int(differ.size)
+        out["disagree_band_m"] = boundary_gap(arm, scene, q[differ], 0.01) if differ.size else None
     return out
 
 
@@ -154,6 +168,7 @@ def main(argv=None) -> dict:
             rows.append(r)
             pct = f"{100 * r['roofline_fraction']:.2f}" if peak else "-"
             dis = f" {r['disagree_with_is_free']} differ from is_free" if "disagree_with_is_free" in r else ""
+            dis += f" (within {1e6 * r['disagree_band_m']:.2f} µm of a contact)" if r.get("disagree_band_m") is not None else ""
             print(f"{check:>9} {n_obs:>9} {b:>8} {r['compile_s']:>10.2f} {1e3 * r['median_s']:>10.3f} {r['configs_per_s']:>12.3g} {r['streamed_configs_per_s']:>10.3g} {fl:>9} {pct:>7}{dis}")
             _write(args, arm, arm_label, peak, dev, rows)  # after every batch: a run cut short keeps what it measured
     return _write(args, arm, arm_label, peak, dev, rows)

@@ -361,6 +361,34 @@ def launch_shape(n_configs: int, block: int | None = None, num_warps: int | None
     return block, max(1, block // 32) if num_warps is None else num_warps
 
 
+def launch(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], qs: Array, margin: Array, tables: list[Array],
+           block: int, num_warps: int, interpret: bool | None = None) -> Array:
+    """[Np] int32, 1 where free: the kernel alone, over joint angles ``qs`` [Np, n] (Np a multiple of
+    ``block``) already laid out, ``margin`` [1, 1] and :func:`obstacle_tables`' values in ``kinds``'
+    order (``slots``: each primitive kind's capacity). :func:`is_free` prepares these;
+    ``experiments/22_call_anatomy.py`` times the kernel apart from the rest of the call through it."""
+    from jax.experimental import pallas as pl
+
+    interpret = not _on_gpu() if interpret is None else interpret
+    kwargs = {}
+    if not interpret:
+        from jax.experimental.pallas import triton as plt
+
+        kwargs["compiler_params"] = plt.CompilerParams(num_warps=num_warps, num_stages=1)
+    whole = lambda shape: pl.BlockSpec(shape, lambda i: (0,) * len(shape))
+    Np, n = qs.shape
+    return pl.pallas_call(
+        functools.partial(_kernel, c, kinds, slots),
+        out_shape=jax.ShapeDtypeStruct((Np,), jnp.int32),
+        grid=(Np // block,),
+        in_specs=[pl.BlockSpec((block, n), lambda i: (i, 0)), whole((1, 1))] + [whole(t.shape) for t in tables],
+        out_specs=pl.BlockSpec((block,), lambda i: (i,)),
+        interpret=interpret,
+        name="jaxplan_fused_is_free",
+        **kwargs,
+    )(qs, margin, *tables)
+
+
 def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, block: int | None = None, num_warps: int | None = None,
             interpret: bool | None = None) -> Array:
     """[...] bool: :func:`jaxplan.geometry.is_free` (limits, obstacle clearance ``> margin``, no self-contact) in one kernel.
@@ -380,8 +408,6 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
       InputError: q not [..., n]; a batched scene; a Python margin below 0 or NaN; ``block`` not a
         power of two; a traced arm without a ``collision_kernel``.
     """
-    from jax.experimental import pallas as pl
-
     q = jnp.asarray(q)
     n = arm.n_joints
     check_joint_angles(q, n)
@@ -394,27 +420,11 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
     block, num_warps = launch_shape(N, block, num_warps)
     c = (arm.collision_kernel or ArmKernel(arm)).constants
     Np = max(block, -(-N // block) * block)
-    qs = q.reshape(N, n).astype(jnp.float32)  # read in place, [block, n] a program: a transposed copy cost
-    if Np != N:  # 12 % of the call at 2²² configurations (H100, 0.25 of 2.2 ms)
+    qs = q.reshape(N, n).astype(jnp.float32)  # read in place, [block, n] a program (a transposed copy
+    if Np != N:  # took 0.25 of the call's 2.3 ms at 2²² configurations on the H100)
         qs = jnp.pad(qs, ((0, Np - N), (0, 0)))
     tables = obstacle_tables(scene, c["origin"])
     kinds = tuple(tables)  # the primitive kinds with slots, then "ground"
-    margin_arr = jnp.full((1, 1), margin, jnp.float32)
-    interpret = not _on_gpu() if interpret is None else interpret
-    kwargs = {}
-    if not interpret:
-        from jax.experimental.pallas import triton as plt
-
-        kwargs["compiler_params"] = plt.CompilerParams(num_warps=num_warps, num_stages=1)
-    whole = lambda shape: pl.BlockSpec(shape, lambda i: (0,) * len(shape))
-    out = pl.pallas_call(
-        functools.partial(_kernel, c, kinds, tuple(scene.capacity(k) for k in kinds[:-1])),
-        out_shape=jax.ShapeDtypeStruct((Np,), jnp.int32),
-        grid=(Np // block,),
-        in_specs=[pl.BlockSpec((block, n), lambda i: (i, 0)), whole((1, 1))] + [whole(t.shape) for t in tables.values()],
-        out_specs=pl.BlockSpec((block,), lambda i: (i,)),
-        interpret=interpret,
-        name="jaxplan_fused_is_free",
-        **kwargs,
-    )(qs, margin_arr, *tables.values())
+    slots = tuple(scene.capacity(k) for k in kinds[:-1])
+    out = launch(c, kinds, slots, qs, jnp.full((1, 1), margin, jnp.float32), list(tables.values()), block, num_warps, interpret)
     return out[:N].reshape(lead) > 0

@@ -34,7 +34,7 @@ def test_experiments_found():
 # Scripts whose --small run takes seconds. The others plan with the full pipeline, and compiling it
 # for each script's shapes takes minutes on a 2-core CPU, so their smoke runs are marked slow
 # (`pytest -m slow` runs them all).
-QUICK = {"01_collision_throughput", "19_kernel_ab", "20_kernel_sass"}
+QUICK = {"01_collision_throughput", "19_kernel_ab", "20_kernel_sass", "22_call_anatomy"}
 
 
 @pytest.mark.parametrize("name", [n if n in QUICK else pytest.param(n, marks=pytest.mark.slow) for n in NAMES])
@@ -114,3 +114,26 @@ def test_profile_trace_summary_counts_device_kernels_and_their_union(tmp_path):
     assert [p[0] for p in s["programs"]] == ["jit_a", "jit_b"] and s["programs"][0][1:] == [pytest.approx(20e-6), 2]
     assert s["top_kernels"][0] == ["k1", pytest.approx(15e-6)]
     assert mod.trace_summary(str(tmp_path / "none"))["busy_s"] is None
+
+
+def test_collision_boundary_gap_is_small_only_at_a_contact():
+    """01's ``boundary_gap`` (how near a configuration is to a decision of ``is_free``, reported for the
+    configurations two checks answer differently): under a micrometre for a configuration bisected
+    onto a contact between a free and a colliding one, millimetres for random ones."""
+    import jax
+    import numpy as np
+
+    import jaxplan as jp
+
+    m = _load("01_collision_throughput")
+    arm = jp.arms.ur5()
+    scene = m.random_scene(arm, 20, seed=20)
+    qs = jax.random.uniform(jax.random.PRNGKey(1), (256, arm.n_joints), minval=arm.lower, maxval=arm.upper)
+    free = np.asarray(jp.is_free(arm, scene, qs, 0.01))
+    assert free.any() and not free.all()
+    a, b = qs[np.flatnonzero(free)[0]], qs[np.flatnonzero(~free)[0]]
+    step = jax.jit(lambda a, b: jp.is_free(arm, scene, (a + b) / 2, 0.01))
+    for _ in range(40):
+        a, b = ((a + b) / 2, b) if bool(step(a, b)) else (a, (a + b) / 2)
+    assert m.boundary_gap(arm, scene, np.stack([a, b]), 0.01) < 1e-6
+    assert m.boundary_gap(arm, scene, qs[:8], 0.01) > 1e-5
