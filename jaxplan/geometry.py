@@ -58,13 +58,33 @@ def _dot(v: Vec, c: Array) -> Array:
     return v[0] * c[..., 0] + v[1] * c[..., 1] + v[2] * c[..., 2]
 
 
+def _sq(v: Vec) -> Array:
+    return v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+
+
 def _norm(v: Vec) -> Array:
-    return _sqrt0(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return _sqrt0(_sq(v))
 
 
 def safe_norm(x: Array, axis: int = -1) -> Array:
     """Euclidean norm with a zero (not NaN) gradient at the origin."""
     return _sqrt0(jnp.sum(x * x, axis=axis))
+
+
+# Each primitive's distance comes from one of two forms, which the yes/no contact tests
+# (:func:`obstacle_contact`) compare without the square root of the first:
+# round (sphere, capsule): ``sqrt(sq) − R``, with ``sq`` the squared distance to the core (a point, a segment);
+# box-like (box, cylinder): ``sqrt(Σ max(d_k, 0)²) + min(max_k d_k, 0)`` of per-axis excesses ``d`` (> 0 outside).
+
+
+def _round_within(sq: Array, t: Array) -> Array:
+    """``sqrt(sq) <= t`` without the root."""
+    return (t >= 0.0) & (sq <= t * t)
+
+
+def _boxlike_within(d: tuple[Array, ...], t: Array) -> Array:
+    """``_outside_inside(d) <= t`` without the root: outside (or ``t`` >= 0) the squared excess, inside the depth."""
+    return jnp.where(t >= 0.0, sum(jnp.square(jnp.maximum(di, 0.0)) for di in d) <= t * t, functools.reduce(jnp.maximum, d) <= t)
 
 
 def point_sphere(p: Array, center: Array, radius: Array) -> Array:
@@ -83,12 +103,20 @@ def _outside_inside(d: tuple[Array, ...]) -> Array:
     return out + jnp.minimum(functools.reduce(jnp.maximum, d), 0.0)
 
 
+def _box_excess(l: Vec, half: Array) -> tuple[Array, ...]:
+    return tuple(jnp.abs(l[k]) - half[..., k] for k in range(3))
+
+
+def _cylinder_excess(l: Vec, radius: Array, half_length: Array) -> tuple[Array, ...]:
+    return _sqrt0(l[0] * l[0] + l[1] * l[1]) - radius, jnp.abs(l[2]) - half_length
+
+
 def _box_local(l: Vec, half: Array) -> Array:
-    return _outside_inside(tuple(jnp.abs(l[k]) - half[..., k] for k in range(3)))
+    return _outside_inside(_box_excess(l, half))
 
 
 def _cylinder_local(l: Vec, radius: Array, half_length: Array) -> Array:
-    return _outside_inside((_sqrt0(l[0] * l[0] + l[1] * l[1]) - radius, jnp.abs(l[2]) - half_length))
+    return _outside_inside(_cylinder_excess(l, radius, half_length))
 
 
 def _ellipsoid_local(l: Vec, radii: Array) -> Array:
@@ -96,13 +124,28 @@ def _ellipsoid_local(l: Vec, radii: Array) -> Array:
     return jnp.where(s >= 1.0, (s - 1.0) * jnp.min(radii, -1), (s - 1.0) * jnp.max(radii, -1))
 
 
+def _segment_offset(p: Vec, a: Array, b: Array) -> Vec:
+    """Offset of ``p`` from the nearest point of segment a–b."""
+    ab = b - a
+    pa = _sub(p, a)
+    t = jnp.clip(_dot(pa, ab) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
+    return tuple(pa[k] - t * ab[..., k] for k in range(3))
+
+
+def _ellipsoid_within(l: Vec, radii: Array, t: Array) -> Array:
+    """``_ellipsoid_local(l, radii) <= t`` without the root or divisions a point: with ``s = ‖l / radii‖``,
+    ``(s − 1)·a_min <= t`` outside and ``(s − 1)·a_max <= t`` inside become ``s² <= u²`` with
+    ``u = 1 + t / a_min`` (``t >= 0``) or ``1 + t / a_max`` (``t < 0``), ``u >= 0``; the inverse
+    semi-axes are per slot."""
+    inv = 1.0 / radii
+    s2 = sum(jnp.square(l[k] * inv[..., k]) for k in range(3))
+    u = 1.0 + t * jnp.where(t >= 0.0, jnp.max(inv, -1), jnp.min(inv, -1))
+    return (u >= 0.0) & (s2 <= u * u)
+
+
 def point_capsule(p: Array, a: Array, b: Array, radius: Array) -> Array:
     """Signed distance to the capsule of segment a–b and ``radius``. Shapes broadcast, [..., 3]."""
-    ab = b - a
-    pa = _sub(_xyz(p), a)
-    t = _dot(pa, ab) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12)
-    t = jnp.clip(t, 0.0, 1.0)
-    return _norm(tuple(pa[k] - t * ab[..., k] for k in range(3))) - radius
+    return _norm(_segment_offset(_xyz(p), a, b)) - radius
 
 
 def _to_local(p: Vec, center: Array, rot: Array) -> Vec:
@@ -176,15 +219,16 @@ def nearest_obstacle_distances(scene: Scene, centers: Array, radii: Array) -> Ar
     return d - radii.reshape((1,) * (d.ndim - 1) + radii.shape)
 
 
+def _lifted(scene: Scene, centers: Array) -> tuple[Array, Scene]:
+    """The centres as [..., S, 1, 3] and the scene's fields as [1.., 1, N, ...], aligned (no implicit rank promotion)."""
+    p = centers[..., :, None, :]
+    lead = (1,) * (p.ndim - 2)
+    return p, jax.tree.map(lambda x: x.reshape(lead + x.shape), scene)
+
+
 def _distance_columns(scene: Scene, centers: Array) -> list[tuple[Array, Array]]:
     """Per primitive kind (and the ground): the point distances [..., S, N_kind] of the centres and the slot mask."""
-    p = centers[..., :, None, :]  # [..., S, 1, 3]
-    lead = (1,) * (p.ndim - 2)
-
-    def lift(x: Array) -> Array:  # [N, ...] -> [1.., 1, N, ...] aligned with p (no implicit rank promotion)
-        return x.reshape(lead + x.shape)
-
-    s = jax.tree.map(lift, scene)
+    p, s = _lifted(scene, centers)
     kernels = [
         (s.sphere_mask, lambda: point_sphere(p, s.sphere_center, s.sphere_radius)),
         (s.capsule_mask, lambda: point_capsule(p, s.capsule_a, s.capsule_b, s.capsule_radius)),
@@ -194,6 +238,27 @@ def _distance_columns(scene: Scene, centers: Array) -> list[tuple[Array, Array]]
         (s.has_ground[..., None], lambda: point_ground(p, s.ground_z[..., None])),
     ]
     return [(f(), m) for m, f in kernels if m.shape[-1]]  # a kind without slots adds no code to the program
+
+
+def _contact_columns(scene: Scene, centers: Array, t: Array) -> list[tuple[Array, Array]]:
+    """Per primitive kind (and the ground): [..., S, N_kind] whether each centre's distance is ``<= t``
+    ([..., S, 1]: the sphere's radius plus the margin), and the slot mask. The comparisons of
+    :func:`_distance_columns`' distances without their square roots (but the cylinder's radial one)
+    and without divisions a point: on the 2-core CPU, ``is_free`` of the 40-sphere UR5 at 4,096
+    configurations 1.09–1.12x faster against 20 spheres and a table, 1.21–1.26x against the orchard's
+    31 spheres, 15 capsules and 100 ellipsoids (the optimisation log)."""
+    p, s = _lifted(scene, centers)
+    P = _xyz(p)
+    kernels = [
+        (s.sphere_mask, lambda: _round_within(_sq(_sub(P, s.sphere_center)), s.sphere_radius + t)),
+        (s.capsule_mask, lambda: _round_within(_sq(_segment_offset(P, s.capsule_a, s.capsule_b)), s.capsule_radius + t)),
+        (s.box_mask, lambda: _boxlike_within(_box_excess(_to_local(P, s.box_center, s.box_rot), s.box_half), t)),
+        (s.cylinder_mask, lambda: _boxlike_within(_cylinder_excess(_to_local(P, s.cylinder_center, s.cylinder_rot), s.cylinder_radius,
+                                                                   s.cylinder_half_length), t)),
+        (s.ellipsoid_mask, lambda: _ellipsoid_within(_to_local(P, s.ellipsoid_center, s.ellipsoid_rot), s.ellipsoid_radii, t)),
+        (s.has_ground[..., None], lambda: point_ground(p, s.ground_z[..., None]) <= t),
+    ]
+    return [(f(), m) for m, f in kernels if m.shape[-1]]
 
 
 def _pair_norms_rows(centers: Array, i: Array, j: Array) -> Array:
@@ -300,14 +365,15 @@ def obstacle_contact(scene: Scene, centers: Array, radii: Array, margin: Array |
 
     The yes/no of ``min(nearest_obstacle_distances) <= margin``, the same comparisons without the
     minima: any-reductions of each kind's [..., S, N] comparisons, which XLA fuses with the distance
-    kernels (masked slots never count). ``margin`` broadcasts against the leading axes ``...``.
+    kernels (masked slots never count), and without square roots (squared distances against squared
+    thresholds, :func:`_contact_columns`; one root remains, the cylinder's radial distance). ``margin``
+    broadcasts against the leading axes ``...``.
     """
-    cols = _distance_columns(scene, centers)
     lead = (1,) * (centers.ndim - 2)
     r = radii.reshape(lead + radii.shape + (1,))
     m = jnp.asarray(margin, centers.dtype)
     m = m.reshape((1,) * (centers.ndim - 2 - m.ndim) + m.shape + (1, 1))  # [..., 1, 1] at the distances' rank
-    hits = [jnp.any(mask & (dist - r <= m), axis=(-2, -1)) for dist, mask in cols]
+    hits = [jnp.any(mask & hit, axis=(-2, -1)) for hit, mask in _contact_columns(scene, centers, r + m)]
     return functools.reduce(jnp.logical_or, hits)
 
 

@@ -161,6 +161,31 @@ def test_contact_tests_agree_with_the_minimum_distances(ur5, rng):
     assert not np.any(G.self_contact(no_pairs, jp.kinematics.sphere_centers(no_pairs, q[0])))
 
 
+def test_root_free_contact_tests_answer_as_the_distances_per_kind(rng):
+    """obstacle_contact's comparisons (squared distances against squared thresholds, inverse semi-axes)
+    answer ``distance <= t`` as the signed distances do, for every kind, for points outside and inside
+    each primitive and for thresholds of either sign (a negative one asks for a penetration that deep),
+    away from float32 rounding of the boundary."""
+    scene = _random_scene(rng)
+    pts = jnp.asarray(rng.uniform([-0.9, -0.9, -0.6], [0.9, 0.9, 1.0], (20000, 3)), jnp.float32)
+    # pull some points into each primitive's interior, so the inside branches are exercised
+    anchors = np.concatenate([np.asarray(scene.sphere_center), np.asarray(scene.box_center), np.asarray(scene.capsule_a),
+                              np.asarray(scene.cylinder_center), np.asarray(scene.ellipsoid_center)])
+    near = anchors[rng.integers(0, len(anchors), 6000)] + rng.normal(0.0, 0.04, (6000, 3))
+    centers = jnp.concatenate([pts, jnp.asarray(near, jnp.float32)])[None]  # [1, P, 3]: P "spheres" of one configuration
+    for t0 in (0.03, 0.0, -0.01, -0.04):
+        t = jnp.full((1, centers.shape[1], 1), t0, jnp.float32)
+        hits = G._contact_columns(scene, centers, t)
+        dists = G._distance_columns(scene, centers)
+        assert len(hits) == len(dists) == 6
+        for (hit, m_h), (d, m_d) in zip(hits, dists):
+            np.testing.assert_array_equal(m_h, m_d)
+            clear = np.abs(np.asarray(d) - t0) > 1e-5
+            np.testing.assert_array_equal(np.asarray(hit)[clear], (np.asarray(d) <= t0)[clear])
+            if t0 == -0.01:  # (every primitive is thicker than 2 cm)
+                assert np.asarray(hit).any(), "an inside point at that depth must occur for every kind"
+
+
 def test_self_contact_rectangles_hold_every_pair(ur5, rng):
     """``arm.self_blocks`` (derived from any pair list: spheres in any order, pairs either way round)
     hold every pair, and self_contact over them answers what the pair distances say; an arm rebuilt
