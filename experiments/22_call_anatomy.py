@@ -13,7 +13,9 @@ together, the median of three streams):
   name, per call: the device kernels and the host's launch path (XLA's thunks, the CUDA graph launch).
 
 A waited-for call pays its host launch and wake-up in series with the device's work; a stream hides
-them behind the previous call's kernel. On a CPU the kernel runs in Pallas' interpreter (``--small``
+them behind the previous call's kernel (H100, 2²⁰ configurations: 0.15–0.3 ms in PJRT's ``Execute``
+and XLA's command-buffer launch; with ``XLA_FLAGS=--xla_gpu_enable_command_buffer=`` a waited-for
+call ran 1.13–1.34x faster on an H200, a stream not at all, ``experiments/results/h200/call_anatomy_cmdbuf``). On a CPU the kernel runs in Pallas' interpreter (``--small``
 is the smoke test: 512 configurations).
 
   python experiments/22_call_anatomy.py                  # GPU: 2^20 and 2^22 configurations, 20 obstacles
