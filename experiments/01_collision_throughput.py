@@ -18,10 +18,10 @@ Configurations: uniform within the joint limits. Batches 1 … 1M; past ``--chun
 Each row: compile time (``jit(...).lower(q).compile()``, apart), the median of ``--repeats`` warm
 calls (on a GPU after half a second of back-to-back calls, ``_bench.warm_up``, so the card has left
 its idle clock), configurations per second, the same for a stream of calls (``--repeats`` calls
-enqueued back to back and waited for together, ``_bench.streamed``: a Monte-Carlo run's batches, where
-JAX's asynchronous dispatch hides each call's host launch and wake-up, ~0.25 ms on the H100), the FLOPs per configuration (an analytic count of the useful
-arithmetic — FK, sphere centres, sphere–obstacle and self-pair distances — and XLA's own count
-from the compiled HLO), and the achieved fraction of the device's FP32 peak (the H100's 67
+enqueued back to back and waited for together, ``_bench.streamed``: a Monte-Carlo run's batches,
+where JAX's asynchronous dispatch hides each call's host launch and wake-up, ~0.25 ms on the H100),
+the FLOPs per configuration (an analytic count of the useful arithmetic — FK, sphere centres,
+sphere–obstacle and self-pair distances — and XLA's own count from the compiled HLO), and the achieved fraction of the device's FP32 peak (the H100's 67
 TFLOP/s non-tensor FP32 unless the device kind says otherwise; on CPU an estimate from cores,
 clock and SIMD width). Writes ``<out>/01_collision_throughput.json`` and ``.csv``.
 
@@ -92,9 +92,9 @@ def boundary_gap(arm: jp.Arm, scene: jp.Scene, q, margin: float) -> float:
     ``is_free``: ``min(|d_obstacle − margin|, |d_self|)`` over all its sphere tests, m (float32 distances).
     Configurations that two checks answer differently should all lie within float32 rounding
     of a contact (``jaxplan.fused``: ~1 µm)."""
-    c = np.asarray(jp.kinematics.sphere_centers(arm, q), np.float64)
-    d_obs = np.asarray(jp.geometry.obstacle_distances(scene, c.astype(np.float32), arm.sphere_radius), np.float64)
-    d_self = np.asarray(jp.geometry.self_distances(arm, c.astype(np.float32)), np.float64)
+    c = jp.kinematics.sphere_centers(arm, q)
+    d_obs = np.asarray(jp.geometry.obstacle_distances(scene, c, arm.sphere_radius), np.float64)
+    d_self = np.asarray(jp.geometry.self_distances(arm, c), np.float64)
     gap = np.minimum(np.abs(d_obs - margin).min(-1).min(-1), np.abs(d_self).min(-1))
     return float(gap.max())
 
