@@ -3,7 +3,8 @@
 Each variant is a copy of ``jaxplan/fused.py`` (``label=path``, e.g. the file of an earlier commit:
 ``git show <rev>:jaxplan/fused.py > old_fused.py``), optionally with ``is_free`` keywords
 (``label=path:block=64,num_warps=2``). Every variant checks the same configurations (uniform within
-the joint limits) against 01's random-sphere scenes; the warm calls of the variants alternate, so a
+the joint limits) against 01's random-sphere scenes (``--obstacles``) or the demo's orchard
+(``--orchard 0.25``, seed 0: spheres, capsules and ellipsoids); the warm calls of the variants alternate, so a
 drift of the machine reaches them all alike, after half a second of them back to back on a GPU
 (``_bench.warm_up``: the card leaves its idle clock). Per variant and batch: compile time (apart), the median
 warm call, configurations per second, the ratio to the first variant, the same for streams of calls
@@ -55,7 +56,8 @@ def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--variants", nargs="+", default=None, help="label=path[:k=v,...]; default: the installed jaxplan/fused.py")
     p.add_argument("--batches", type=int, nargs="+", default=[1 << 16, 1 << 20])
-    p.add_argument("--obstacles", type=int, nargs="+", default=[20])
+    p.add_argument("--obstacles", type=int, nargs="+", default=None, help="random-sphere scenes (default: 20, unless --orchard)")
+    p.add_argument("--orchard", type=float, nargs="+", default=[], help="obstacle ratios of orchard scenes (the demo's: 0.25)")
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--second-program", action="store_true")
     p.add_argument("--small", action="store_true", help="tiny sizes for the smoke test")
@@ -71,8 +73,10 @@ def main(argv=None) -> dict:
     rows, extra = [], {}
     print(f"{arm.name}: {arm.n_spheres} spheres, {int(arm.self_pair.shape[0])} self pairs; {dev['device']}")
     print(f"{'variant':>12} {'obstacles':>9} {'batch':>8} {'compile s':>10} {'run ms':>9} {'configs/s':>11} {'ratio':>6} {'stream ms':>9} {'ratio':>6} {'differ':>6}")
-    for n_obs in args.obstacles:
-        scene = _random_scene(arm, n_obs, seed=n_obs)
+    if args.obstacles is None:
+        args.obstacles = [] if args.orchard else [20]
+    scenes = [(f"orchard{r}", jp.scenes.orchard(0, r)) for r in args.orchard] + [(n, _random_scene(arm, n, seed=n)) for n in args.obstacles]
+    for n_obs, scene in scenes:
         for b in args.batches:
             q = jax.random.uniform(jax.random.PRNGKey(b), (b, arm.n_joints), minval=arm.lower, maxval=arm.upper)
             ref = np.asarray(jax.jit(lambda s, q, b=b: jax.lax.map(lambda x: jp.is_free(arm, s, x, 0.01), q, batch_size=min(b, 1 << 16)), static_argnames="b")(scene, q))
@@ -107,7 +111,7 @@ def main(argv=None) -> dict:
                                                "arm_source": arm_label, **dev, "rows": rows, **extra})
     if args.second_program:
         label, mod, kw = variants[0]
-        scene = _random_scene(arm, args.obstacles[0], seed=args.obstacles[0])
+        scene = scenes[0][1]
         q = jnp.zeros((args.batches[0], arm.n_joints), jnp.float32)
         g = jax.jit(lambda s, q: mod.is_free(arm, s, q, 0.01, **kw) & (jnp.sum(q, -1) > -100.0))
         t0 = time.perf_counter()

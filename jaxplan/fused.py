@@ -169,7 +169,7 @@ def obstacle_tables(scene: Scene, origin: np.ndarray | None = None) -> dict[str,
 
     sphere: centre xyz, radius; capsule: a xyz, b − a xyz, radius; box: centre xyz, rotation
     (row-major, box → world), half extents; cylinder: centre, rotation, radius, half length;
-    ellipsoid: centre, rotation, radii, 1 / min radius. The last field is the slot's active flag. A
+    ellipsoid: centre, rotation, 1 / radii, 1 / min radius. The last field is the slot's active flag. A
     kind without slots has no table. ``"ground"`` is [2, 1]: ``z``, present. Positions are relative
     to ``origin`` [3] (default 0).
     """
@@ -183,7 +183,8 @@ def obstacle_tables(scene: Scene, origin: np.ndarray | None = None) -> dict[str,
         "box": lambda: [at(scene.box_center), f32(scene.box_rot).reshape(-1, 9), f32(scene.box_half), _active(scene.box_mask)[:, None]],
         "cylinder": lambda: [at(scene.cylinder_center), f32(scene.cylinder_rot).reshape(-1, 9), f32(scene.cylinder_radius)[:, None],
                              f32(scene.cylinder_half_length)[:, None], _active(scene.cylinder_mask)[:, None]],
-        "ellipsoid": lambda: [at(scene.ellipsoid_center), f32(scene.ellipsoid_rot).reshape(-1, 9), f32(scene.ellipsoid_radii),
+        "ellipsoid": lambda: [at(scene.ellipsoid_center), f32(scene.ellipsoid_rot).reshape(-1, 9),
+                              1.0 / jnp.maximum(f32(scene.ellipsoid_radii), 1e-12),
                               1.0 / jnp.maximum(jnp.min(f32(scene.ellipsoid_radii), -1, keepdims=True), 1e-12),
                               _active(scene.ellipsoid_mask)[:, None]],
     }
@@ -327,7 +328,7 @@ def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q
 
     def ellipsoid(v, p, r):
         lp = local(p, v)
-        s2 = sq(tuple(lp[k] / v[12 + k] for k in range(3)))
+        s2 = sq(tuple(lp[k] * v[12 + k] for k in range(3)))  # v[12:15]: inverse semi-axes (no division a test)
         t = 1.0 + (m + r) * v[15]
         return s2 <= t * t
 
