@@ -74,11 +74,8 @@ def trace_events(fn, calls: int, top: int) -> list[dict]:
 
 def measure(arm, scene, N: int, repeats: int, trace_calls: int, top: int) -> dict:
     """One batch of ``N`` configurations: the three programs, waited for and streamed, and the trace."""
-    c = fused.ArmKernel(arm).constants
-    tables = fused.obstacle_tables(scene, c["origin"])
-    kinds = tuple(tables)
-    slots = tuple(scene.capacity(k) for k in kinds[:-1])
-    tabs = [jax.device_put(t) for t in tables.values()]
+    c, kinds, slots, tables = fused.kernel_inputs(arm, scene)
+    tabs = [jax.device_put(t) for t in tables]
     margin = jnp.full((1, 1), 0.01, jnp.float32)
     block, warps = fused.launch_shape(N)
     Np = -(-N // block) * block

@@ -362,11 +362,20 @@ def launch_shape(n_configs: int, block: int | None = None, num_warps: int | None
     return block, max(1, block // 32) if num_warps is None else num_warps
 
 
+def kernel_inputs(arm: Arm, scene: Scene) -> tuple[dict[str, Any], tuple[str, ...], tuple[int, ...], list[Array]]:
+    """What :func:`launch` takes besides the joint angles and margin: the arm's kernel constants, the
+    kinds with tables (then ``"ground"``), each primitive kind's capacity and the tables themselves."""
+    c = (arm.collision_kernel or ArmKernel(arm)).constants
+    tables = obstacle_tables(scene, c["origin"])
+    kinds = tuple(tables)
+    return c, kinds, tuple(scene.capacity(k) for k in kinds[:-1]), list(tables.values())
+
+
 def launch(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], qs: Array, margin: Array, tables: list[Array],
            block: int, num_warps: int, interpret: bool | None = None) -> Array:
     """[Np] int32, 1 where free: the kernel alone, over joint angles ``qs`` [Np, n] (Np a multiple of
     ``block``) already laid out, ``margin`` [1, 1] and :func:`obstacle_tables`' values in ``kinds``'
-    order (``slots``: each primitive kind's capacity). :func:`is_free` prepares these;
+    order (``slots``: each primitive kind's capacity; :func:`kernel_inputs`). :func:`is_free` prepares these;
     ``experiments/22_call_anatomy.py`` times the kernel apart from the rest of the call through it."""
     from jax.experimental import pallas as pl
 
@@ -419,13 +428,10 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
     lead = q.shape[:-1]
     N = int(np.prod(lead, dtype=np.int64))
     block, num_warps = launch_shape(N, block, num_warps)
-    c = (arm.collision_kernel or ArmKernel(arm)).constants
     Np = max(block, -(-N // block) * block)
     qs = q.reshape(N, n).astype(jnp.float32)  # read in place, [block, n] a program (a transposed copy
     if Np != N:  # took 0.25 of the call's 2.3 ms at 2²² configurations on the H100)
         qs = jnp.pad(qs, ((0, Np - N), (0, 0)))
-    tables = obstacle_tables(scene, c["origin"])
-    kinds = tuple(tables)  # the primitive kinds with slots, then "ground"
-    slots = tuple(scene.capacity(k) for k in kinds[:-1])
-    out = launch(c, kinds, slots, qs, jnp.full((1, 1), margin, jnp.float32), list(tables.values()), block, num_warps, interpret)
+    c, kinds, slots, tables = kernel_inputs(arm, scene)
+    out = launch(c, kinds, slots, qs, jnp.full((1, 1), margin, jnp.float32), tables, block, num_warps, interpret)
     return out[:N].reshape(lead) > 0
