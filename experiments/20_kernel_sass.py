@@ -132,7 +132,7 @@ def main(argv=None) -> dict:
         row = {"variant": label, "file": mod.__file__, "kwargs": kw, "obstacles": args.obstacles,
                "ttir_ops": sum(1 for ln in ttir.splitlines() if re.match(r"\s+(%\S+ = )?\w+\.\w+", ln))}
         if has_triton:
-            _, num_warps = jp.fused.launch_shape(kw.get("block"), kw.get("num_warps"))
+            _, num_warps = jp.fused.launch_shape(args.batch, kw.get("block"), kw.get("num_warps"))
             row.update(sass_stats(ttir, num_warps, scene.capacity("sphere")))
         rows.append(row)
         g = lambda k, row=row: str(row.get(k, "-"))

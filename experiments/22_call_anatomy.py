@@ -74,21 +74,22 @@ def trace_events(fn, calls: int, top: int) -> list[dict]:
 
 def measure(arm, scene, N: int, repeats: int, trace_calls: int, top: int) -> dict:
     """One batch of ``N`` configurations: the three programs, waited for and streamed, and the trace."""
-    kern, kinds, slots, tables = fused.kernel_inputs(arm, scene)
-    tabs = [jax.device_put(t[None]) for t in tables]  # one scene: index 0 for every row
-    margin = jnp.full((1,), 0.01, jnp.float32)
-    block, warps = fused.launch_shape()
+    c, kinds, slots, tables = fused.kernel_inputs(arm, scene)
+    tabs = [jax.device_put(t) for t in tables]
+    margin = jnp.full((1, 1), 0.01, jnp.float32)
+    block, warps = fused.launch_shape(N)
+    Np = -(-N // block) * block
     q = jax.random.uniform(jax.random.PRNGKey(N), (N, arm.n_joints), minval=arm.lower, maxval=arm.upper)
-    idx = jnp.zeros((N,), jnp.int32)
+    qs = jnp.pad(q, ((0, Np - N), (0, 0)))
     call = jax.jit(lambda s, q: fused.is_free(arm, s, q, 0.01))
-    kernel = jax.jit(lambda qs, i, m, *t: fused.launch(kern, kinds, slots, qs, i, m, list(t), block, warps))
+    kernel = jax.jit(lambda qs, m, *t: fused.launch(c, kinds, slots, qs, m, list(t), block, warps))
     floor = jax.jit(lambda q: q[:, 0] > 0)
-    programs = {"call": lambda: call(scene, q), "kernel": lambda: kernel(q, idx, margin, *tabs), "floor": lambda: floor(q)}
-    same = np.array_equal(np.asarray(programs["call"]()), np.asarray(programs["kernel"]()) > 0)
+    programs = {"call": lambda: call(scene, q), "kernel": lambda: kernel(qs, margin, *tabs), "floor": lambda: floor(q)}
+    same = np.array_equal(np.asarray(programs["call"]()), np.asarray(programs["kernel"]())[:N] > 0)
     for fn in programs.values():
         jax.block_until_ready(fn())
     _bench.warm_up(lambda: jax.block_until_ready(programs["call"]()))
-    row = {"batch": N, "block": block, "num_warps": warps, "programs": fused.programs(), "kernel_answers_as_call": bool(same)}
+    row = {"batch": N, "block": block, "num_warps": warps, "kernel_answers_as_call": bool(same)}
     for name, fn in programs.items():
         _, waited = _bench.timed(lambda fn=fn: jax.block_until_ready(fn()), repeats)
         streamed = _bench.streamed(fn, repeats, rounds=3)

@@ -13,8 +13,9 @@ sizes an octave, :func:`jaxplan.batch.bucket`), the device A*'s ladder (``floor 
 optionally, the threads that compile a stage's smaller sizes ahead
 (``jaxplan.compiling.AHEAD_WORKERS``; 0: none). The landed ladder on an accelerator is ``2:256:2``
 (before session 35: ``b:1:2``). Settings after commas are the process's environment, e.g.
-``2:256:2,JAXPLAN_KERNEL_CACHE=1`` (XLA's kernel cache file, :func:`jaxplan.compiling.kernel_cache_file`)
-or ``2:256:2,PYTHONPATH=old`` (another jaxplan tree). The
+``2:256:2,PYTHONPATH=old`` (another jaxplan tree) or ``2:256:2,XLA_FLAGS=--xla_gpu_kernel_cache_file=/tmp/k.pb``
+(XLA's kernel cache file; session 37 on an H100: it served jaxplan's per-size collision kernels with
+wrong results, 39.6 % of the problems solved against 92.3 %, so jaxplan never sets it). The
 process times the first call, then ``--warm`` warm calls, and tallies the XLA compilations of the
 first call by program (JAX's ``backend_compile_duration`` events: count and seconds). The JSON is
 written after every process, so a run cut short keeps what it measured. With ``--parallel`` the
@@ -26,7 +27,7 @@ shares the GPU.
   python experiments/23_compile_buckets.py --B 4096 --variants b:1:2 2:256:2      # GPU: two sizes an octave against the landed doubling
   python experiments/23_compile_buckets.py --B 4096 --variants 2:256:2 2:256:2:8  # GPU: without and with 8 threads compiling ahead
   python experiments/23_compile_buckets.py --B 4096 --parallel --variants b:1:2 4:256:4 2:256:2   # side by side
-  python experiments/23_compile_buckets.py --B 4096 --parallel --variants 2:256:2 2:256:2,JAXPLAN_KERNEL_CACHE=1   # kernel cache
+  python experiments/23_compile_buckets.py --B 4096 --parallel --variants 2:256:2 "2:256:2,PYTHONPATH=$PWD/old_tree"   # two trees
   python experiments/23_compile_buckets.py --small                                 # smoke test (CPU)
 """
 

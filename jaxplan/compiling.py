@@ -72,47 +72,9 @@ _top_level = getattr(jax._src.core, "trace_state_clean", lambda: False)  # True 
 _jit_context = getattr(jax._src.config, "trace_context", None)
 
 
-KERNEL_CACHE_OPTION = "xla_gpu_kernel_cache_file"
-KERNEL_CACHE_ENV = "JAXPLAN_KERNEL_CACHE"  # "1": the default file; a path: that file; unset or "0": off
-
-
-def kernel_cache_file() -> str | None:
-    """The file XLA keeps the GPU kernels it compiled in (``xla_gpu_kernel_cache_file``), or None (off).
-
-    Opt in with ``JAXPLAN_KERNEL_CACHE=1`` (``<tmp>/jaxplan-<uid>/xla_kernels-<jaxlib>-<device kind>.pb``:
-    one file per card kind and jaxlib, since its binaries are the card's) or ``JAXPLAN_KERNEL_CACHE=<path>``.
-    With it, a kernel compiled for one program serves every later program with the same kernel:
-    :mod:`jaxplan.fused`'s collision kernel is one Triton call at every batch size, so a process would
-    compile it once instead of once per program and size (18 times in a first ``plan_batch`` call of
-    4,096 problems on an H200, 236 s of 340 s, before session 36). Off by default until a GPU run
-    measures it (``experiments/23_compile_buckets.py --variants 2:256:2 2:256:2,JAXPLAN_KERNEL_CACHE=1``).
-    Always off on other platforms, and where ``XLA_FLAGS`` names the option (left to XLA).
-    """
-    setting = os.environ.get(KERNEL_CACHE_ENV, "0").strip()
-    if setting.lower() in ("", "0", "off", "false", "no") or KERNEL_CACHE_OPTION in os.environ.get("XLA_FLAGS", ""):
-        return None
-    dev = jax.devices()[0]
-    if dev.platform != "gpu":
-        return None
-    if setting.lower() not in ("1", "on", "true", "yes"):
-        return setting
-    import jaxlib
-
-    folder = os.path.join(tempfile.gettempdir(), f"jaxplan-{getattr(os, 'getuid', lambda: 'user')()}")
-    os.makedirs(folder, exist_ok=True)
-    kind = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in dev.device_kind)
-    return os.path.join(folder, f"xla_kernels-{jaxlib.__version__}-{kind}.pb")
-
-
 def compiler_options() -> dict[str, Any]:
-    """The XLA options jaxplan compiles with: autotuning off, unless ``XLA_FLAGS`` names a level; on a
-    GPU where opted in, XLA's kernel cache file (:func:`kernel_cache_file`) with the per-kernel LLVM
-    modules XLA needs to use it."""
-    opts: dict[str, Any] = {} if AUTOTUNE_OPTION in os.environ.get("XLA_FLAGS", "") else {AUTOTUNE_OPTION: 0}
-    path = kernel_cache_file()
-    if path is not None:
-        opts.update({KERNEL_CACHE_OPTION: path, "xla_gpu_enable_llvm_module_compilation_parallelism": True})
-    return opts
+    """The XLA options jaxplan compiles with: autotuning off, unless ``XLA_FLAGS`` names a level."""
+    return {} if AUTOTUNE_OPTION in os.environ.get("XLA_FLAGS", "") else {AUTOTUNE_OPTION: 0}
 
 
 def jit(fun: Callable | None = None, **kwargs: Any) -> Any:
@@ -149,18 +111,11 @@ class Program:
 
     def __init__(self, fun: Callable, **kwargs: Any):
         self._fun = fun
-        self._kwargs = kwargs
+        self._jitted = jax.jit(fun, compiler_options=compiler_options(), **kwargs)
         self._nested = jax.jit(fun, **kwargs)  # inside an outer jit or grad: XLA options belong to the outer program
         functools.update_wrapper(self, fun)
         self._sig = inspect.signature(fun)
         self._static: tuple[str, ...] | None = _static_names(fun, self._sig, kwargs)
-
-    @functools.cached_property
-    def _jitted(self) -> Any:  # built at first use: the options depend on the platform, unknown at import
-        try:
-            return jax.jit(self._fun, compiler_options=compiler_options(), **self._kwargs)
-        except AttributeError as e:  # (else Python would retry through __getattr__ and lose the error)
-            raise RuntimeError(f"building the jitted program of {self._fun!r} failed: {e}") from e
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         if not _top_level():
@@ -178,8 +133,6 @@ class Program:
         return self._jitted(*args, **kwargs) if run is _TRACE else run(**dyn)
 
     def __getattr__(self, name: str) -> Any:  # lower, trace, eval_shape, ... of the jax.jit object
-        if name in ("_fun", "_kwargs", "_jitted") or name.startswith("__"):
-            raise AttributeError(name)  # (not forwarded: keeps lookups before __init__ ends, and copying, finite)
         return getattr(self._jitted, name)
 
     def _signature(self, args: tuple, kwargs: dict) -> tuple[tuple, dict]:

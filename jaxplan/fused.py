@@ -26,21 +26,18 @@ registers; only the joint angles are read and one flag a configuration is writte
 
 It answers as :func:`jaxplan.geometry.is_free` does, up to float32 rounding within ~1 µm of a
 contact (the tests compare the two away from that band, and with MuJoCo through the distances).
-It is a yes/no test (no gradient) of any batch of configurations against one scene; under ``vmap``
-(a scene and configurations per problem, as in the planner's stages) its own batching rule lays
-every problem's rows end to end, each row with its scene's index.
+It is a yes/no test (no gradient: its inputs are cut from autodiff) of any batch of configurations
+against one scene; under ``vmap`` (a scene and configurations per problem, as in the planner's
+stages) Pallas adds a grid axis.
 
-**One Triton call for every size.** The launch grid is fixed (:func:`programs`: a few programs per
-multiprocessor, each looping over blocks of rows) and the row count is data, so every call of one
-arm and scene capacity — any batch size, any vmap, any of the planner's programs — is the same
-Triton call (tested on the CPU by lowering for CUDA). XLA keys the kernels it compiled on that
-call: within one program it compiles the kernel once, and with XLA's kernel cache file
-(:func:`jaxplan.compiling.kernel_cache_file`, opt-in: ``JAXPLAN_KERNEL_CACHE=1``) a process would
-compile it once for all its programs. Before (session 35, H200, 4,096 table-top problems) the grid
-followed the batch, and the first ``plan_batch`` call compiled the kernel 18 times, 236 s of 340 s.
-This form is not yet measured on a GPU (session 36 got no device machine): its sm_90a build by the
-``triton`` package has the same obstacle loop (223 instructions, 5 loads a slot), 255 registers and
-a 32-byte stack frame (0 before; ``experiments/20_kernel_sass.py``).
+**Compile time.** XLA compiles the kernel once per launch shape in each program (grid, block):
+18 times in a first ``plan_batch`` call of 4,096 problems. Two ways round that were measured on an
+H100 (session 37) and dropped. A fixed grid of programs looping over blocks, with each row's scene
+read by index, made one Triton call for every size. But it doubled Triton's ``TritonGPUCoalesce``
+pass, whose time grows with the kernel's tensor loads (16 against 8), so each compile took ~1.9x as
+long, and the first call took 342 s against 164 s. XLA's kernel cache file
+(``xla_gpu_kernel_cache_file``) reuses kernels across compilations, but it served the per-size
+kernels with wrong results (39.6 % of the problems solved against 92.3 %).
 """
 
 from __future__ import annotations
@@ -62,18 +59,13 @@ Array = jax.Array
 
 #: Fewest configurations a call of :func:`jaxplan.geometry.is_free` sends through the kernel for an arm
 #: with a ``collision_kernel``; smaller calls (a start/goal check, the host A*'s one row per problem)
-#: run XLA's test, which costs them no more than a launch of the kernel's whole grid (before session
-#: 36 each such size also compiled a Triton kernel of its own, ~3 s each on an H200; 4 of the
-#: planner's 9 call sites are such calls).
+#: run XLA's test, which costs them no more, and need no Triton kernel of their own to compile (on an
+#: H200 each took ~3 s to compile; 4 of the planner's 9 call sites are such calls).
 MIN_ROWS = 16
 
-#: Configurations a kernel program checks at a time (one a GPU thread with 4 warps); a call's last
-#: block may be part-filled (its rows past the call's end are masked).
+#: Most configurations a kernel program checks (one a GPU thread with 4 warps); a call of fewer
+#: (a planner stage's few dozen rows a problem) takes the power of two that holds them, at least 16.
 BLOCK = 128
-
-#: Kernel programs launched per GPU multiprocessor (:func:`programs`): with 255 registers a thread and
-#: 128 threads a program, 2 programs fit an SM at once, so 8 run as 4 equal waves.
-PROGRAMS_PER_SM = 8
 
 # Fields of each kind's obstacle table (:func:`obstacle_tables`), the active flag last; the tables'
 # rows are padded to a power of two for Triton's block shapes.
@@ -256,10 +248,8 @@ def _pairs_by_first(pairs: np.ndarray) -> list[tuple[int, list[int]]]:
     return sorted(out.items())
 
 
-def _block_flags(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q: list[Array], m: Array, read) -> Array:
-    """[block] int32, 1 where free: one block of configurations ``q`` (n [block] arrays), margin ``m``
-    [block]; ``read(kind, field, slot)`` gives a [block] array of the rows' scene tables. One int32
-    flag of contact, or-ed with each test's answer.
+def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], q_ref, margin_ref, *refs):
+    """One block of configurations: one int32 flag of contact, or-ed with each test's answer.
 
     ``slots``: each kind's capacity, the loop's static trip count (the tables' columns are padded to
     a power of two). The self pairs come first, while only the centres are live: after the obstacle
@@ -277,6 +267,11 @@ def _block_flags(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ..
     float ``g >= 0`` maxima of every test after the obstacle loop; a loop to a traced count of the
     slots in use, 1.1–1.3x slower than to the static capacity.
     """
+    *tables, out_ref = refs
+    tab = dict(zip(kinds, tables))
+    n = len(c["lower"])
+    q = [q_ref[:, i] for i in range(n)]
+    m = margin_ref[0, 0]
     ok = functools.reduce(jnp.logical_and, [(qi >= float(c["lower"][i])) & (qi <= float(c["upper"][i])) for i, qi in enumerate(q)])
     cen = _centres(c, q)
     radius = [float(r) for r in c["radius"]]
@@ -290,11 +285,12 @@ def _block_flags(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ..
         hit = hit | (g >= a[3]).astype(jnp.int32)
 
     def over_slots(kind: str, n_slots: int, hit):
+        ref = tab[kind]
         rows = _FIELDS[kind]
         prep = preps.get(kind, lambda v: v)
 
         def body(j, hit):
-            v = [read(kind, i, j) for i in range(rows)]
+            v = [ref[i, j] for i in range(rows)]
             act = v[-1] > 0.5
             v = prep(v)
             if kind in scores:  # contact <=> some arm sphere scores >= the threshold: their maximum compared once
@@ -351,149 +347,66 @@ def _block_flags(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ..
     tests = {"capsule": capsule, "box": box, "cylinder": cylinder, "ellipsoid": ellipsoid}
     for kind, n_slots in zip(kinds[:-1], slots):
         hit = over_slots(kind, n_slots, hit)
-    gz, present = read("ground", 0, 0), read("ground", 1, 0) > 0.5
+    g = tab["ground"]
+    gz, present = g[0, 0], g[1, 0] > 0.5
     ground = functools.reduce(jnp.logical_or, [p[2] - r <= gz + m for p, r in zip(cen, radius)])
     hit = hit | (ground & present).astype(jnp.int32)
-    return (ok & (hit == 0)).astype(jnp.int32)
+    out_ref[:] = (ok & (hit == 0)).astype(jnp.int32)
 
 
 def _on_gpu() -> bool:
     return jax.default_backend() == "gpu"
 
 
-def _interpreted(interpret: bool | None) -> bool:
-    """Whether the kernel runs in Pallas' interpreter: as asked, else wherever no GPU is."""
-    return not _on_gpu() if interpret is None else interpret
-
-
-def launch_shape(block: int | None = None, num_warps: int | None = None) -> tuple[int, int]:
-    """(configurations a kernel program checks at a time, GPU warps a program): the given values, else
-    :func:`is_free`'s defaults (:data:`BLOCK`; one warp per 32 configurations).
+def launch_shape(n_configs: int, block: int | None = None, num_warps: int | None = None) -> tuple[int, int]:
+    """(configurations a kernel program, GPU warps a program) for a call of ``n_configs``: the given
+    values, else :func:`is_free`'s defaults (``BLOCK``, or the power of two that holds a smaller call,
+    at least 16; one warp per 32 configurations).
 
     Raises:
       InputError: ``block`` not a power of two.
     """
-    block = BLOCK if block is None else block
+    block = min(BLOCK, max(16, _pow2(n_configs))) if block is None else block
     if not (isinstance(block, int) and block >= 1 and block & (block - 1) == 0):
         raise InputError(f"block must be a power of two >= 1, got {block!r}")
     return block, max(1, block // 32) if num_warps is None else num_warps
 
 
-def programs(interpret: bool | None = None) -> int:
-    """The kernel's launch grid: :data:`PROGRAMS_PER_SM` programs for each of the GPU's multiprocessors
-    (1 in Pallas' interpreter), whatever the call's size.
-
-    Each program loops over blocks of rows (program ``k`` takes blocks ``k``, ``k + G``, ...), so the
-    grid, and with it the Triton call XLA compiles, is the same for every call of one scene capacity:
-    within a compilation XLA compiles the kernel once, and with XLA's kernel cache file (opt-in,
-    :func:`jaxplan.compiling.kernel_cache_file`) once for every program of a process."""
-    if _interpreted(interpret):
-        return 1
-    try:
-        sms = int(jax.local_devices(backend="gpu")[0].core_count)
-    except (RuntimeError, AttributeError):  # lowered for a GPU elsewhere (experiments/20): an H100's 132
-        sms = 132
-    return PROGRAMS_PER_SM * sms
-
-
-def kernel_inputs(arm: Arm, scene: Scene) -> tuple[ArmKernel, tuple[str, ...], tuple[int, ...], list[Array]]:
-    """What :func:`launch` takes besides the joint angles, their scene index and the margin: the arm's
-    :class:`ArmKernel` (its ``constants``), the kinds with tables (then ``"ground"``), each primitive
-    kind's capacity and the scene's tables (one scene: add a leading axis for :func:`launch`)."""
-    kernel = arm.collision_kernel or ArmKernel(arm)
-    tables = obstacle_tables(scene, kernel.constants["origin"])
+def kernel_inputs(arm: Arm, scene: Scene) -> tuple[dict[str, Any], tuple[str, ...], tuple[int, ...], list[Array]]:
+    """What :func:`launch` takes besides the joint angles and margin: the arm's kernel constants, the
+    kinds with tables (then ``"ground"``), each primitive kind's capacity and the tables themselves."""
+    c = (arm.collision_kernel or ArmKernel(arm)).constants
+    tables = obstacle_tables(scene, c["origin"])
     kinds = tuple(tables)
-    return kernel, kinds, tuple(scene.capacity(k) for k in kinds[:-1]), list(tables.values())
+    return c, kinds, tuple(scene.capacity(k) for k in kinds[:-1]), list(tables.values())
 
 
-def _kernel(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], block: int, q_ref, idx_ref, rows_ref, margin_ref,
-            *refs):
-    """Program ``k`` of ``G``: blocks ``k``, ``k + G``, ... of the call's rows, each ``block`` rows of joint
-    angles with their scene's index; the tables and margins are read at each row's scene. The row
-    count is data (``rows_ref``), not a shape, so the kernel's Triton IR is the same for every call."""
-    from jax.experimental import pallas as pl
-    from jax.experimental.pallas import triton as plt
-
-    *tables, out_ref = refs
-    tab = dict(zip(kinds, tables))
-    n = len(c["lower"])
-    R = rows_ref[0]
-    pid, G = pl.program_id(0), pl.num_programs(0)
-
-    def one(t, carry):
-        start = (pid + t * G) * block
-        rows = pl.ds(start, block)
-        valid = start + jax.lax.iota(jnp.int32, block) < R
-        p = plt.load(idx_ref.at[rows], mask=valid, other=0)
-        q = [plt.load(q_ref.at[rows, jnp.int32(i)], mask=valid, other=0.0) for i in range(n)]
-        read = lambda kind, i, j: tab[kind][p, i, j]
-        plt.store(out_ref.at[rows], _block_flags(c, kinds, slots, q, margin_ref[p], read), mask=valid)
-        return carry
-
-    n_blocks = (R + (block - 1)) // block
-    jax.lax.fori_loop(0, (n_blocks - pid + (G - 1)) // G, one, 0)  # >= 0: pid < G
-
-
-def launch(kernel: ArmKernel, kinds: tuple[str, ...], slots: tuple[int, ...], qs: Array, idx: Array, margin: Array,
-           tables: list[Array], block: int, num_warps: int, grid: int | None = None, interpret: bool | None = None) -> Array:
-    """[R] int32, 1 where free: the kernel alone, over joint angles ``qs`` [R, n] of any row count, each
-    row's scene ``idx`` [R] int32 into ``margin`` [S] and :func:`obstacle_tables`' values stacked per
-    scene ([S, ...] each, in ``kinds``' order; ``slots``: each primitive kind's capacity;
-    :func:`kernel_inputs`), on ``grid`` programs (default :func:`programs`). :func:`is_free` prepares
-    these; ``experiments/22_call_anatomy.py`` times the kernel apart from the rest of the call."""
+def launch(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], qs: Array, margin: Array, tables: list[Array],
+           block: int, num_warps: int, interpret: bool | None = None) -> Array:
+    """[Np] int32, 1 where free: the kernel alone, over joint angles ``qs`` [Np, n] (Np a multiple of
+    ``block``) already laid out, ``margin`` [1, 1] and :func:`obstacle_tables`' values in ``kinds``'
+    order (``slots``: each primitive kind's capacity; :func:`kernel_inputs`). :func:`is_free` prepares these;
+    ``experiments/22_call_anatomy.py`` times the kernel apart from the rest of the call through it."""
     from jax.experimental import pallas as pl
 
-    interpret = _interpreted(interpret)
+    interpret = not _on_gpu() if interpret is None else interpret
     kwargs = {}
     if not interpret:
         from jax.experimental.pallas import triton as plt
 
         kwargs["compiler_params"] = plt.CompilerParams(num_warps=num_warps, num_stages=1)
-    R = qs.shape[0]
-    args = [qs, idx, jnp.full((1,), R, jnp.int32), margin, *tables]
-    # Whole arrays, their dimensions as element offsets: a blocked dimension would put its size (so R and
-    # the scene count) into the IR as the block's start multiplier, even where that start is 0.
-    whole = lambda shape: pl.BlockSpec(tuple(pl.Element(d) for d in shape), lambda i: (0,) * len(shape))
+    whole = lambda shape: pl.BlockSpec(shape, lambda i: (0,) * len(shape))
+    Np, n = qs.shape
     return pl.pallas_call(
-        functools.partial(_kernel, kernel.constants, kinds, slots, block),
-        out_shape=jax.ShapeDtypeStruct((R,), jnp.int32),
-        grid=(programs(interpret) if grid is None else grid,),
-        in_specs=[whole(a.shape) for a in args],
-        out_specs=whole((R,)),
+        functools.partial(_kernel, c, kinds, slots),
+        out_shape=jax.ShapeDtypeStruct((Np,), jnp.int32),
+        grid=(Np // block,),
+        in_specs=[pl.BlockSpec((block, n), lambda i: (i, 0)), whole((1, 1))] + [whole(t.shape) for t in tables],
+        out_specs=pl.BlockSpec((block,), lambda i: (i,)),
         interpret=interpret,
         name="jaxplan_fused_is_free",
         **kwargs,
-    )(*args)
-
-
-@functools.cache
-def _checker(kernel: ArmKernel, kinds: tuple[str, ...], slots: tuple[int, ...], block: int, num_warps: int, interpret: bool):
-    """:func:`launch` on flat rows, with its own batching rule: under ``vmap`` the problems' rows are
-    laid end to end and their scenes stacked (each row keeps its scene's index), so one launch of the
-    same grid serves any number of problems (``pallas_call``'s own rule would add a grid axis of the
-    batch's size: a new Triton call, so a new compile, for every batch size)."""
-
-    @jax.custom_batching.custom_vmap
-    def check(qs, idx, margin, *tables):
-        return launch(kernel, kinds, slots, qs, idx, margin, list(tables), block, num_warps, None, interpret)
-
-    @check.def_vmap
-    def rule(B, in_batched, qs, idx, margin, *tables):
-        q_b, idx_b, *scene_b = in_batched
-        if not q_b:
-            qs = jnp.broadcast_to(qs, (B,) + qs.shape)
-        R, S = qs.shape[1], margin.shape[-1]
-        if B * R == 0:  # no rows at all (a vmap over an empty axis): nothing to launch
-            return jnp.zeros((B, R), jnp.int32), True
-        idx = idx if idx_b else jnp.broadcast_to(idx, (B, R))
-        if any(scene_b):  # B scenes (or B copies) per scene index: row b's index moves to b·S + its own
-            margin, *tables = (x if b else jnp.broadcast_to(x, (B,) + x.shape) for x, b in zip([margin, *tables], scene_b))
-            margin, *tables = (x.reshape((B * x.shape[1],) + x.shape[2:]) for x in [margin, *tables])
-            idx = idx + (S * jnp.arange(B, dtype=jnp.int32))[:, None]
-        out = check(qs.reshape((B * R,) + qs.shape[2:]), idx.reshape(B * R), margin, *tables)
-        return out.reshape(B, R), True
-
-    return check
+    )(qs, margin, *tables)
 
 
 def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, block: int | None = None, num_warps: int | None = None,
@@ -504,9 +417,10 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
       arm: a concrete arm (its numbers become kernel constants), or one with a ``collision_kernel``
         (:func:`with_kernel`), which may be traced.
       scene: one unbatched scene.
-      q: [..., n] joint angles, rad; any number of configurations (the last block part-filled).
+      q: [..., n] joint angles, rad; any number of configurations (padded to whole blocks).
       margin: obstacle margin, m (>= 0).
-      block: configurations a kernel program checks at a time (a power of two; default :data:`BLOCK`).
+      block: configurations per kernel program (a power of two; default :data:`BLOCK`, or the power of
+        two that holds the call's configurations where that is fewer, at least 16).
       num_warps: GPU warps per program (Triton; default one per 32 configurations of a block).
       interpret: run Pallas' interpreter instead of the GPU kernel; default: only where no GPU is.
 
@@ -523,14 +437,31 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
     check_clearance_margin(margin)
     lead = q.shape[:-1]
     N = int(np.prod(lead, dtype=np.int64))
-    block, num_warps = launch_shape(block, num_warps)
+    block, num_warps = launch_shape(N, block, num_warps)
     if N == 0:
         return jnp.zeros(lead, bool)
-    interpret = _interpreted(interpret)
-    kernel, kinds, slots, tables = kernel_inputs(arm, scene)
-    check = _checker(kernel, kinds, slots, block, num_warps, interpret)
+    Np = max(block, -(-N // block) * block)
     sg = jax.lax.stop_gradient  # a yes/no answer: no tangent enters the kernel
-    qs = sg(q.reshape(N, n).astype(jnp.float32))  # read in place (a transposed copy took 0.25 of the call's 2.3 ms at 2²² on the H100)
-    margin = sg(jnp.reshape(jnp.asarray(margin, jnp.float32), (1,)))
-    out = check(qs, jnp.zeros((N,), jnp.int32), margin, *(sg(t)[None] for t in tables))
-    return out.reshape(lead) > 0
+    qs = sg(q.reshape(N, n).astype(jnp.float32))  # read in place, [block, n] a program (a transposed copy
+    if Np != N:  # took 0.25 of the call's 2.3 ms at 2²² configurations on the H100)
+        qs = jnp.pad(qs, ((0, Np - N), (0, 0)))
+    c, kinds, slots, tables = kernel_inputs(arm, scene)
+    margin = sg(jnp.full((1, 1), margin, jnp.float32))
+    out = _unless_empty(functools.partial(launch, c, kinds, slots, block=block, num_warps=num_warps, interpret=interpret))(
+        qs, margin, *(sg(t) for t in tables))
+    return out[:N].reshape(lead) > 0
+
+
+def _unless_empty(run):
+    """``run(qs, margin, *tables)`` whose ``vmap`` over an empty axis launches nothing (``pallas_call``'s
+    batching rule would fail on a grid axis of size 0); any other ``vmap`` is Pallas' own."""
+    call = lambda qs, margin, *tables: run(qs, margin, list(tables))
+    check = jax.custom_batching.custom_vmap(call)
+
+    @check.def_vmap
+    def rule(B, in_batched, qs, *rest):
+        if B == 0:
+            return jnp.zeros((0, qs.shape[-2]), jnp.int32), True
+        return jax.vmap(call, in_axes=[0 if b else None for b in in_batched])(qs, *rest), True
+
+    return check

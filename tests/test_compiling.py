@@ -21,40 +21,6 @@ def test_autotuning_is_off_unless_xla_flags_names_a_level(monkeypatch):
     assert compiling.compiler_options() == {}
 
 
-def test_the_kernel_cache_file_is_opt_in_per_card_kind_and_gpu_only(monkeypatch, tmp_path):
-    """XLA's kernel cache (``xla_gpu_kernel_cache_file``): off unless ``JAXPLAN_KERNEL_CACHE`` opts in;
-    never on a CPU; on a GPU a file named by the jaxlib version and the card kind (its binaries are that
-    card's), with the per-kernel LLVM modules XLA needs to use it, or the file the variable names; a
-    cache file named in ``XLA_FLAGS`` is left to XLA."""
-    import jaxlib
-
-    monkeypatch.delenv("XLA_FLAGS", raising=False)
-    monkeypatch.setenv(compiling.KERNEL_CACHE_ENV, "1")
-    assert compiling.kernel_cache_file() is None and compiling.KERNEL_CACHE_OPTION not in compiling.compiler_options()
-
-    class Card:
-        platform, device_kind = "gpu", "NVIDIA H100 80GB HBM3"
-
-    monkeypatch.setattr(jax, "devices", lambda *a: [Card()])
-    monkeypatch.setattr(compiling.tempfile, "gettempdir", lambda: str(tmp_path))
-    path = compiling.kernel_cache_file()
-    assert path.endswith(f"xla_kernels-{jaxlib.__version__}-NVIDIA_H100_80GB_HBM3.pb") and pathlib.Path(path).parent.is_dir()
-    opts = compiling.compiler_options()
-    assert opts[compiling.KERNEL_CACHE_OPTION] == path and opts["xla_gpu_enable_llvm_module_compilation_parallelism"] is True
-    monkeypatch.setattr(Card, "device_kind", "NVIDIA A100-SXM4-40GB")
-    assert compiling.kernel_cache_file() != path
-    monkeypatch.setenv(compiling.KERNEL_CACHE_ENV, str(tmp_path / "mine.pb"))
-    assert compiling.kernel_cache_file() == str(tmp_path / "mine.pb")
-    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_kernel_cache_file=/elsewhere.pb")
-    assert compiling.kernel_cache_file() is None
-    monkeypatch.delenv("XLA_FLAGS")
-    for off in ("0", ""):
-        monkeypatch.setenv(compiling.KERNEL_CACHE_ENV, off)
-        assert compiling.kernel_cache_file() is None and compiling.compiler_options() == {"xla_gpu_autotune_level": 0}
-    monkeypatch.delenv(compiling.KERNEL_CACHE_ENV)
-    assert compiling.kernel_cache_file() is None  # the default
-
-
 def test_jit_hands_the_options_to_xla(monkeypatch):
     """An option XLA does not know is refused at compile time: proof the options reach the compiler."""
     f = compiling.jit(lambda x: 2 * x)

@@ -162,9 +162,9 @@ def test_vmap_over_scenes_equals_a_loop(ur5, rng):
 
 
 def test_nested_and_partial_vmaps_equal_a_loop(ur5, rng):
-    """The kernel's own batching rule lays the rows of every problem end to end: a vmap over problems
-    of a vmap over row groups, a vmap over configurations alone (one scene for all) and a vmap over
-    margins alone each answer as the calls one at a time."""
+    """A vmap over problems of a vmap over row groups, a vmap over configurations alone (one scene for
+    all) and a vmap over margins alone each answer as the calls one at a time; a vmap over no problems
+    launches nothing."""
     scenes = [jp.scenes.from_primitives(spheres=(rng.uniform(-0.6, 0.6, (4, 3)), rng.uniform(0.08, 0.14, 4)), ground_z=-0.3)
               for _ in range(2)]
     S = jp.scenes.stack(scenes)
@@ -186,45 +186,49 @@ def test_nested_and_partial_vmaps_equal_a_loop(ur5, rng):
     assert jax.vmap(one, (0, 0, None))(empty, q[:0, 0], 0.01).shape == (0, 37)
 
 
-def test_programs_stride_over_the_blocks(ur5, rng):
-    """``launch`` on any grid: program k of G takes blocks k, k + G, ...; 2 programs over 5 blocks (the
-    last part-filled) and 16 programs over 3 blocks answer as one program over all."""
-    scene = jp.scenes.from_primitives(spheres=(rng.uniform(-0.6, 0.6, (6, 3)), rng.uniform(0.08, 0.14, 6)), ground_z=-0.3)
-    kern, kinds, slots, tables = fused.kernel_inputs(ur5, scene)
-    tabs = [t[None] for t in tables]
-    q = jnp.asarray(rng.uniform(-3.0, 3.0, (600, 6)), jnp.float32)
-    idx, m = jnp.zeros((600,), jnp.int32), jnp.full((1,), 0.01, jnp.float32)
-    run = lambda g, n: np.asarray(fused.launch(kern, kinds, slots, q[:n], idx[:n], m, tabs, 128, 4, grid=g, interpret=True))
-    want = run(1, 600)
-    np.testing.assert_array_equal(run(2, 600), want)
-    np.testing.assert_array_equal(run(16, 300), want[:300])
-    np.testing.assert_array_equal(want > 0, np.asarray(jp.is_free(ur5, scene, q, 0.01)))
-    assert 50 < int(want.sum()) < 550
-
-
-def test_one_triton_call_for_every_size_and_batching(ur5):
-    """Lowered for a GPU (here, without one): every call — 100 or 4,103 configurations, a vmap over
-    problems, a nested vmap, a vmap over margins — emits the same Triton call (IR, grid, warps), the
-    key XLA's kernel cache reuses a compiled kernel on; so a process compiles the kernel once per
-    scene capacity, not once per program and batch size."""
-    import re
-
+def test_gradients_pass_through_a_mask_the_kernel_computes(ur5, rng):
+    """A loss masked by the kernel's answer differentiates (grad, jvp, vmap of grad) as the same loss
+    masked by XLA's test: the yes/no answer carries no tangent, the masked terms do."""
+    arm = fused.with_kernel(ur5)
     scene = jp.scenes.from_primitives(spheres=([[0.4, 0.1, 0.3], [-0.2, 0.4, 0.5]], [0.1, 0.15]), ground_z=-0.2)
-    S = jp.scenes.stack([scene] * 3)
-    one = lambda s, q, m=0.01: fused.is_free(ur5, s, q, m, interpret=False)
+    q = jnp.asarray(rng.uniform(-3.0, 3.0, (2, 64, 6)), jnp.float32)
+    loss = lambda a, q: jnp.sum(jnp.where(jp.is_free(a, scene, q, 0.01)[..., None], jnp.sin(q), 0.0))
+    g_kernel, g_xla = jax.grad(loss, 1)(arm, q[0]), jax.grad(loss, 1)(ur5, q[0])
+    np.testing.assert_allclose(g_kernel, g_xla, atol=1e-6)
+    assert 0 < int(np.sum(np.any(np.asarray(g_xla) != 0, -1))) < 64  # some rows free, some not
+    np.testing.assert_allclose(jax.jvp(lambda q: loss(arm, q), (q[0],), (q[1],))[1],
+                               jax.jvp(lambda q: loss(ur5, q), (q[0],), (q[1],))[1], rtol=1e-5)
+    np.testing.assert_allclose(jax.vmap(jax.grad(loss, 1), (None, 0))(arm, q), jax.vmap(jax.grad(loss, 1), (None, 0))(ur5, q), atol=1e-6)
 
-    def calls(f, *args):
-        text = jax.export.export(jax.jit(f), platforms=["cuda"], disabled_checks=[
-            jax.export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(*args).mlir_module()
-        return re.findall(r"stablehlo\.custom_call @__gpu\$xla\.gpu\.triton\(.*?\) \{(.*?)\} :", text, re.DOTALL)
 
-    found = (calls(one, scene, jnp.zeros((100, 6))) + calls(one, scene, jnp.zeros((4103, 6)))
-             + calls(jax.vmap(one), S, jnp.zeros((3, 50, 6))) + calls(jax.vmap(jax.vmap(one, (None, 0))), S, jnp.zeros((3, 2, 40, 6)))
-             + calls(jax.vmap(lambda m, q: one(scene, q, m)), jnp.zeros(4), jnp.zeros((4, 30, 6))))
-    assert len(found) == 5 and len(set(found)) == 1
-    assert f"grid_x = {fused.programs(interpret=False)} : i32" in found[0] and "grid_y = 1 : i32" in found[0]
-    other = jp.scenes.pad(scene, {"sphere": 9})  # another capacity: another kernel (its loop's trip count)
-    assert calls(one, other, jnp.zeros((100, 6)))[0] != found[0]
+def test_the_kernel_reads_a_tensor_only_for_joint_angles_and_flags(ur5):
+    """Lowered for a GPU (here, without one): the kernel's Triton IR loads one block-shaped tensor a
+    joint and stores the flags, and reads the scene and margin as scalars. Triton's coalescing pass,
+    most of the kernel's compile time, grows with the tensor loads: a form that read the scene per row
+    (16 tensor memory operations against 8) compiled ~1.9x longer (session 37)."""
+    reg = pytest.importorskip("jax._src.pallas.triton.pallas_call_registration")
+    seen, lower = [], reg.lowering.lower_jaxpr_to_triton_module
+
+    def capture(*a, **k):
+        out = lower(*a, **k)
+        seen.append(out.module.operation.get_asm(enable_debug_info=False))
+        return out
+
+    scene = jp.scenes.from_primitives(spheres=([[0.4, 0.1, 0.3], [-0.2, 0.4, 0.5]], [0.1, 0.15]), ground_z=-0.2,
+                                      capsules=([[0.0, 0.5, 0.2]], [[0.3, 0.5, 0.2]], [0.05]))
+    f = jax.jit(jax.vmap(lambda s, q: fused.is_free(ur5, s, q, 0.01, interpret=False)))
+    reg.lowering.lower_jaxpr_to_triton_module = capture
+    try:
+        jax.export.export(f, platforms=["cuda"], disabled_checks=[jax.export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(
+            jp.scenes.stack([scene] * 2), jnp.zeros((2, 300, 6)))
+    finally:
+        reg.lowering.lower_jaxpr_to_triton_module = lower
+    assert len(seen) == 1
+    tensor_loads = [ln for ln in seen[0].splitlines() if "tt.load" in ln and ": tensor<" in ln]
+    scalar_loads = [ln for ln in seen[0].splitlines() if "tt.load" in ln and ": !tt.ptr" in ln]
+    stores = [ln for ln in seen[0].splitlines() if "tt.store" in ln]
+    assert len(tensor_loads) <= ur5.n_joints + 1 and len(stores) == 1  # the joints (and the flags' swap)
+    assert len(scalar_loads) > 10  # the obstacle tables, the ground and the margin
 
 
 def test_a_padded_scene_with_holes_answers_as_is_free(ur5, rng):
