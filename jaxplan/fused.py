@@ -453,15 +453,23 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
 
 
 def _unless_empty(run):
-    """``run(qs, margin, *tables)`` whose ``vmap`` over an empty axis launches nothing (``pallas_call``'s
-    batching rule would fail on a grid axis of size 0); any other ``vmap`` is Pallas' own."""
-    call = lambda qs, margin, *tables: run(qs, margin, list(tables))
-    check = jax.custom_batching.custom_vmap(call)
+    """``run(qs, margin, *tables)`` whose ``vmap`` over an empty axis, at any depth, launches nothing
+    (``pallas_call``'s batching rule would fail on a grid axis of size 0); any other ``vmap`` is Pallas' own."""
+    return _empty_safe(lambda qs, margin, *tables: run(qs, margin, list(tables)))
+
+
+def _empty_safe(f):
+    """``f`` with a batching rule that returns zeros for an empty batch and otherwise vmaps ``f``,
+    guarded again, so an empty axis outside a non-empty one is caught too."""
+    check = jax.custom_batching.custom_vmap(f)
 
     @check.def_vmap
-    def rule(B, in_batched, qs, *rest):
+    def rule(B, in_batched, *args):
         if B == 0:
-            return jnp.zeros((0, qs.shape[-2]), jnp.int32), True
-        return jax.vmap(call, in_axes=[0 if b else None for b in in_batched])(qs, *rest), True
+            one = [jax.ShapeDtypeStruct(a.shape[1:] if b else a.shape, a.dtype) for a, b in zip(args, in_batched)]
+            out = jax.eval_shape(f, *one)
+            return jnp.zeros((0,) + out.shape, out.dtype), True
+        axes = tuple(0 if b else None for b in in_batched)
+        return _empty_safe(lambda *a: jax.vmap(f, in_axes=axes)(*a))(*args), True
 
     return check

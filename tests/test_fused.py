@@ -184,6 +184,9 @@ def test_nested_and_partial_vmaps_equal_a_loop(ur5, rng):
     assert 10 < int(nested.sum()) < 200 and int(m_only[0].sum()) > int(m_only[2].sum())
     empty = jax.tree.map(lambda x: x[:0], S)  # a vmap over no problems launches nothing
     assert jax.vmap(one, (0, 0, None))(empty, q[:0, 0], 0.01).shape == (0, 37)
+    outer_empty = jax.vmap(jax.vmap(one, (None, 0, None)), (0, 0, None))(empty, q[:0], 0.01)  # an empty axis outside a full one
+    assert outer_empty.shape == (0, 3, 37)
+    assert jax.vmap(jax.vmap(one, (None, 0, None)), (None, 1, None))(scenes[0], q[:, :0], 0.01).shape == (0, 2, 37)
 
 
 def test_gradients_pass_through_a_mask_the_kernel_computes(ur5, rng):
