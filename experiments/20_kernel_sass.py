@@ -31,7 +31,6 @@ import subprocess
 import sys
 import tempfile
 
-import jax
 import jax.numpy as jnp
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -46,23 +45,8 @@ _random_scene = importlib.import_module("01_collision_throughput").random_scene
 
 def triton_ir(mod, arm, scene, batch: int, kw: dict) -> str:
     """The Triton IR (MLIR text) of ``mod.is_free``'s kernel, lowered for CUDA on this machine."""
-    from jax._src.pallas.triton import pallas_call_registration as reg
-
-    seen, lower = [], reg.lowering.lower_jaxpr_to_triton_module
-
-    def capture(*a, **k):
-        out = lower(*a, **k)
-        seen.append(out.module.operation.get_asm(enable_debug_info=False))
-        return out
-
     q = jnp.zeros((batch, arm.n_joints), jnp.float32)
-    f = jax.jit(lambda s, q: mod.is_free(arm, s, q, 0.01, interpret=False, **kw))
-    reg.lowering.lower_jaxpr_to_triton_module = capture
-    try:
-        jax.export.export(f, platforms=["cuda"],
-                          disabled_checks=[jax.export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(scene, q)
-    finally:
-        reg.lowering.lower_jaxpr_to_triton_module = lower
+    seen = jp.fused.triton_ir(lambda s, q: mod.is_free(arm, s, q, 0.01, interpret=False, **kw), scene, q)
     if len(seen) != 1:
         raise SystemExit(f"expected one Triton kernel in {mod.__file__}'s is_free, lowered {len(seen)}")
     return seen[0]

@@ -409,6 +409,28 @@ def launch(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], qs
     )(qs, margin, *tables)
 
 
+def triton_ir(fn, *args) -> list[str]:
+    """The Triton IR (MLIR text) of every Pallas kernel in ``jax.jit(fn)(*args)``, lowered for CUDA on
+    any machine (``jax.export``; no GPU needed). For inspection (``experiments/20_kernel_sass.py``, the
+    tests); it hooks a private JAX module, ``jax._src.pallas.triton.pallas_call_registration``."""
+    from jax._src.pallas.triton import pallas_call_registration as reg
+
+    seen, lower = [], reg.lowering.lower_jaxpr_to_triton_module
+
+    def capture(*a, **k):
+        out = lower(*a, **k)
+        seen.append(out.module.operation.get_asm(enable_debug_info=False))
+        return out
+
+    reg.lowering.lower_jaxpr_to_triton_module = capture
+    try:
+        jax.export.export(jax.jit(fn), platforms=["cuda"],
+                          disabled_checks=[jax.export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(*args)
+    finally:
+        reg.lowering.lower_jaxpr_to_triton_module = lower
+    return seen
+
+
 def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, block: int | None = None, num_warps: int | None = None,
             interpret: bool | None = None) -> Array:
     """[...] bool: :func:`jaxplan.geometry.is_free` (limits, obstacle clearance ``> margin``, no self-contact) in one kernel.
@@ -447,20 +469,14 @@ def is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float = 0.0, *, bl
         qs = jnp.pad(qs, ((0, Np - N), (0, 0)))
     c, kinds, slots, tables = kernel_inputs(arm, scene)
     margin = sg(jnp.full((1, 1), margin, jnp.float32))
-    out = _unless_empty(functools.partial(launch, c, kinds, slots, block=block, num_warps=num_warps, interpret=interpret))(
-        qs, margin, *(sg(t) for t in tables))
-    return out[:N].reshape(lead) > 0
-
-
-def _unless_empty(run):
-    """``run(qs, margin, *tables)`` whose ``vmap`` over an empty axis, at any depth, launches nothing
-    (``pallas_call``'s batching rule would fail on a grid axis of size 0); any other ``vmap`` is Pallas' own."""
-    return _empty_safe(lambda qs, margin, *tables: run(qs, margin, list(tables)))
+    run = _empty_safe(lambda qs, m, *t: launch(c, kinds, slots, qs, m, list(t), block, num_warps, interpret))
+    return run(qs, margin, *(sg(t) for t in tables))[:N].reshape(lead) > 0
 
 
 def _empty_safe(f):
-    """``f`` with a batching rule that returns zeros for an empty batch and otherwise vmaps ``f``,
-    guarded again, so an empty axis outside a non-empty one is caught too."""
+    """``f`` whose ``vmap`` over an empty axis, at any depth, returns zeros and launches nothing
+    (``pallas_call``'s batching rule would fail on a grid axis of size 0); any other ``vmap`` is
+    Pallas' own, guarded again, so an empty axis outside a non-empty one is caught too."""
     check = jax.custom_batching.custom_vmap(f)
 
     @check.def_vmap

@@ -209,23 +209,10 @@ def test_the_kernel_reads_a_tensor_only_for_joint_angles_and_flags(ur5):
     joint and stores the flags, and reads the scene and margin as scalars. Triton's coalescing pass,
     most of the kernel's compile time, grows with the tensor loads: a form that read the scene per row
     (16 tensor memory operations against 8) compiled ~1.9x longer (session 37)."""
-    reg = pytest.importorskip("jax._src.pallas.triton.pallas_call_registration")
-    seen, lower = [], reg.lowering.lower_jaxpr_to_triton_module
-
-    def capture(*a, **k):
-        out = lower(*a, **k)
-        seen.append(out.module.operation.get_asm(enable_debug_info=False))
-        return out
-
     scene = jp.scenes.from_primitives(spheres=([[0.4, 0.1, 0.3], [-0.2, 0.4, 0.5]], [0.1, 0.15]), ground_z=-0.2,
                                       capsules=([[0.0, 0.5, 0.2]], [[0.3, 0.5, 0.2]], [0.05]))
-    f = jax.jit(jax.vmap(lambda s, q: fused.is_free(ur5, s, q, 0.01, interpret=False)))
-    reg.lowering.lower_jaxpr_to_triton_module = capture
-    try:
-        jax.export.export(f, platforms=["cuda"], disabled_checks=[jax.export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(
-            jp.scenes.stack([scene] * 2), jnp.zeros((2, 300, 6)))
-    finally:
-        reg.lowering.lower_jaxpr_to_triton_module = lower
+    seen = fused.triton_ir(jax.vmap(lambda s, q: fused.is_free(ur5, s, q, 0.01, interpret=False)),
+                           jp.scenes.stack([scene] * 2), jnp.zeros((2, 300, 6)))
     assert len(seen) == 1
     tensor_loads = [ln for ln in seen[0].splitlines() if "tt.load" in ln and ": tensor<" in ln]
     scalar_loads = [ln for ln in seen[0].splitlines() if "tt.load" in ln and ": !tt.ptr" in ln]
