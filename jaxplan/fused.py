@@ -410,10 +410,12 @@ def launch(c: dict[str, Any], kinds: tuple[str, ...], slots: tuple[int, ...], qs
 
 
 def triton_ir(fn, *args) -> list[str]:
-    """The Triton IR (MLIR text) of every Pallas kernel in ``jax.jit(fn)(*args)``, lowered for CUDA on
+    """The Triton IR (MLIR text) of every Pallas kernel in the program ``fn(*args)``, lowered for CUDA on
     any machine (``jax.export``; no GPU needed). For inspection (``experiments/20_kernel_sass.py``, the
     tests); it hooks a private JAX module, ``jax._src.pallas.triton.pallas_call_registration``."""
     from jax._src.pallas.triton import pallas_call_registration as reg
+
+    from .compiling import jit
 
     seen, lower = [], reg.lowering.lower_jaxpr_to_triton_module
 
@@ -424,7 +426,7 @@ def triton_ir(fn, *args) -> list[str]:
 
     reg.lowering.lower_jaxpr_to_triton_module = capture
     try:
-        jax.export.export(jax.jit(fn), platforms=["cuda"],
+        jax.export.export(jit(fn), platforms=["cuda"],
                           disabled_checks=[jax.export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(*args)
     finally:
         reg.lowering.lower_jaxpr_to_triton_module = lower
