@@ -29,7 +29,21 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import ConfigError
-from .geometry import FAR, KIND_ID, is_free, obstacle_table, near_distances, near_obstacles, obstacle_distances, per_link_min, present_kinds, self_contact, within_limits
+from .geometry import (
+    FAR,
+    KIND_ID,
+    is_free,
+    n_obstacle_slots,
+    near_distances,
+    near_obstacles,
+    nearest_obstacle_distances,
+    obstacle_distances,
+    obstacle_table,
+    per_link_min,
+    present_kinds,
+    self_contact,
+    within_limits,
+)
 from .kinematics import Arm, fk, point_gradients, sphere_centers
 from .potentials import REPULSIVE_FORMS, APFParams, potential, potential_terms
 from .scene import Scene
@@ -39,6 +53,7 @@ from .types import Status
 Array = jax.Array
 
 NEIGHBOURHOODS = ("paper36", "axes", "full")
+BROAD_PHASES = ("auto", "near", "all")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +70,12 @@ class APFConfig:
       near_k: broad phase — obstacles kept per arm sphere at each step
         (:func:`jaxplan.geometry.near_obstacles`); a step that finds more within reach refuses to move
         (a local minimum, which the A* escape then handles against the full scene).
+      broad_phase: ``"near"`` — each step keeps every sphere's ``near_k`` nearest obstacles;
+        ``"all"`` — each step checks every obstacle slot, kind by kind (no selection, never a
+        refusal); ``"auto"`` (default) — ``"all"`` on the CPU, and on an accelerator ``"near"`` only
+        where the scene has more than :data:`NEAR_RATIO` · ``near_k`` slots (see :func:`keeps_near`).
+        The steps are the same either way but for the refusal: an obstacle the selection drops is out
+        of reach, neither repelling nor colliding.
     """
 
     max_steps: int = 300
@@ -64,8 +85,11 @@ class APFConfig:
     window: int = 12
     edge_checks: int = 1
     near_k: int = 16
+    broad_phase: str = "auto"
 
     def __post_init__(self):
+        if self.broad_phase not in BROAD_PHASES:
+            raise ConfigError(f"broad_phase must be one of {BROAD_PHASES}, got {self.broad_phase!r}")
         if self.neighbourhood not in NEIGHBOURHOODS:
             raise ConfigError(f"neighbourhood must be one of {NEIGHBOURHOODS}, got {self.neighbourhood!r}")
         if self.repulsive not in REPULSIVE_FORMS:
@@ -167,6 +191,24 @@ def apf_init(arm: Arm, scene: Scene, q_start: Array, q_goal: Array, params: APFP
     )
 
 
+NEAR_RATIO = 1.5
+
+
+def keeps_near(scene: Scene, config: APFConfig) -> bool:
+    """Whether an APF step keeps each sphere's ``near_k`` nearest obstacles (static: ``broad_phase``,
+    the scene's slot count and JAX's default device).
+
+    ``"auto"`` keeps them only on an accelerator and only where the scene has more than
+    :data:`NEAR_RATIO` · ``near_k`` slots. On the 2-core CPU the selection (a sort per sphere) never paid:
+    64 table-top problems, the default step, checking every slot ran 3.4x faster against 20 spheres
+    and a table, 4.0x against 64 spheres and 1.45x against the demo orchard's 155 primitives, with the
+    same steps (the optimisation log).
+    """
+    if config.broad_phase != "auto":
+        return config.broad_phase == "near"
+    return jax.default_backend() != "cpu" and n_obstacle_slots(scene) - 1 > NEAR_RATIO * config.near_k
+
+
 def apf_running(c: _Carry, config: APFConfig = APFConfig()) -> Array:
     """Whether the run has steps left to take (not finished, budget not spent)."""
     return (c.status == Status.NOT_RUN) & (c.i < config.max_steps)
@@ -210,13 +252,18 @@ def apf_advance(arm: Arm, scene: Scene, c: _Carry, q_goal: Array, params: APFPar
         frames_all = fk(arm, q_all)
         sc_all = sphere_centers(arm, q_all, frames_all)
         frames, C_back = frames_all[1 : K + 1], frames_all[-1, -1, :3, 3]
-        # Broad phase once per step: each sphere keeps the few obstacles it can reach within one step.
-        near = near_obstacles(scene, sc_all[0], slack + arm.sphere_radius, reach, config.near_k, margin)
         tested = sc_all[1 : K * (E + 1) + 1]  # candidates, then each interior sample of every edge
-        d = near_distances(near, tested, arm.sphere_radius, present_kinds(scene))
+        if keeps_near(scene, config):
+            # Broad phase once per step: each sphere keeps the few obstacles it can reach within one step.
+            near = near_obstacles(scene, sc_all[0], slack + arm.sphere_radius, reach, config.near_k, margin)
+            d = near_distances(near, tested, arm.sphere_radius, present_kinds(scene))
+            overflow = near.overflow
+        else:  # the same minima (beyond reach they neither repel nor collide), kind by kind
+            d = nearest_obstacle_distances(scene, tested, arm.sphere_radius.astype(tested.dtype))
+            overflow = jnp.bool_(False)
         ok = (jnp.min(d, -1) > margin) & ~self_contact(arm, tested)
         d_link = per_link_min(arm, d[:K])  # [K, n+1], shared by field and test
-        free = within_limits(arm, cands) & jnp.all(ok.reshape(E + 1, K), axis=0) & ~near.overflow
+        free = within_limits(arm, cands) & jnp.all(ok.reshape(E + 1, K), axis=0) & ~overflow
         U_att, U_rep, U_q = potential_terms(
             arm, scene, cands, jnp.broadcast_to(q_goal, cands.shape), params, config.repulsive, frames=frames, d_link=d_link
         )

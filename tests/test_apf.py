@@ -1,4 +1,5 @@
-"""Eq. 10's temporary target and its local IK (`apf.temporary_target_point`, `apf.reach_point`)."""
+"""The APF step's broad phase (`APFConfig.broad_phase`), eq. 10's temporary target and its local IK
+(`apf.temporary_target_point`, `apf.reach_point`)."""
 
 import jax
 import jax.numpy as jnp
@@ -63,3 +64,37 @@ def test_temporary_target_lies_on_eq_10s_ray_and_is_free(ur5):
     assert bool(ok)
     assert bool(jp.geometry.is_free(ur5, scene, q_temp[None])[0])
     assert float(jnp.linalg.norm(jp.fk(ur5, q_temp)[-1, :3, 3] - C_temp)) < 0.02  # the IK lands on the target it chose
+
+
+def test_broad_phase_all_takes_the_steps_of_near(ur5):
+    """Checking every obstacle slot (``broad_phase="all"``, the CPU's choice) takes the same APF steps as
+    keeping each sphere's nearest (``"near"``): on table-top problems with spheres, boxes and capsules,
+    the same statuses, step counts and paths, and the same per-step potential."""
+    scene, probs = jp.scenes.tabletop(3, 12, arm=ur5, n_problems=4, kinds=("sphere", "box", "capsule"))
+    params = jp.APFParams()
+    runs = {}
+    for phase in ("near", "all"):
+        cfg = apf.APFConfig(max_steps=60, near_k=4, broad_phase=phase)  # 4 of 13 slots: the selection prunes
+        assert apf.keeps_near(scene, cfg) == (phase == "near")
+        run = jax.jit(jax.vmap(lambda a, b, cfg=cfg: apf.apf(ur5, scene, a, b, params, 0.01, config=cfg)))
+        runs[phase] = run(jnp.asarray(probs.q_start), jnp.asarray(probs.q_goal))
+    near, every = runs["near"], runs["all"]
+    assert int(np.sum(near.steps)) > 40, near.steps  # the runs took steps among the obstacles
+    np.testing.assert_array_equal(near.status, every.status)
+    np.testing.assert_array_equal(near.steps, every.steps)
+    np.testing.assert_array_equal(near.n_waypoints, every.n_waypoints)
+    np.testing.assert_allclose(near.path, every.path, atol=1e-6)
+    np.testing.assert_allclose(near.potential, every.potential, rtol=1e-5)
+
+
+def test_broad_phase_auto_keeps_near_only_on_an_accelerator_with_many_slots(ur5, monkeypatch):
+    scene, _ = jp.scenes.tabletop(3, 20, arm=ur5)  # 20 spheres and the table: 21 slots
+    auto16, auto8 = apf.APFConfig(), apf.APFConfig(near_k=8)
+    assert not apf.keeps_near(scene, auto16) and not apf.keeps_near(scene, auto8)  # the CPU checks every slot
+    assert apf.keeps_near(scene, apf.APFConfig(broad_phase="near"))
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert not apf.keeps_near(scene, auto16)  # 21 <= 1.5 * 16
+    assert apf.keeps_near(scene, auto8)  # 21 > 1.5 * 8
+    assert not apf.keeps_near(scene, apf.APFConfig(near_k=8, broad_phase="all"))
+    with pytest.raises(jp.ConfigError, match="broad_phase must be one of .*got 'grid'"):
+        apf.APFConfig(broad_phase="grid")

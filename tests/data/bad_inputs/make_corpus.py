@@ -161,6 +161,7 @@ api("planner_config_unknown_method", "PlannerConfig", {"method": "prm"}, "Config
 api("planner_config_bad_validate", "PlannerConfig", {"validate": "pybullet"}, "ConfigError", "validate must be")
 api("apf_config_zero_steps", "APFConfig", {"max_steps": 0}, "ConfigError", "max_steps must be >= 1, got 0")
 api("apf_config_bad_neighbourhood", "APFConfig", {"neighbourhood": "paper99"}, "ConfigError", "neighbourhood must be one of")
+api("apf_config_bad_broad_phase", "APFConfig", {"broad_phase": "bvh"}, "ConfigError", "broad_phase must be one of .*got 'bvh'")
 api("rrt_config_tiny_capacity", "RRTConfig", {"capacity": 1}, "ConfigError", "capacity must be an int >= 2, got 1")
 api("from_primitives_zero_radius", "from_primitives", {"spheres": [[[0.5, 0, 0.3]], [0.0]]}, "InputError", "radii must be > 0, got 0.0")
 api("from_primitives_capsule_nan", "from_primitives", {"capsules": [[[0, 0, 0]], [[0, 0, float("nan")]], [0.1]]}, "InputError", "must be finite, got nan")
