@@ -202,7 +202,8 @@ def keeps_near(scene: Scene, config: APFConfig) -> bool:
     :data:`NEAR_RATIO` · ``near_k`` slots. On the 2-core CPU the selection (a sort per sphere) never paid:
     64 table-top problems, the default step, checking every slot ran 3.4x faster against 20 spheres
     and a table, 4.0x against 64 spheres and 1.45x against the demo orchard's 155 primitives, with the
-    same steps (the optimisation log).
+    same steps. On an H200 checking every slot made ``plan_batch`` of 4,096 table-top problems 1.07x
+    faster, and keeping the nearest 16 made 1,024 orchard problems 1.19x faster (the optimisation log).
     """
     if config.broad_phase != "auto":
         return config.broad_phase == "near"
