@@ -326,13 +326,13 @@ def link_clearance_gradient(arm: Arm, scene: Scene, q: Array, frames: Array | No
     if frames is None:
         frames = fk(arm, q)
     c = sphere_centers(arm, q, frames)
-    distances = lambda x: (lambda d: (jnp.sum(d), d))(nearest_obstacle_distances(scene, x, arm.sphere_radius.astype(x.dtype)))
-    (_, d_s), normals = jax.value_and_grad(distances, has_aux=True)(c)  # [..., S], [..., S, 3]: one distance pass for both
-    table = _link_table(arm, d_s)
+    table = _link_table(arm, nearest_obstacle_distances(scene, c, arm.sphere_radius.astype(c.dtype)))
     d = jnp.min(table, axis=-2)
     k = jnp.argmin(table, axis=-2)[..., :, None]  # [..., n + 1, 1] each link's nearest sphere
-    pick = lambda x: jnp.take_along_axis(x, k, axis=-2)
-    g = point_gradients(arm, frames, pick(c), jnp.arange(arm.n_joints + 1), pick(normals))
+    c_k = jnp.take_along_axis(c, k, axis=-2)  # [..., n + 1, 3]
+    # The normals of those n + 1 spheres only (a radius shifts a distance, not its gradient).
+    normals = jax.grad(lambda x: jnp.sum(nearest_obstacle_distances(scene, x, jnp.zeros(x.shape[-2], x.dtype))))(c_k)
+    g = point_gradients(arm, frames, c_k, jnp.arange(arm.n_joints + 1), normals)
     return d, jnp.where((d < FAR)[..., None], g, 0.0)  # FAR: no spheres (or no obstacle slot, where the normal is 0 anyway)
 
 
