@@ -318,7 +318,7 @@ def link_clearance_gradient(arm: Arm, scene: Scene, q: Array, frames: Array | No
 
     Link i's clearance is that of its nearest sphere to that sphere's nearest obstacle, so (almost
     everywhere) ``∇_q d_i = n̂ᵀ J_p(c)``: ``n̂`` the distance's gradient in the sphere centre c (autodiff
-    of the distance kernels in the sphere centres, the same pass as the distances) and ``J_p`` the positional Jacobian
+    of the distance kernels, at each link's nearest sphere only) and ``J_p`` the positional Jacobian
     (:func:`jaxplan.kinematics.point_gradients`). The values of ``jax.jacfwd(link_clearance)``,
     without differentiating the kinematics and every sphere (the IRRT biases use it; module
     docstring of :mod:`jaxplan.rrt`). Links without spheres: FAR, a zero row.
