@@ -136,10 +136,13 @@ def single_latency(ps: dict, name: str, args) -> dict:
     Every problem is planned once untimed first: problems take different branches of the pipeline
     (an escape, the goal segment, a retry), and a branch's first call compiles its programs, so a
     single warm-up problem left compilations of 1–1.6 s inside the timed calls of later ones. The
-    untimed pass's times are kept (``first_times_s``). Run before the big batches, so a run cut short
+    untimed pass's times are kept (``first_times_s``). Each problem's scene is sliced out of the
+    set's scene batch before timing (eager slicing of its 25 leaves took ~4 ms a problem on the 2-core
+    CPU, inside the timed calls until 2026-12-24). Run before the big batches, so a run cut short
     keeps it."""
     times, first, ok, qlen = [], [], [], []
-    one = lambda i: jp.plan(ps["arm"], _take(ps["scene"], i, ps["batched"]), ps["q_start"][i], ps["q_goal"][i],
+    scenes = [_take(ps["scene"], i, ps["batched"]) for i in range(args.latency_n)]  # sliced before timing: a caller holds its scene
+    one = lambda i: jp.plan(ps["arm"], scenes[i], ps["q_start"][i], ps["q_goal"][i],
                             key=jax.random.PRNGKey(args.seed + 2 + i), on_invalid="status", config=config(args))
     for i in range(args.latency_n):
         t0 = time.perf_counter()

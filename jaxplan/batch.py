@@ -59,6 +59,12 @@ Progress = Callable[[str, int, int], None]
 COLLISIONS = ("auto", "xla", "fused")
 
 
+#: Passes of the research pipeline's IRRT stage (16 extensions each) before a tree is handed to the
+#: RRT-Connect fallback, and of the fallback and of the tree baselines (``"rrt"``, ``"irrt"``, where
+#: the tree is the whole planner): :class:`PlannerConfig`'s ``rrt`` and ``fallback``.
+IRRT_PASSES, TREE_PASSES = 64, 375
+
+
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
     """Static configuration of the pipeline (hashable; changing it may recompile).
@@ -81,7 +87,17 @@ class PlannerConfig:
         MotionBenchMaker problems (16 a family) solved 79 → 90 of 111 valid (cage 0 → 3, thin shelf
         12 → 15, table under-pick 12 → 15), 255 → 194 s. A pass of 16 extensions costs a launch-bound
         GPU little more than one of 1 (:mod:`jaxplan.rrt`), so there the trees need a quarter of the
-        passes.
+        passes. IRRT grows for :data:`IRRT_PASSES` (64) and hands the trees it leaves to the
+        fallback, which grows for :data:`TREE_PASSES` (375), both in one compiled program
+        (:attr:`rrt_program`): IRRT's solved trees had a median of 17 passes, and its failing ones
+        spent all 375 before RRT-Connect (stronger in clutter) got them. Against 375 IRRT passes on
+        the 2-core CPU (``experiments/18_config_ab.py``, 3 alternated warm calls): 128 table-top
+        problems 9.85 → 8.56 s (another run 9.90 → 7.53 s), the same 89.8 % solved (IRRT 87 → 74,
+        RRT-Connect 24 → 37), median path 6.19 → 6.27 rad; 64 orchard picks the same stages and
+        paths (their IRRT trees all finish within 32 passes); 112 MotionBenchMaker problems (16 a
+        family) 90 of 111 solved either way, the same median path in every family; ``plan`` one
+        problem at a time (20 table-top problems, 4 interleaved calls each) median 116.5 → 110.0 ms,
+        p95 277 → 244 ms.
       max_escapes: local-minimum escapes per problem (rounds of the paper's A* escape, then APF again).
         Where the trees solve what the escapes solve, fewer rounds are faster for the same answers: on
         the H100, 4,096 table-top problems took 3.25 s with 3 rounds, 2.80 s with 1 and 2.28 s with 0,
@@ -126,10 +142,10 @@ class PlannerConfig:
     method: str = "research"
     apf: APFConfig = APFConfig()
     astar: AStarConfig = AStarConfig(max_nodes=200, max_path=128, edge_samples=1)
-    rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=375, max_path=128, extensions=16)
+    rrt: RRTConfig = RRTConfig(capacity=1024, max_iters=IRRT_PASSES, max_path=128, extensions=16)
     max_escapes: int = 3
     rrt_retries: int = 2
-    fallback: RRTConfig | None = RRTConfig(capacity=1024, max_iters=375, max_path=128, bidirectional=True, extensions=16)
+    fallback: RRTConfig | None = RRTConfig(capacity=1024, max_iters=TREE_PASSES, max_path=128, bidirectional=True, extensions=16)
     fallback_params: RRTParams = plain_rrt_params(step=0.5, goal_bias=0.05)
     capacity: int = 128
     smooth: bool = True
@@ -160,12 +176,13 @@ class PlannerConfig:
 
     @property
     def rrt_program(self) -> RRTConfig:
-        """The RRTConfig the IRRT stage compiles: the fallback's where the two differ only in
-        ``bidirectional`` (one program for both stages, IRRT's own tree count traced; a compilation
-        per bucket saved), else ``rrt``."""
+        """The RRTConfig the IRRT stage compiles: the fallback's, with the larger of the two pass
+        budgets, where the two differ only in ``bidirectional`` and ``max_iters`` (one program for
+        both stages, IRRT's own tree count traced and each tree's own budget the cap of its rounds;
+        a compilation per bucket saved), else ``rrt``."""
         fb = self.fallback_tree
-        if fb is not None and dataclasses.replace(fb, bidirectional=self.rrt.bidirectional) == self.rrt:
-            return fb
+        if fb is not None and dataclasses.replace(fb, bidirectional=self.rrt.bidirectional, max_iters=self.rrt.max_iters) == self.rrt:
+            return dataclasses.replace(fb, max_iters=max(fb.max_iters, self.rrt.max_iters))
         return self.rrt
 
 
@@ -183,6 +200,8 @@ def for_method(method: str, **kw) -> PlannerConfig:
     cfg = PlannerConfig(method=method, **kw)
     if method == "apf":
         cfg = dataclasses.replace(cfg, apf=dataclasses.replace(cfg.apf, repulsive="classic"), max_escapes=0)
+    if method in ("rrt", "irrt") and "rrt" not in kw:  # the tree is the whole planner: the fallback's budget, not a first stage's
+        cfg = dataclasses.replace(cfg, rrt=dataclasses.replace(cfg.rrt, max_iters=TREE_PASSES))
     if method == "astar" and "astar" not in kw:  # a whole problem, not a short escape: coarser lattice, bigger budget
         cfg = dataclasses.replace(cfg, astar=AStarConfig(step=0.2, max_nodes=4000, max_path=cfg.capacity))
     return cfg
@@ -285,7 +304,7 @@ ROW_AXES = {
     "_segment_batch": (0, 0, None, 0),
     "_path_free_batch": (0, 0, None, 0),
     "_rrt_init_batch": (0, 0, 0, 0, 0),
-    "_rrt_grow_batch": (0, 0, 0, 0, None),
+    "_rrt_grow_batch": (0, 0, 0, 0, 0),
     "_finish_batch": (0, 0, 0, None, 0),
 }
 
@@ -341,7 +360,7 @@ def _rrt_init_batch(arm, scene, qs, qg, keys, params, two_trees, *, config: RRTC
 
 @jit(static_argnames=("config", "scene_axis", "mesh"))
 def _rrt_grow_batch(arm, scene, qs, qg, params, state, until, *, config: RRTConfig, scene_axis, mesh=None):
-    """Grows B IRRT trees up to pass ``until`` (traced: every round reuses one program per bucket).
+    """Grows B IRRT trees, tree b up to pass ``until[b]`` ([B], traced: every round reuses one program per bucket).
 
     Returns the grown states, their :class:`~jaxplan.rrt.RRTResult` and [B] "still running".
     """
@@ -723,11 +742,13 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         stage_of = np.full(B, 2, np.int64)
         stage_of[idx] = np.broadcast_to(np.asarray(stages), idx.shape)
         kinds = sorted(set(stage_of[idx].tolist()))
-        if len(kinds) > 1 and config.rrt_program != fallback:  # two programs: one run each
+        shared = fallback is not None and config.rrt_program != config.rrt
+        if len(kinds) > 1 and not shared:  # two programs: one run each
             for k in kinds:
                 run_rrt(idx[stage_of[idx] == k], k, attempt)
             return
-        cfg = fallback if kinds == [3] else config.rrt_program  # mixed: the programs are one
+        cfg = fallback if kinds == [3] and not shared else config.rrt_program  # mixed: the programs are one
+        budget = np.where(stage_of == 3, fallback.max_iters if fallback is not None else 0, config.rrt.max_iters)  # each tree's passes
         if kinds == [2]:
             prm, tk = rrt_params, tree_keys(2, attempt)
         elif kinds == [3]:
@@ -741,10 +762,15 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         st = call("_rrt_init_batch", arm, s, a, b, take(tk, pidx), p, rows(two[idx], P, bool), config=cfg,
                   scene_axis=ax, mesh=mesh)
         live, pos = idx, np.arange(len(idx))  # problems still growing and their rows in the padded state
-        for until in [u for u in RRT_ROUNDS if u < cfg.max_iters] + [cfg.max_iters]:
-            st, rr, running = call("_rrt_grow_batch", arm, s, a, b, p, st, np.int32(until), config=cfg,
+        top = int(budget[idx].max())
+        for until in [u for u in RRT_ROUNDS if u < top] + [top]:
+            cap_rows = np.zeros(P, np.int32)  # padding and finished rows do not grow
+            cap_rows[pos] = np.minimum(until, budget[live])  # a tree stops at its own stage's budget
+            st, rr, running = call("_rrt_grow_batch", arm, s, a, b, p, st, rows(cap_rows, P, np.int32), config=cfg,
                                    scene_axis=ax, mesh=mesh)
             rr, running = _sh.host((rr, running))
+            running = running.copy()
+            running[pos] &= rr.iterations[pos] < budget[live]
             fin_i, fin_j = live[~running[pos]], pos[~running[pos]]
             stats["rrt_iterations"][fin_i] += rr.iterations[fin_j]
             ok = rr.success[fin_j].astype(bool)

@@ -51,8 +51,8 @@ costs its rows. K > 1 is meant for machines where a pass costs its launches: on 
 pass costs 0.116 / 0.128 / 0.132 ms at K = 1 / 16 / 64 and ``plan`` one problem at a time took a
 median of 201 / 147 / 124 ms (8 problems), though a batch whose failing trees run every pass is
 slower at 1,500 passes. K = 1 grows the paper's one-sample tree; the planner's trees default to 16
-extensions for 375 passes (:class:`jaxplan.PlannerConfig`: on the CPU the same batch time as 1,500
-passes of one, more problems solved).
+extensions (:class:`jaxplan.PlannerConfig`: on the CPU the same batch time as 1,500 passes of one,
+more problems solved), IRRT for 64 passes and the RRT-Connect fallback for 375.
 
 **Bidirectional** (``RRTConfig(bidirectional=True)``, the RRT-Connect idea, Kuffner & LaValle 2000):
 a second tree grows from the goal, the two taking turns (pass 1, 3, … the start tree, 2, 4, … the

@@ -366,10 +366,11 @@ def test_paths_join_and_fit_their_capacity_as_one_path_at_a_time():
         assert np.array_equal(got[k, 0], np.float32(segs[0][0])) and np.array_equal(got[k, c - 1], np.float32(np.concatenate(segs)[-1]))
 
 
-def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5):
-    """A fallback RRTConfig that differs from the IRRT's only in ``bidirectional`` runs both stages in one
-    compiled program (one ``rrt_grow`` compilation per bucket instead of two), and the plans are those
-    of two separate programs."""
+@pytest.mark.parametrize("irrt_passes", [150, 110])
+def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5, irrt_passes):
+    """A fallback RRTConfig that differs from the IRRT's only in ``bidirectional`` and ``max_iters`` runs
+    both stages in one compiled program (one ``rrt_grow`` compilation per bucket instead of two), each
+    tree stopping at its own stage's budget, and the plans are those of two separate programs."""
     import dataclasses
 
     from jaxplan.rrt import RRTConfig
@@ -378,18 +379,20 @@ def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5):
     shift = np.linspace(-0.1, 0.1, 4)[:, None] * np.array([1.0, 0.0, 0.5, 0.0, 0.0, 0.0])
     qs, qg = q0 + shift, np.repeat(np.asarray(q1)[None], 4, 0)
     tree = RRTConfig(capacity=256, max_iters=150, max_path=64)
-    shared = jp.PlannerConfig(rrt=tree, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True))
-    apart = jp.PlannerConfig(rrt=tree, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True, max_path=65))
-    assert shared.rrt_program == shared.fallback and apart.rrt_program == tree
-    assert jp.PlannerConfig().rrt_program == jp.PlannerConfig().fallback  # the default shares
+    irrt = dataclasses.replace(tree, max_iters=irrt_passes)
+    shared = jp.PlannerConfig(rrt=irrt, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True))
+    apart = jp.PlannerConfig(rrt=irrt, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True, max_path=65))
+    assert shared.rrt_program == shared.fallback and apart.rrt_program == irrt
+    assert jp.PlannerConfig().rrt_program == dataclasses.replace(jp.PlannerConfig().fallback, max_iters=375)  # the default shares
     results, compiles = [], []
     for cfg in (shared, apart):
         before = batch._rrt_grow_batch._cache_size()
         results.append(jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), config=cfg))
         compiles.append(batch._rrt_grow_batch._cache_size() - before)
-    assert compiles == [1, 2]  # 4 problems: every stage in one bucket
+    assert compiles[1] == compiles[0] + 1  # 4 problems: every stage in one bucket; one program less (the other case's may be cached)
     a, b = results
-    assert set(np.asarray(a.stats["stage"]).tolist()) >= {2}, a.stats["stage"]  # IRRT solved some
+    stages = set(np.asarray(a.stats["stage"]).tolist())
+    assert stages >= ({2} if irrt_passes == 150 else {2, 3}), a.stats["stage"]  # IRRT solved some (and, on 110 passes, left some)
     for k in ("stage", "rrt_iterations"):
         np.testing.assert_array_equal(a.stats[k], b.stats[k], err_msg=k)
     np.testing.assert_array_equal(np.asarray(a.status), np.asarray(b.status))
