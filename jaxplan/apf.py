@@ -37,6 +37,7 @@ from .geometry import (
     near_distances,
     near_obstacles,
     nearest_obstacle_distances,
+    obstacle_contact,
     obstacle_distances,
     obstacle_table,
     per_link_min,
@@ -72,7 +73,9 @@ class APFConfig:
         (a local minimum, which the A* escape then handles against the full scene).
       broad_phase: ``"near"`` — each step keeps every sphere's ``near_k`` nearest obstacles;
         ``"all"`` — each step checks every obstacle slot, kind by kind (no selection, never a
-        refusal); ``"auto"`` (default) — ``"all"`` on the CPU, and on an accelerator ``"near"`` only
+        refusal), the edges' interior samples by the yes/no contact test without square roots
+        (:func:`jaxplan.geometry.obstacle_contact`; 64 APF runs on the 2-core CPU, the same steps:
+        table-top 1.03 → 0.79 s, the demo orchard 8.20 → 7.77 s); ``"auto"`` (default) — ``"all"`` on the CPU, and on an accelerator ``"near"`` only
         where the scene has more than :data:`NEAR_RATIO` · ``near_k`` slots (see :func:`keeps_near`).
         The steps are the same either way but for the refusal: an obstacle the selection drops is out
         of reach, neither repelling nor colliding.
@@ -258,12 +261,16 @@ def apf_advance(arm: Arm, scene: Scene, c: _Carry, q_goal: Array, params: APFPar
             # Broad phase once per step: each sphere keeps the few obstacles it can reach within one step.
             near = near_obstacles(scene, sc_all[0], slack + arm.sphere_radius, reach, config.near_k, margin)
             d = near_distances(near, tested, arm.sphere_radius, present_kinds(scene))
+            clear, d = jnp.min(d, -1) > margin, d[:K]
             overflow = near.overflow
-        else:  # the same minima (beyond reach they neither repel nor collide), kind by kind
-            d = nearest_obstacle_distances(scene, tested, arm.sphere_radius.astype(tested.dtype))
+        else:  # the same minima (beyond reach they neither repel nor collide), kind by kind; the edges'
+            # interior samples need only the yes/no of contact, without square roots
+            r = arm.sphere_radius.astype(tested.dtype)
+            d = nearest_obstacle_distances(scene, tested[:K], r)
+            clear = jnp.concatenate([jnp.min(d, -1) > margin, ~obstacle_contact(scene, tested[K:], r, margin)])
             overflow = jnp.bool_(False)
-        ok = (jnp.min(d, -1) > margin) & ~self_contact(arm, tested)
-        d_link = per_link_min(arm, d[:K])  # [K, n+1], shared by field and test
+        ok = clear & ~self_contact(arm, tested)
+        d_link = per_link_min(arm, d)  # [K, n+1], shared by field and test
         free = within_limits(arm, cands) & jnp.all(ok.reshape(E + 1, K), axis=0) & ~overflow
         U_att, U_rep, U_q = potential_terms(
             arm, scene, cands, jnp.broadcast_to(q_goal, cands.shape), params, config.repulsive, frames=frames, d_link=d_link
