@@ -75,8 +75,9 @@ class APFConfig:
         ``"all"`` — each step checks every obstacle slot, kind by kind (no selection, never a
         refusal), the edges' interior samples by the yes/no contact test without square roots
         (:func:`jaxplan.geometry.obstacle_contact`; 64 APF runs on the 2-core CPU, the same steps:
-        table-top 1.03 → 0.79 s, the demo orchard 8.20 → 7.77 s); ``"auto"`` (default) — ``"all"`` on the CPU, and on an accelerator ``"near"`` only
-        where the scene has more than :data:`NEAR_RATIO` · ``near_k`` slots (see :func:`keeps_near`).
+        table-top 1.03 → 0.79 s, the demo orchard 8.20 → 7.77 s); ``"auto"`` (default) — ``"all"``
+        on the CPU, and on an accelerator ``"near"`` only where the scene has more than
+        :data:`NEAR_RATIO` · ``near_k`` slots (see :func:`keeps_near`).
         The steps are the same either way but for the refusal: an obstacle the selection drops is out
         of reach, neither repelling nor colliding.
     """

@@ -175,14 +175,20 @@ class PlannerConfig:
         return self.fallback if self.method == "research" else None
 
     @property
-    def rrt_program(self) -> RRTConfig:
-        """The RRTConfig the IRRT stage compiles: the fallback's, with the larger of the two pass
-        budgets, where the two differ only in ``bidirectional`` and ``max_iters`` (one program for
-        both stages, IRRT's own tree count traced and each tree's own budget the cap of its rounds;
-        a compilation per bucket saved), else ``rrt``."""
+    def shares_tree_program(self) -> bool:
+        """Whether IRRT and the fallback run one compiled program (:attr:`rrt_program`): their
+        RRTConfigs differ only in ``bidirectional`` and ``max_iters``."""
         fb = self.fallback_tree
-        if fb is not None and dataclasses.replace(fb, bidirectional=self.rrt.bidirectional, max_iters=self.rrt.max_iters) == self.rrt:
-            return dataclasses.replace(fb, max_iters=max(fb.max_iters, self.rrt.max_iters))
+        return fb is not None and dataclasses.replace(fb, bidirectional=self.rrt.bidirectional, max_iters=self.rrt.max_iters) == self.rrt
+
+    @property
+    def rrt_program(self) -> RRTConfig:
+        """The RRTConfig the IRRT stage compiles: where the two stages share a program
+        (:attr:`shares_tree_program`), the fallback's with the larger of the two pass budgets (IRRT's
+        own tree count traced and each tree's own budget the cap of its rounds; a compilation per
+        bucket saved), else ``rrt``."""
+        if self.shares_tree_program:
+            return dataclasses.replace(self.fallback_tree, max_iters=max(self.fallback_tree.max_iters, self.rrt.max_iters))
         return self.rrt
 
 
@@ -742,7 +748,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         stage_of = np.full(B, 2, np.int64)
         stage_of[idx] = np.broadcast_to(np.asarray(stages), idx.shape)
         kinds = sorted(set(stage_of[idx].tolist()))
-        shared = fallback is not None and config.rrt_program != config.rrt
+        shared = config.shares_tree_program
         if len(kinds) > 1 and not shared:  # two programs: one run each
             for k in kinds:
                 run_rrt(idx[stage_of[idx] == k], k, attempt)
@@ -769,9 +775,8 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
             st, rr, running = call("_rrt_grow_batch", arm, s, a, b, p, st, rows(cap_rows, P, np.int32), config=cfg,
                                    scene_axis=ax, mesh=mesh)
             rr, running = _sh.host((rr, running))
-            running = running.copy()
-            running[pos] &= rr.iterations[pos] < budget[live]
-            fin_i, fin_j = live[~running[pos]], pos[~running[pos]]
+            going = running[pos] & (rr.iterations[pos] < budget[live])  # [len(live)]: still growing, within budget
+            fin_i, fin_j = live[~going], pos[~going]
             stats["rrt_iterations"][fin_i] += rr.iterations[fin_j]
             ok = rr.success[fin_j].astype(bool)
             i, j = fin_i[ok], fin_j[ok]
@@ -780,7 +785,7 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                 status[i], stats["stage"][i] = Status.REACHED, stage_of[i]
                 t_done[i] = time.perf_counter() - t_begin
             status[fin_i[~ok]] = Status.RRT_FAILED
-            live, pos = live[running[pos]], pos[running[pos]]
+            live, pos = live[going], pos[going]
             if not len(live):
                 break
             (st, a, b, p), s, P, pos = regroup(live, pos, P, s, (st, a, b, p))

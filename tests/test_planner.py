@@ -367,7 +367,7 @@ def test_paths_join_and_fit_their_capacity_as_one_path_at_a_time():
 
 
 @pytest.mark.parametrize("irrt_passes", [150, 110])
-def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5, irrt_passes):
+def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5, irrt_passes, monkeypatch):
     """A fallback RRTConfig that differs from the IRRT's only in ``bidirectional`` and ``max_iters`` runs
     both stages in one compiled program (one ``rrt_grow`` compilation per bucket instead of two), each
     tree stopping at its own stage's budget, and the plans are those of two separate programs."""
@@ -382,14 +382,22 @@ def test_irrt_and_the_fallback_share_one_compiled_tree_program(trap, ur5, irrt_p
     irrt = dataclasses.replace(tree, max_iters=irrt_passes)
     shared = jp.PlannerConfig(rrt=irrt, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True))
     apart = jp.PlannerConfig(rrt=irrt, max_escapes=0, fallback=dataclasses.replace(tree, bidirectional=True, max_path=65))
+    assert shared.shares_tree_program and not apart.shares_tree_program
     assert shared.rrt_program == shared.fallback and apart.rrt_program == irrt
     assert jp.PlannerConfig().rrt_program == dataclasses.replace(jp.PlannerConfig().fallback, max_iters=375)  # the default shares
+    grow, programs = batch._rrt_grow_batch, set()
+
+    def spy(*args, **kw):  # a compiled program per (static config, rows), whatever an earlier test compiled
+        programs.add((kw["config"], len(args[2])))
+        return grow(*args, **kw)
+
+    monkeypatch.setattr(batch, "_rrt_grow_batch", spy)
     results, compiles = [], []
     for cfg in (shared, apart):
-        before = batch._rrt_grow_batch._cache_size()
+        programs.clear()
         results.append(jp.plan_batch(ur5, scene, qs, qg, key=jax.random.PRNGKey(3), config=cfg))
-        compiles.append(batch._rrt_grow_batch._cache_size() - before)
-    assert compiles[1] == compiles[0] + 1  # 4 problems: every stage in one bucket; one program less (the other case's may be cached)
+        compiles.append(len(programs))
+    assert compiles == [1, 2]  # 4 problems: every stage in one bucket
     a, b = results
     stages = set(np.asarray(a.stats["stage"]).tolist())
     assert stages >= ({2} if irrt_passes == 150 else {2, 3}), a.stats["stage"]  # IRRT solved some (and, on 110 passes, left some)
