@@ -2,16 +2,18 @@
 
 Two backends run the same search (``AStarConfig.backend``):
 
-* ``"host"``: one Open table (a ``heapq`` heap keyed on ``f = g + h``) and one Closed table (a dict
-  of integer lattice coordinates) per problem. Each *round*, every unfinished problem pops its
+* ``"host"``: one Open table (a ``heapq`` heap keyed on ``f = g + h``) per problem, and one node
+  table for all of them (:class:`_Nodes`: each node's lattice key packed with its problem into an
+  int64 code, found by binary search in a sorted array; per node ``g``, parent and the Closed /
+  known-free / known-in-collision flags). Each *round*, every unfinished problem pops its
   ``expansions_per_round`` best nodes, and every configuration that needs a collision test — the new
   neighbours, the interior points of their edges and the goal-segment samples of popped nodes near the
   target — across **all** problems goes to the device in **one** jitted call (:func:`_rows_free`): a
   flat list of rows, each with the index of its problem's scene, padded to a power-of-two bucket so
   the call compiles for a handful of shapes. The arm, the scene(s) and the margins are arguments of
   that function, never closed-over constants, so a new scene or margin of the same capacity does not
-  recompile. The host side of a round is array code over the popped nodes of *all* problems at once;
-  only the Open/Closed/known-bad membership tests and the heap pushes run per neighbour in Python.
+  recompile. The host side of a round is array code over the popped nodes of *all* problems at once,
+  the membership tests included; only the pops and pushes of the heaps run per node in Python.
   It checks only the neighbours that pass those tests and remembers nodes known free, so it does the
   least collision work: the right choice where collision arithmetic is the limit (the CPU).
 * ``"device"``: the Open and Closed tables of each problem are fixed-capacity arrays (``1 +
@@ -221,23 +223,82 @@ def _next_pow4(x: int) -> int:
     return 1 << (b + (b & 1))
 
 
+#: Node codes of one host search stay below this (int64 with room): problems past it search in groups.
+_CODE_LIMIT = 2**62
+
+
+class _Nodes:
+    """The host search's lattice nodes of every problem (private): one table, array code.
+
+    A node is a problem's integer lattice key; its code packs the problem and the key into one int64
+    (:meth:`codes`), and a sorted array of the codes finds each node's row. Per row: the key, the best
+    ``g`` so far, the parent row (-1 for a root), and three flags: Closed, known free ("good"),
+    known in collision ("bad"). Rows are added, never removed, so a row number names a node for the
+    whole search.
+    """
+
+    def __init__(self, n: int, lo: np.ndarray, span: np.ndarray):
+        self.lo, self.stride = lo, np.concatenate([np.cumprod(span[::-1])[::-1][1:], [1]]).astype(np.int64)
+        self.per = int(np.prod(span.astype(object)))  # codes per problem (exact)
+        self.sorted_codes, self.sorted_rows = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        self.size, cap = 0, 1024
+        self.key = np.zeros((cap, n), np.int64)
+        self.g, self.parent = np.full(cap, np.inf), np.full(cap, -1, np.int64)
+        self.closed, self.good, self.bad = (np.zeros(cap, bool) for _ in range(3))
+
+    def codes(self, b: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        """[...] int64 codes of problems ``b`` [...] and keys [..., n] within the joint limits."""
+        return b.astype(np.int64) * self.per + ((keys - self.lo[b]) * self.stride).sum(-1)
+
+    def find(self, codes: np.ndarray) -> np.ndarray:
+        """Rows of ``codes`` (any shape), -1 where the node is new."""
+        if not self.size:
+            return np.full(codes.shape, -1, np.int64)
+        i = np.minimum(np.searchsorted(self.sorted_codes, codes), self.size - 1)
+        return np.where(self.sorted_codes[i] == codes, self.sorted_rows[i], -1)
+
+    def add(self, codes: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        """Adds the distinct new nodes among ``codes`` [k] (keys [k, n]); returns every entry's row.
+
+        Sorting and merging by hand: ``np.unique`` and ``np.insert`` cost several times more for the
+        few dozen nodes of a small round."""
+        order = np.argsort(codes, kind="stable")
+        s = codes[order]
+        head = np.ones(len(s), bool)
+        head[1:] = s[1:] != s[:-1]
+        new = s[head]  # sorted, distinct
+        group = np.cumsum(head) - 1
+        rows = self.size + np.arange(len(new))
+        if self.size + len(new) > len(self.g):  # grow the per-row arrays
+            cap = max(2 * len(self.g), self.size + len(new))
+            grow = lambda a, fill: np.concatenate([a, np.full((cap - len(a),) + a.shape[1:], fill, a.dtype)])
+            self.key, self.g, self.parent = grow(self.key, 0), grow(self.g, np.inf), grow(self.parent, -1)
+            self.closed, self.good, self.bad = grow(self.closed, False), grow(self.good, False), grow(self.bad, False)
+        self.key[rows] = keys[order[head]]
+        at = np.searchsorted(self.sorted_codes, new) + np.arange(len(new))  # their places in the merged order
+        old = np.ones(self.size + len(new), bool)
+        old[at] = False
+        merged_codes, merged_rows = np.empty(len(old), np.int64), np.empty(len(old), np.int64)
+        merged_codes[at], merged_rows[at] = new, rows
+        merged_codes[old], merged_rows[old] = self.sorted_codes, self.sorted_rows
+        self.sorted_codes, self.sorted_rows = merged_codes, merged_rows
+        self.size += len(new)
+        out = np.empty(len(codes), np.int64)
+        out[order] = rows[group]
+        return out
+
+
 @dataclasses.dataclass
 class _Search:
-    """Host state of one problem (private; mutated only by :func:`astar_batch`'s loop)."""
+    """Host state of one problem (private; mutated only by :func:`_host_run`'s loop): its Open table,
+    a heap of ``(f, h, push order, node row)``; the nodes are in the run's :class:`_Nodes`."""
 
     b: int
-    q0: np.ndarray  # [n] float64, lattice anchor
-    target: np.ndarray  # [n]
-    heap: list = dataclasses.field(default_factory=list)  # Open table: (f, h, counter, key)
-    closed: dict = dataclasses.field(default_factory=dict)  # Closed table: key -> parent key
-    best_g: dict = dataclasses.field(default_factory=dict)
-    parent: dict = dataclasses.field(default_factory=dict)
-    good: set = dataclasses.field(default_factory=set)  # lattice nodes known free
-    bad: set = dataclasses.field(default_factory=set)  # lattice nodes known in collision
+    heap: list = dataclasses.field(default_factory=list)
     expanded: int = 0
     status: int = int(Status.NOT_RUN)
     done: bool = False
-    goal_key: tuple | None = None
+    goal: int = -1  # row of the popped node the target connects to
     finish_time: float = 0.0
 
 
@@ -293,13 +354,6 @@ def _lattice_path(keys: np.ndarray, q0: np.ndarray, target: np.ndarray, cfg: ASt
     if np.any(path[-1] != target):
         path = np.concatenate([path, target[None]])
     return path
-
-
-def _host_keys(s: _Search) -> np.ndarray:
-    keys = [s.goal_key]
-    while s.closed[keys[-1]] is not None:
-        keys.append(s.closed[keys[-1]])
-    return np.array(keys[::-1], np.int64)
 
 
 def astar_batch(
@@ -380,35 +434,50 @@ def astar_batch(
 
 
 def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConfig, t0: float):
-    """The host search: per-problem heaps and dicts, one batched :func:`_rows_free` call per round
-    (``scene_index``: [B] scene of each problem in a batched ``scenes``, None for one shared scene).
+    """The host search: per-problem heaps over one table of nodes (:class:`_Nodes`), one batched
+    :func:`_rows_free` call per round (``scene_index``: [B] scene of each problem in a batched
+    ``scenes``, None for one shared scene). Problems whose node codes would not fit one int64 table
+    search in groups, one after another.
 
     Returns (status [B] int32, lattice keys root→goal per problem (None unless SUCCESS), nodes
     expanded [B], finish times [B] s, device calls).
     """
     B, n = q_from.shape
+    lower, upper = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    lo = np.floor((lower - q_from) / cfg.step).astype(np.int64) - 1  # [B, n] key bounds within the limits
+    span = (np.ceil((upper - q_from) / cfg.step).astype(np.int64) + 1 - lo + 1).max(0)  # [n]
+    per = int(np.prod(span.astype(object)))
+    if per >= _CODE_LIMIT:
+        raise InputError(f"AStarConfig.step = {cfg.step} rad is too fine for the joint limits: a lattice of {per} "
+                         f"nodes per problem does not fit an int64 code (< 2**62); use a coarser step")
+    group = max(1, _CODE_LIMIT // per)
+    if group < B:  # problems in groups whose codes fit
+        parts = [_host_run(arm, scenes, None if scene_index is None else scene_index[i : i + group], q_from[i : i + group],
+                           q_target[i : i + group], margin[i : i + group], cfg, t0) for i in range(0, B, group)]
+        joined = lambda k: [x for p in parts for x in p[k]]
+        return np.concatenate([p[0] for p in parts]), joined(1), joined(2), joined(3), sum(p[4] for p in parts)
     E = cfg.expansions_per_round
     offs = _offsets(n, cfg.neighbours)
+    Es = cfg.edge_samples
     step_len = cfg.step * np.linalg.norm(offs, axis=1)
-    t_edge = np.arange(1, cfg.edge_samples + 1)[:, None] / (cfg.edge_samples + 1)  # [E_s, 1]
-    lower, upper = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    t_edge = np.arange(1, Es + 1)[:, None] / (Es + 1)  # [E_s, 1]
     tie = itertools.count()
+    nodes = _Nodes(n, lo, span)
 
-    searches = []
-    for b in range(B):
-        s = _Search(b, q_from[b], q_target[b])
-        inside = lambda q: bool(np.all((q >= lower) & (q <= upper)))
-        if not (inside(s.q0) and inside(s.target)):
+    searches = [_Search(b) for b in range(B)]
+    inside = lambda q: bool(np.all((q >= lower) & (q <= upper)))
+    for s in searches:
+        if not (inside(q_from[s.b]) and inside(q_target[s.b])):
             s.status, s.done = int(Status.OUT_OF_LIMITS), True
-        root = (0,) * n
-        s.best_g[root], s.parent[root] = 0.0, None
-        h0 = float(np.linalg.norm(s.q0 - s.target))
-        heapq.heappush(s.heap, (h0, h0, next(tie), root))
-        searches.append(s)
+    active = [s for s in searches if not s.done]
+    roots = nodes.add(nodes.codes(np.array([s.b for s in active], np.int64), np.zeros((len(active), n), np.int64)),
+                      np.zeros((len(active), n), np.int64))
+    nodes.g[roots] = 0.0
+    for s, r in zip(active, roots.tolist()):
+        h0 = float(np.linalg.norm(q_from[s.b] - q_target[s.b]))
+        heapq.heappush(s.heap, (h0, h0, next(tie), r))
 
     n_calls, first = 0, True
-    active = [s for s in searches if not s.done]
-    O, Es = len(offs), cfg.edge_samples
     while active:
         rows, row_b = [], []  # blocks of [k, n] configurations and their problem index
         n_rows = [0]
@@ -420,46 +489,44 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
             return n_rows[0] - len(q)
 
         # Pop: every active problem takes its best E open nodes (per-problem heaps, host).
-        start_row, goals, popped = {}, {}, []  # popped: (search, key) in problem then pop order
+        start_row, goals, popped, owner = {}, {}, [], []  # popped node rows and their search, in problem then pop order
+        closed = nodes.closed
         for s in active:
-            start_row[s.b] = add(np.stack([s.q0, s.target]), s.b) if first else -1
+            start_row[s.b] = add(np.stack([q_from[s.b], q_target[s.b]]), s.b) if first else -1
             budget = min(E, cfg.max_nodes - s.expanded)
             while budget > 0 and s.heap:
-                _, _, _, key = heapq.heappop(s.heap)
-                if key in s.closed:
+                r = heapq.heappop(s.heap)[3]
+                if closed[r]:
                     continue
-                s.closed[key], budget, s.expanded = s.parent[key], budget - 1, s.expanded + 1
-                popped.append((s, key))
+                closed[r], budget, s.expanded = True, budget - 1, s.expanded + 1
+                popped.append(r), owner.append(s)
         # Expand: the neighbours of every popped node of every problem as [M, O, n] arrays.
-        M = len(popped)
-        K = np.array([key for _, key in popped], np.int64).reshape(M, n)
-        q0 = np.array([s.q0 for s, _ in popped]).reshape(M, n)
-        tg = np.array([s.target for s, _ in popped]).reshape(M, n)
-        g = np.array([s.best_g[key] for s, key in popped])
+        pr = np.array(popped, np.int64)
+        pb = np.array([s.b for s in owner], np.int64)
+        K, g, q0, tg = nodes.key[pr], nodes.g[pr], q_from[pb], q_target[pb]
         q = q0 + cfg.step * K
         nk = K[:, None, :] + offs[None]
         nq = q0[:, None, :] + cfg.step * nk
-        inside = np.all((nq >= lower) & (nq <= upper), axis=2).tolist()
-        gn = (g[:, None] + step_len[None]).tolist()
+        gn = g[:, None] + step_len[None]  # [M, O]
         for m in np.flatnonzero(np.max(np.abs(q - tg), axis=1) <= cfg.radius + _RADIUS_TOL):  # near the target: goal segment
-            s, key = popped[m]
             c = math.ceil(np.linalg.norm(q[m] - tg[m]) / cfg.resolution)
             t = np.arange(1, c)[:, None] / max(c, 1)
-            r0 = add(q[m] + t * (tg[m] - q[m]), s.b) if c > 1 else n_rows[0]
-            goals.setdefault(s.b, []).append((key, r0, n_rows[0]))
-        cand = []  # (m, o, key): neighbours not closed, not known bad, and improving g (membership tests only)
-        for m, row in enumerate(nk.tolist()):
-            s = popped[m][0]
-            for o in range(O):
-                if inside[m][o]:
-                    nkey = tuple(row[o])
-                    if nkey not in s.closed and nkey not in s.bad and gn[m][o] < s.best_g.get(nkey, math.inf) - 1e-12:
-                        cand.append((m, o, nkey))
-        cm = np.array([c[0] for c in cand], np.int64)
-        co = np.array([c[1] for c in cand], np.int64)
-        cb = np.array([popped[m][0].b for m in cm], np.int32)
-        unknown = np.array([c[2] not in popped[c[0]][0].good for c in cand], bool)  # nodes not yet known free get a row
-        r_node = np.full(len(cand), -1)
+            r0 = add(q[m] + t * (tg[m] - q[m]), pb[m]) if c > 1 else n_rows[0]
+            goals.setdefault(int(pb[m]), []).append((int(pr[m]), r0, n_rows[0]))
+        # Candidates: neighbours inside the limits, not closed, not known bad, improving g; (m, o) order.
+        ok_in = np.all((nq >= lower) & (nq <= upper), axis=2)
+        cm, co = np.nonzero(ok_in)
+        code = nodes.codes(pb[cm], nk[cm, co])
+        row = nodes.find(code)
+        known = row >= 0
+        rk = np.maximum(row, 0)
+        keep = ~(known & (nodes.closed[rk] | nodes.bad[rk])) & (gn[cm, co] < np.where(known, nodes.g[rk], np.inf) - 1e-12)
+        cm, co, code, row, known = cm[keep], co[keep], code[keep], row[keep], known[keep]
+        if not known.all():
+            row[~known] = nodes.add(code[~known], nk[cm[~known], co[~known]])
+        cb = pb[cm].astype(np.int32)
+        unknown = ~nodes.good[row]  # nodes not yet known free get a row
+        r_node = np.full(len(cm), -1)
         r_node[unknown] = add(nq[cm[unknown], co[unknown]], cb[unknown]) + np.arange(int(unknown.sum()))
         qm = q[cm][:, None, :]
         r_edge = add((qm + t_edge[None] * (nq[cm, co][:, None, :] - qm)).reshape(-1, n), np.repeat(cb, Es))
@@ -478,38 +545,51 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
         )
         n_calls += 1
 
-        # Update: start/goal checks, then every candidate in pop order (Closed, Open, known free/bad).
-        node_ok = np.where(r_node >= 0, free[np.maximum(r_node, 0)], True).tolist()
-        edge_ok = (free[r_edge : r_edge + len(cand) * Es].reshape(len(cand), Es).all(1) if Es else np.ones(len(cand), bool)).tolist()
-        d = nq[cm, co] - tg[cm]
-        h = [math.sqrt(x.dot(x)) for x in d]  # as np.linalg.norm of one vector: the Open table's ties break as before
+        # Update: start/goal checks, then the candidates (known free/bad, then Open in pop order).
         now = time.perf_counter()
         for s in active:
             if first and not free[start_row[s.b] : start_row[s.b] + 2].all():
                 bad_start = not free[start_row[s.b]]
                 s.status = int(Status.START_IN_COLLISION if bad_start else Status.GOAL_IN_COLLISION)
                 s.done, s.expanded = True, 0
-            for key, r0, r1 in ([] if s.done else goals.get(s.b, [])):  # in pop order: the best popped goal wins
+            for r, r0, r1 in ([] if s.done else goals.get(s.b, [])):  # in pop order: the best popped goal wins
                 if free[r0:r1].all():
-                    s.status, s.done, s.goal_key = int(Status.SUCCESS), True, key
+                    s.status, s.done, s.goal = int(Status.SUCCESS), True, r
                     break
             if s.done:
                 s.finish_time = now - t0
-        for j, (m, o, nkey) in enumerate(cand):
-            s, pkey = popped[m]
-            if s.done:
-                continue
-            if r_node[j] >= 0:
-                if not node_ok[j]:
-                    s.bad.add(nkey)
-                    continue
-                s.good.add(nkey)
-            if not edge_ok[j] or nkey in s.closed or gn[m][o] >= s.best_g.get(nkey, math.inf) - 1e-12:
-                continue
-            s.best_g[nkey], s.parent[nkey] = gn[m][o], pkey
-            heapq.heappush(s.heap, (gn[m][o] + h[j], h[j], next(tie), nkey))
+        live = ~np.array([s.done for s in owner], bool).reshape(-1)[cm]  # candidates of problems still searching
+        node_ok = np.where(r_node >= 0, free[np.maximum(r_node, 0)], True)
+        tested = live & (r_node >= 0)
+        nodes.bad[row[tested & ~node_ok]] = True
+        nodes.good[row[tested & node_ok]] = True
+        edge_ok = free[r_edge : r_edge + len(cm) * Es].reshape(len(cm), Es).all(1) if Es else np.ones(len(cm), bool)
+        j_ok = np.flatnonzero(live & node_ok & edge_ok)
+        d = nq[cm[j_ok], co[j_ok]] - tg[cm[j_ok]]
+        h = np.sqrt(np.sum(d * d, axis=1))
+        gj = gn[cm[j_ok], co[j_ok]]
+        rj = row[j_ok]
+        # A node reached twice this round takes its pushes in candidate order, each one a strict
+        # improvement on the last (the others are one push each: the filter above compared them).
+        srt = np.sort(rj)
+        again = srt[1:][srt[1:] == srt[:-1]]
+        twice = (rj[:, None] == again[None]).any(1)  # few: a node two popped nodes of one problem share
+        best = {}
+        push = ~twice
+        for i in np.flatnonzero(twice).tolist():
+            r = int(rj[i])
+            if gj[i] < best.get(r, nodes.g[r]) - 1e-12:
+                best[r], push[i] = gj[i], True
+        i_push = np.flatnonzero(push)
+        if len(i_push):
+            rp = rj[i_push]
+            nodes.g[rp] = gj[i_push]  # duplicates: the last push, the smallest g, wins
+            nodes.parent[rp] = pr[cm[j_ok[i_push]]]
+            heaps = [owner[m].heap for m in cm[j_ok[i_push]].tolist()]
+            for hp, f, hh, r in zip(heaps, (gj[i_push] + h[i_push]).tolist(), h[i_push].tolist(), rp.tolist()):
+                heapq.heappush(hp, (f, hh, next(tie), r))
         for s in (s for s in active if not s.done):
-            while s.heap and s.heap[0][3] in s.closed:
+            while s.heap and nodes.closed[s.heap[0][3]]:
                 heapq.heappop(s.heap)
             if not s.heap:
                 s.status, s.done = int(Status.NO_ESCAPE), True
@@ -521,8 +601,16 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
         active = [s for s in active if not s.done]
 
     status = np.array([s.status for s in searches], np.int32)
-    keys = [_host_keys(s) if s.status == Status.SUCCESS else None for s in searches]
+    keys = [_lattice_keys(nodes, s.goal) if s.status == Status.SUCCESS else None for s in searches]
     return status, keys, [s.expanded for s in searches], [s.finish_time for s in searches], n_calls
+
+
+def _lattice_keys(nodes: _Nodes, goal: int) -> np.ndarray:
+    """[L, n] keys of the lattice path root → ``goal`` (a node row), through the parent rows."""
+    path = [goal]
+    while nodes.parent[path[-1]] >= 0:
+        path.append(int(nodes.parent[path[-1]]))
+    return nodes.key[path[::-1]]
 
 
 #: Popped nodes after which the device search reads out its finished problems and regroups the rest
