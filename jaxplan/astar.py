@@ -13,7 +13,8 @@ Two backends run the same search (``AStarConfig.backend``):
   the call compiles for a handful of shapes. The arm, the scene(s) and the margins are arguments of
   that function, never closed-over constants, so a new scene or margin of the same capacity does not
   recompile. The host side of a round is array code over the popped nodes of *all* problems at once,
-  the membership tests included; only the pops and pushes of the heaps run per node in Python.
+  the membership tests included; only the pops and pushes of the heaps (and a node two popped
+  nodes reach in one round) run per node in Python.
   It checks only the neighbours that pass those tests and remembers nodes known free, so it does the
   least collision work: the right choice where collision arithmetic is the limit (the CPU).
 * ``"device"``: the Open and Closed tables of each problem are fixed-capacity arrays (``1 +
@@ -223,32 +224,39 @@ def _next_pow4(x: int) -> int:
     return 1 << (b + (b & 1))
 
 
-#: Node codes of one host search stay below this (int64 with room): problems past it search in groups.
+#: Node codes of one host search are int64 below this (with room); a batch whose codes would pass it
+#: (a fine lattice over wide joint ranges) codes its nodes as Python integers instead: the same search,
+#: slower.
 _CODE_LIMIT = 2**62
 
 
 class _Nodes:
     """The host search's lattice nodes of every problem (private): one table, array code.
 
-    A node is a problem's integer lattice key; its code packs the problem and the key into one int64
-    (:meth:`codes`), and a sorted array of the codes finds each node's row. Per row: the key, the best
-    ``g`` so far, the parent row (-1 for a root), and three flags: Closed, known free ("good"),
-    known in collision ("bad"). Rows are added, never removed, so a row number names a node for the
-    whole search.
+    A node is a problem's integer lattice key; its code packs the problem and the key into one integer
+    (:meth:`codes`: int64, or Python integers past :data:`_CODE_LIMIT`), and a sorted array of the
+    codes finds each node's row. Per row: the key, the best ``g`` so far, the parent row (-1 for a
+    root), and three flags: Closed, known free ("good"), known in collision ("bad"). Rows are added,
+    never removed, so a row number names a node for the whole search.
+
+    ``lo`` [B, n]: each problem's smallest key within the joint limits, less one; ``span`` [n]: the
+    number of keys per joint that covers every problem's keys within the limits.
     """
 
     def __init__(self, n: int, lo: np.ndarray, span: np.ndarray):
-        self.lo, self.stride = lo, np.concatenate([np.cumprod(span[::-1])[::-1][1:], [1]]).astype(np.int64)
-        self.per = int(np.prod(span.astype(object)))  # codes per problem (exact)
-        self.sorted_codes, self.sorted_rows = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        per = int(np.prod(span.astype(object)))  # codes per problem (exact)
+        self.dtype = np.int64 if len(lo) * per < _CODE_LIMIT else object
+        self.lo, self.per = lo.astype(self.dtype), per
+        self.stride = np.array([int(np.prod(span[j + 1 :].astype(object))) for j in range(n)], self.dtype)
+        self.sorted_codes, self.sorted_rows = np.zeros(0, self.dtype), np.zeros(0, np.int64)
         self.size, cap = 0, 1024
         self.key = np.zeros((cap, n), np.int64)
         self.g, self.parent = np.full(cap, np.inf), np.full(cap, -1, np.int64)
         self.closed, self.good, self.bad = (np.zeros(cap, bool) for _ in range(3))
 
     def codes(self, b: np.ndarray, keys: np.ndarray) -> np.ndarray:
-        """[...] int64 codes of problems ``b`` [...] and keys [..., n] within the joint limits."""
-        return b.astype(np.int64) * self.per + ((keys - self.lo[b]) * self.stride).sum(-1)
+        """[...] codes of problems ``b`` [...] and keys [..., n] within the joint limits."""
+        return b.astype(self.dtype) * self.per + ((keys.astype(self.dtype) - self.lo[b]) * self.stride).sum(-1)
 
     def find(self, codes: np.ndarray) -> np.ndarray:
         """Rows of ``codes`` (any shape), -1 where the node is new."""
@@ -258,7 +266,8 @@ class _Nodes:
         return np.where(self.sorted_codes[i] == codes, self.sorted_rows[i], -1)
 
     def add(self, codes: np.ndarray, keys: np.ndarray) -> np.ndarray:
-        """Adds the distinct new nodes among ``codes`` [k] (keys [k, n]); returns every entry's row.
+        """Adds the nodes ``codes`` [k] (keys [k, n]), none of them in the table yet but some perhaps
+        repeated; returns every entry's row.
 
         Sorting and merging by hand: ``np.unique`` and ``np.insert`` cost several times more for the
         few dozen nodes of a small round."""
@@ -278,7 +287,7 @@ class _Nodes:
         at = np.searchsorted(self.sorted_codes, new) + np.arange(len(new))  # their places in the merged order
         old = np.ones(self.size + len(new), bool)
         old[at] = False
-        merged_codes, merged_rows = np.empty(len(old), np.int64), np.empty(len(old), np.int64)
+        merged_codes, merged_rows = np.empty(len(old), self.dtype), np.empty(len(old), np.int64)
         merged_codes[at], merged_rows[at] = new, rows
         merged_codes[old], merged_rows[old] = self.sorted_codes, self.sorted_rows
         self.sorted_codes, self.sorted_rows = merged_codes, merged_rows
@@ -436,26 +445,16 @@ def astar_batch(
 def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConfig, t0: float):
     """The host search: per-problem heaps over one table of nodes (:class:`_Nodes`), one batched
     :func:`_rows_free` call per round (``scene_index``: [B] scene of each problem in a batched
-    ``scenes``, None for one shared scene). Problems whose node codes would not fit one int64 table
-    search in groups, one after another.
+    ``scenes``, None for one shared scene).
 
     Returns (status [B] int32, lattice keys root→goal per problem (None unless SUCCESS), nodes
     expanded [B], finish times [B] s, device calls).
     """
     B, n = q_from.shape
     lower, upper = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
-    lo = np.floor((lower - q_from) / cfg.step).astype(np.int64) - 1  # [B, n] key bounds within the limits
-    span = (np.ceil((upper - q_from) / cfg.step).astype(np.int64) + 1 - lo + 1).max(0)  # [n]
-    per = int(np.prod(span.astype(object)))
-    if per >= _CODE_LIMIT:
-        raise InputError(f"AStarConfig.step = {cfg.step} rad is too fine for the joint limits: a lattice of {per} "
-                         f"nodes per problem does not fit an int64 code (< 2**62); use a coarser step")
-    group = max(1, _CODE_LIMIT // per)
-    if group < B:  # problems in groups whose codes fit
-        parts = [_host_run(arm, scenes, None if scene_index is None else scene_index[i : i + group], q_from[i : i + group],
-                           q_target[i : i + group], margin[i : i + group], cfg, t0) for i in range(0, B, group)]
-        joined = lambda k: [x for p in parts for x in p[k]]
-        return np.concatenate([p[0] for p in parts]), joined(1), joined(2), joined(3), sum(p[4] for p in parts)
+    anchor = np.clip(q_from, lower, upper)  # (a start outside the limits is never searched)
+    lo = np.floor((lower - anchor) / cfg.step).astype(np.int64) - 1  # [B, n] key bounds within the limits
+    span = (np.ceil((upper - anchor) / cfg.step).astype(np.int64) + 1 - lo + 1).max(0)  # [n]
     E = cfg.expansions_per_round
     offs = _offsets(n, cfg.neighbours)
     Es = cfg.edge_samples
@@ -490,15 +489,14 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
 
         # Pop: every active problem takes its best E open nodes (per-problem heaps, host).
         start_row, goals, popped, owner = {}, {}, [], []  # popped node rows and their search, in problem then pop order
-        closed = nodes.closed
         for s in active:
             start_row[s.b] = add(np.stack([q_from[s.b], q_target[s.b]]), s.b) if first else -1
             budget = min(E, cfg.max_nodes - s.expanded)
             while budget > 0 and s.heap:
                 r = heapq.heappop(s.heap)[3]
-                if closed[r]:
+                if nodes.closed[r]:
                     continue
-                closed[r], budget, s.expanded = True, budget - 1, s.expanded + 1
+                nodes.closed[r], budget, s.expanded = True, budget - 1, s.expanded + 1
                 popped.append(r), owner.append(s)
         # Expand: the neighbours of every popped node of every problem as [M, O, n] arrays.
         pr = np.array(popped, np.int64)
@@ -558,7 +556,7 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
                     break
             if s.done:
                 s.finish_time = now - t0
-        live = ~np.array([s.done for s in owner], bool).reshape(-1)[cm]  # candidates of problems still searching
+        live = ~np.array([s.done for s in owner], bool).reshape(-1)[cm]  # candidates of problems still searching (reshape: none popped)
         node_ok = np.where(r_node >= 0, free[np.maximum(r_node, 0)], True)
         tested = live & (r_node >= 0)
         nodes.bad[row[tested & ~node_ok]] = True
@@ -566,14 +564,14 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
         edge_ok = free[r_edge : r_edge + len(cm) * Es].reshape(len(cm), Es).all(1) if Es else np.ones(len(cm), bool)
         j_ok = np.flatnonzero(live & node_ok & edge_ok)
         d = nq[cm[j_ok], co[j_ok]] - tg[cm[j_ok]]
-        h = np.sqrt(np.sum(d * d, axis=1))
+        h = np.sqrt(np.sum(d * d, axis=1))  # (for n <= 7 bit for bit the scalar norm of earlier versions; ties may break apart past it)
         gj = gn[cm[j_ok], co[j_ok]]
         rj = row[j_ok]
         # A node reached twice this round takes its pushes in candidate order, each one a strict
         # improvement on the last (the others are one push each: the filter above compared them).
         srt = np.sort(rj)
         again = srt[1:][srt[1:] == srt[:-1]]
-        twice = (rj[:, None] == again[None]).any(1)  # few: a node two popped nodes of one problem share
+        twice = np.isin(rj, again) if len(again) else np.zeros(len(rj), bool)  # nodes two popped nodes of one problem share
         best = {}
         push = ~twice
         for i in np.flatnonzero(twice).tolist():
@@ -582,9 +580,12 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
                 best[r], push[i] = gj[i], True
         i_push = np.flatnonzero(push)
         if len(i_push):
-            rp = rj[i_push]
-            nodes.g[rp] = gj[i_push]  # duplicates: the last push, the smallest g, wins
-            nodes.parent[rp] = pr[cm[j_ok[i_push]]]
+            rp, last = rj[i_push], slice(None)
+            if twice.any():  # a node pushed twice keeps its last push's g and parent (the smallest g)
+                _, rev = np.unique(rp[::-1], return_index=True)
+                last = len(rp) - 1 - rev
+            nodes.g[rp[last]] = gj[i_push][last]
+            nodes.parent[rp[last]] = pr[cm[j_ok[i_push]]][last]
             heaps = [owner[m].heap for m in cm[j_ok[i_push]].tolist()]
             for hp, f, hh, r in zip(heaps, (gj[i_push] + h[i_push]).tolist(), h[i_push].tolist(), rp.tolist()):
                 heapq.heappush(hp, (f, hh, next(tie), r))

@@ -124,25 +124,23 @@ def test_batch_equals_loop_and_one_call_per_round(ur5):
     assert np.all(np.asarray(res.wall_time) >= 0)
 
 
-def test_problems_past_one_node_table_search_in_groups_with_the_same_results(ur5, monkeypatch):
-    """The host search packs each node's problem and lattice key into one int64 code; where a batch's
-    codes would not fit, its problems search in groups one after another: the same statuses, nodes
-    and paths as one table, and a lattice too fine for any code is refused by name."""
+def test_node_codes_past_int64_search_the_same(ur5, monkeypatch):
+    """The host search packs each node's problem and lattice key into one int64 code; a batch whose
+    codes would not fit (a fine lattice over wide joint ranges) codes them as Python integers: the same
+    statuses, nodes, paths and device calls."""
     scene = _wall()
     qa = np.stack([HOME, HOME, _pan(0.1), _pan(0.6)])
     qb = np.stack([_pan(0.6), _pan(0.3, -0.2), _pan(-0.3), HOME])
     whole = astar_batch(ur5, scene, qa, qb, config=CFG)
-    lo = np.floor((np.asarray(ur5.lower) - qa) / CFG.step) - 1
-    per = int(np.prod((np.ceil((np.asarray(ur5.upper) - qa) / CFG.step) + 2 - lo).max(0)))
-    monkeypatch.setattr(astar, "_CODE_LIMIT", 2 * per)  # two problems a table
-    grouped = astar_batch(ur5, scene, qa, qb, config=CFG)
+    dtypes, nodes = [], astar._Nodes
+    monkeypatch.setattr(astar, "_Nodes", lambda *a: dtypes.append((t := nodes(*a)).dtype) or t)
+    monkeypatch.setattr(astar, "_CODE_LIMIT", 1000)  # far below 4 problems' codes
+    wide = astar_batch(ur5, scene, qa, qb, config=CFG)
+    assert dtypes == [object]
     for field in ("status", "nodes_expanded", "n_waypoints", "path"):
-        np.testing.assert_array_equal(np.asarray(getattr(grouped, field)), np.asarray(getattr(whole, field)), err_msg=field)
+        np.testing.assert_array_equal(np.asarray(getattr(wide, field)), np.asarray(getattr(whole, field)), err_msg=field)
     np.testing.assert_array_equal(np.asarray(whole.status), Status.SUCCESS)
-    assert grouped.n_device_calls > whole.n_device_calls  # the groups' rounds run one after another
-    monkeypatch.setattr(astar, "_CODE_LIMIT", per // 2)
-    with pytest.raises(InputError, match=r"AStarConfig.step = 0.1 rad is too fine"):
-        astar_batch(ur5, scene, qa, qb, config=CFG)
+    assert wide.n_device_calls == whole.n_device_calls
 
 
 @BACKENDS
