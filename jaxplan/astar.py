@@ -4,7 +4,7 @@ Two backends run the same search (``AStarConfig.backend``):
 
 * ``"host"``: one Open table (a ``heapq`` heap keyed on ``f = g + h``) per problem, and one node
   table for all of them (:class:`_Nodes`: each node's lattice key packed with its problem into an
-  int64 code, found by binary search in a sorted array; per node ``g``, parent and the Closed /
+  integer code, found by binary search in a sorted array; per node ``g``, parent and the Closed /
   known-free / known-in-collision flags). Each *round*, every unfinished problem pops its
   ``expansions_per_round`` best nodes, and every configuration that needs a collision test — the new
   neighbours, the interior points of their edges and the goal-segment samples of popped nodes near the
@@ -454,7 +454,8 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
     lower, upper = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
     anchor = np.clip(q_from, lower, upper)  # (a start outside the limits is never searched)
     lo = np.floor((lower - anchor) / cfg.step).astype(np.int64) - 1  # [B, n] key bounds within the limits
-    span = (np.ceil((upper - anchor) / cfg.step).astype(np.int64) + 1 - lo + 1).max(0)  # [n]
+    hi = np.ceil((upper - anchor) / cfg.step).astype(np.int64) + 1
+    span = (hi - lo + 1).max(0)  # [n] keys per joint that hold every problem's
     E = cfg.expansions_per_round
     offs = _offsets(n, cfg.neighbours)
     Es = cfg.edge_samples
@@ -469,8 +470,8 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
         if not (inside(q_from[s.b]) and inside(q_target[s.b])):
             s.status, s.done = int(Status.OUT_OF_LIMITS), True
     active = [s for s in searches if not s.done]
-    roots = nodes.add(nodes.codes(np.array([s.b for s in active], np.int64), np.zeros((len(active), n), np.int64)),
-                      np.zeros((len(active), n), np.int64))
+    origin = np.zeros((len(active), n), np.int64)
+    roots = nodes.add(nodes.codes(np.array([s.b for s in active], np.int64), origin), origin)
     nodes.g[roots] = 0.0
     for s, r in zip(active, roots.tolist()):
         h0 = float(np.linalg.norm(q_from[s.b] - q_target[s.b]))
@@ -572,20 +573,16 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
         srt = np.sort(rj)
         again = srt[1:][srt[1:] == srt[:-1]]
         twice = np.isin(rj, again) if len(again) else np.zeros(len(rj), bool)  # nodes two popped nodes of one problem share
-        best = {}
+        once = np.flatnonzero(~twice)
+        nodes.g[rj[once]], nodes.parent[rj[once]] = gj[once], pr[cm[j_ok[once]]]  # distinct rows
         push = ~twice
-        for i in np.flatnonzero(twice).tolist():
+        for i in np.flatnonzero(twice).tolist():  # in candidate order, as the pushes
             r = int(rj[i])
-            if gj[i] < best.get(r, nodes.g[r]) - 1e-12:
-                best[r], push[i] = gj[i], True
+            if gj[i] < nodes.g[r] - 1e-12:
+                nodes.g[r], nodes.parent[r], push[i] = gj[i], pr[cm[j_ok[i]]], True
         i_push = np.flatnonzero(push)
         if len(i_push):
-            rp, last = rj[i_push], slice(None)
-            if twice.any():  # a node pushed twice keeps its last push's g and parent (the smallest g)
-                _, rev = np.unique(rp[::-1], return_index=True)
-                last = len(rp) - 1 - rev
-            nodes.g[rp[last]] = gj[i_push][last]
-            nodes.parent[rp[last]] = pr[cm[j_ok[i_push]]][last]
+            rp = rj[i_push]
             heaps = [owner[m].heap for m in cm[j_ok[i_push]].tolist()]
             for hp, f, hh, r in zip(heaps, (gj[i_push] + h[i_push]).tolist(), h[i_push].tolist(), rp.tolist()):
                 heapq.heappush(hp, (f, hh, next(tie), r))
