@@ -223,60 +223,108 @@ def _chunked_is_free(arm: Arm, scene: Scene, q: Array, margin: Array | float) ->
 # Shortcutting.
 
 
+def _attempt(p: Array, c: Array, key: Array, a: Array) -> dict[str, Array]:
+    """Attempt ``a`` of :func:`shortcut` drawn from the path ``p`` (count ``c``): its segment ``qa → qb``,
+    whether it applies to this path (``valid``) and what replacing the path's middle with it needs."""
+    k1, k2, k3 = jax.random.split(jax.random.fold_in(key, a), 3)
+    # Waypoints (even attempts): a = p[i], b = p[j], kept as they are.
+    i = jax.random.randint(k1, (), 0, jnp.maximum(c - 2, 1))
+    j = jax.random.randint(k2, (), i + 2, jnp.maximum(c, i + 3))
+    i, j = jnp.where(a == 0, 0, i), jnp.where(a == 0, c - 1, j)
+    # Points inside edges e1 < e2 (odd attempts): a on p[e1] → p[e1+1], b on p[e2] → p[e2+1].
+    e1 = jax.random.randint(k1, (), 0, jnp.maximum(c - 2, 1))
+    e2 = jax.random.randint(k2, (), e1 + 1, jnp.maximum(c - 1, e1 + 2))
+    s, t = jax.random.uniform(k3, (2,), p.dtype)
+    pa, pb = p[e1] + s * (p[e1 + 1] - p[e1]), p[e2] + t * (p[e2 + 1] - p[e2])
+    inner = a % 2 == 1
+    W = p.shape[0]
+    c_new = jnp.where(inner, c + 2 - (e2 - e1), c - (j - i - 1))
+    valid = jnp.where(inner, (c >= 3) & (e2 <= c - 2) & (c_new <= W), (c >= 3) & (j <= c - 1))
+    return dict(qa=jnp.where(inner, pa, p[i]), qb=jnp.where(inner, pb, p[j]), valid=valid, c_new=c_new,
+                inner=inner, i=i, j=j, e1=e1, e2=e2)
+
+
+def _cut(p: Array, c: Array, at: dict[str, Array]) -> Array:
+    """The path with attempt ``at``'s segment in place of its middle (inner: p[..e1], a, b, p[e2+1..];
+    waypoints: p[..i], p[j..]); rows past the new count repeat the goal."""
+    idx = jnp.arange(p.shape[0])
+    inner, e1, e2, i, j = at["inner"], at["e1"], at["e2"], at["i"], at["j"]
+    src_in = jnp.where(idx <= e1, idx, idx + e2 - e1 - 2)  # rows e1+1, e1+2 are overwritten by a, b
+    src_wp = jnp.where(idx <= i, idx, idx + j - i - 1)
+    q = p[jnp.minimum(jnp.where(inner, src_in, src_wp), c - 1)]
+    q = jnp.where(inner & (idx == e1 + 1)[:, None], at["qa"], q)
+    return jnp.where(inner & (idx == e1 + 2)[:, None], at["qb"], q)
+
+
 def shortcut(
-    arm: Arm, scene: Scene, path: Array, n_waypoints: Array, key: Array, n_iters: int = 64,
+    arm: Arm, scene: Scene, path: Array, n_waypoints: Array, key: Array, n_iters: int = 48,
     resolution: Array | float = 0.05, margin: Array | float = 0.0, *, max_samples: int = 128,
+    per_round: int = 4,
 ) -> tuple[Array, Array]:
     """Random shortcutting, in two kinds of attempt that never lengthen the path (triangle inequality):
 
-    * even iterations, between waypoints: pick i < j − 1; if ``i → j`` is free, drop those between
-      (iteration 0 tries start → goal);
-    * odd iterations, between points inside two edges (OMPL's ``shortcutPath`` idea): a on edge
+    * even attempts, between waypoints: pick i < j − 1; if ``i → j`` is free, drop those between
+      (attempt 0 tries start → goal);
+    * odd attempts, between points inside two edges (OMPL's ``shortcutPath`` idea): a on edge
       e1 and b on edge e2 > e1, at uniform fractions; if ``a → b`` is free, the waypoints between are
       replaced by a, b. It cuts the corners that waypoint shortcuts cannot — long tree edges (an
       RRT-Connect path's half-radian steps) leave few waypoints to pick — and may add one waypoint.
 
-    Start and goal are kept exactly. Fixed buffers, ``lax.fori_loop``.
+    The attempts run in ``n_iters`` rounds of ``per_round``, all drawn from the round's path, their
+    segments checked in one collision call of ``max_samples`` rows: each segment takes the samples
+    its length needs (``⌈‖qb − qa‖∞ / resolution⌉ + 1``, ends included), in attempt order while
+    they fit, and the first free one is applied (the later ones were drawn from a path that no
+    longer exists). A segment longer than ``resolution · (max_samples − 1)`` is rejected unchecked.
+    With ``per_round = 1`` a round is one attempt, as in a plain loop of attempts; more attempts a
+    round use the rows a short segment leaves: on the planner's table-top paths an attempt's
+    segment needed 74 of the 128 rows on average (median 71; a quarter spanned more than 2.54 rad).
+    The defaults, 48 rounds of 4, against the 64 single attempts of 128 rows before (2-core CPU,
+    raw planner paths, vmapped in calls of 16, 3 alternated runs): 115 table-top paths 0.5 %
+    shorter (median 6.306 → 6.238 rad) in 1.18 → 1.06 s, 64 orchard paths (obstacle ratio 0.35)
+    the same length (3.562 → 3.563 rad) in 6.43 → 4.58 s. Start and goal are kept exactly. Fixed
+    buffers, ``lax.fori_loop``.
 
     Args:
       path: [W, n] rad; n_waypoints: [] int. key: PRNG key.
-      n_iters: static number of attempts. resolution, margin: as :func:`segment_free`.
-      max_samples: static samples of an attempt's check: a shortcut spans at most
+      n_iters: static number of rounds (collision calls). resolution, margin: as :func:`segment_free`.
+      max_samples: static rows of a round's collision call, so a shortcut spans at most
         ``resolution · (max_samples − 1)`` rad (∞-norm; 2.54 rad at the planner's 0.02). At 64
         (1.26 rad) the 32 peer table-top problems' paths were 1.06x OMPL's (median, 27 both
         solved); at 128, 0.97x, for 6 % more planning time.
+      per_round: static attempts a round draws (1: one attempt a call, each with its own samples).
 
     Returns:
       ``(path [W, n], n_waypoints [])``: compacted and re-padded.
     """
+    assert max_samples >= 2 and per_round >= 1, "max_samples must be >= 2 and per_round >= 1"
     path, c = _canonical(path, n_waypoints)
-    W = path.shape[0]
-    idx = jnp.arange(W)
+    R, M = max_samples, per_round
+    res = jnp.asarray(resolution, path.dtype)
+    rows = jnp.arange(R)
 
-    def body(it, carry):
+    def body(r, carry):
         p, c = carry
-        k1, k2, k3 = jax.random.split(jax.random.fold_in(key, it), 3)
-        # Waypoints (even iterations): a = p[i], b = p[j], kept as they are.
-        i = jax.random.randint(k1, (), 0, jnp.maximum(c - 2, 1))
-        j = jax.random.randint(k2, (), i + 2, jnp.maximum(c, i + 3))
-        i, j = jnp.where(it == 0, 0, i), jnp.where(it == 0, c - 1, j)
-        # Points inside edges e1 < e2 (odd iterations): a on p[e1] → p[e1+1], b on p[e2] → p[e2+1].
-        e1 = jax.random.randint(k1, (), 0, jnp.maximum(c - 2, 1))
-        e2 = jax.random.randint(k2, (), e1 + 1, jnp.maximum(c - 1, e1 + 2))
-        s, t = jax.random.uniform(k3, (2,), p.dtype)
-        a, b = p[e1] + s * (p[e1 + 1] - p[e1]), p[e2] + t * (p[e2 + 1] - p[e2])
-        inner = it % 2 == 1
-        qa, qb = jnp.where(inner, a, p[i]), jnp.where(inner, b, p[j])
-        c_new = jnp.where(inner, c + 2 - (e2 - e1), c - (j - i - 1))
-        valid = jnp.where(inner, (c >= 3) & (e2 <= c - 2) & (c_new <= W), (c >= 3) & (j <= c - 1))
-        ok = valid & segment_free(arm, scene, qa, qb, resolution, margin, max_samples=max_samples)
-        # New rows: inner — p[..e1], a, b, p[e2+1..]; waypoints — p[..i], p[j..].
-        src_in = jnp.where(idx <= e1, idx, idx + e2 - e1 - 2)  # rows e1+1, e1+2 are overwritten by a, b
-        src_wp = jnp.where(idx <= i, idx, idx + j - i - 1)
-        q = p[jnp.minimum(jnp.where(inner, src_in, src_wp), c - 1)]  # rows past the new count repeat the goal
-        q = jnp.where(inner & (idx == e1 + 1)[:, None], a, q)
-        q = jnp.where(inner & (idx == e1 + 2)[:, None], b, q)
-        return jnp.where(ok, q, p), jnp.where(ok, c_new, c)
+        ats = [_attempt(p, c, key, r * M + m) for m in range(M)]
+        # Each attempt's samples, in attempt order while they fit the round's rows.
+        start, ends, fit = jnp.int32(0), [], []
+        for m, at in enumerate(ats):
+            span = jnp.max(jnp.abs(at["qb"] - at["qa"]))
+            need = jnp.maximum(1.0, jnp.ceil(span / res * (1.0 + _SEG_EPS))).astype(jnp.int32) + 1
+            ok = at["valid"] & (start + need <= R)
+            fit.append(ok)
+            ends.append(start + jnp.where(ok, need, 0))
+            start = ends[-1]
+        ends, fit = jnp.stack(ends), jnp.stack(fit)
+        owner = jnp.minimum(jnp.searchsorted(ends, rows, side="right"), M - 1)  # [R] the attempt of each row
+        first = jnp.concatenate([jnp.zeros(1, jnp.int32), ends[:-1]])[owner]
+        s = ((rows - first) / jnp.maximum(ends[owner] - first - 1, 1)).astype(path.dtype)[:, None]
+        qa, qb = jnp.stack([at["qa"] for at in ats])[owner], jnp.stack([at["qb"] for at in ats])[owner]
+        free = is_free(arm, scene, (1.0 - s) * qa + s * qb, margin) | (rows >= ends[-1])  # exact ends
+        clear = fit & ~jnp.any((owner[None] == jnp.arange(M)[:, None]) & ~free[None], axis=1)  # [M]
+        m = jnp.argmax(clear)
+        at = jax.tree.map(lambda *x: jnp.stack(x)[m], *ats)
+        ok = clear[m]
+        return jnp.where(ok, _cut(p, c, at), p), jnp.where(ok, at["c_new"], c)
 
     return jax.lax.fori_loop(0, n_iters, body, (path, c))
 
@@ -453,9 +501,9 @@ class SmoothResult(NamedTuple):
 def smooth(
     arm: Arm, scene: Scene, path: Array, n_waypoints: Array, key: Array, *,
     n_out: int = 64, resolution: Array | float = 0.05, margin: Array | float = 0.0,
-    n_iters: int = 64, n_control: int = 12, degree: int = 4, n_fit: int = 128,
+    n_iters: int = 48, n_control: int = 12, degree: int = 4, n_fit: int = 128,
     angle_threshold: Array | float = np.pi / 4, strength: Array | float = 0.25,
-    max_samples: int = 128, curve_samples: int = CURVE_SAMPLES, check_input: int = 0,
+    max_samples: int = 128, curve_samples: int = CURVE_SAMPLES, check_input: int = 0, per_round: int = 4,
 ) -> SmoothResult:
     """Shortcut → inflection reduction → degree-4 B-spline LSQ fit → dense resample, re-checked (§III.C).
 
@@ -472,7 +520,7 @@ def smooth(
     Args:
       path: [W, n] rad; n_waypoints: [] int; key: PRNG key for shortcutting.
       n_out: static output capacity (≥ W). resolution: rad. margin: m.
-      n_iters, max_samples: static, for :func:`shortcut`. n_control, degree, n_fit: static fit sizes.
+      n_iters, max_samples, per_round: static, for :func:`shortcut`. n_control, degree, n_fit: static fit sizes.
       angle_threshold, strength: :func:`reduce_inflections` (eq. 15). curve_samples: static.
       check_input: static; when > 0, the input path is also re-checked with :func:`path_free` at
         ``max_samples=check_input``, in the same collision call as the curve (one collision
@@ -490,7 +538,7 @@ def smooth(
     W = path.shape[0]
     if n_out < W:
         raise ConfigError(f"n_out must be >= the path capacity W = {W} (the fallback is padded), got {n_out}")
-    ps, cs = shortcut(arm, scene, path, n_waypoints, key, n_iters, resolution, margin, max_samples=max_samples)
+    ps, cs = shortcut(arm, scene, path, n_waypoints, key, n_iters, resolution, margin, max_samples=max_samples, per_round=per_round)
     pr, cr = reduce_inflections(ps, cs, angle_threshold, strength)
     ctrl = fit_bspline_lsq(resample(pr, cr, n_fit), n_control, degree)
     curve = bspline(ctrl, degree, n_out)

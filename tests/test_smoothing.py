@@ -252,6 +252,41 @@ def test_shortcut_spans_the_planners_long_segments(ur5):
     assert int(c64) > 2 and float(sm.path_length(p64, c64)) > 2.0 + 1e-3  # corner cuts only, each under 1.26 rad
 
 
+def test_shortcut_rounds_match_a_loop_of_single_attempts(ur5, problems):
+    """The packed rounds against a plain host loop of their documented rule: per round, the attempts
+    in order, each checked alone at the samples its length needs while they fit the round's rows, the
+    first free one applied. The attempts themselves (``_attempt``, ``_cut``) are the library's; the
+    oracle checks how the rounds lay out, check and pick them."""
+    import math
+
+    R, M, rounds = 96, 4, 12
+    free = jax.jit(lambda q: jp.geometry.is_free(ur5, problems["roomy"], q, 0.0))
+    packed = jax.jit(lambda p, n, k: sm.shortcut(ur5, problems["roomy"], p, n, k, rounds, RES, 0.0, max_samples=R, per_round=M))
+    applied = 0
+    for b in range(4):
+        p, c = sm._canonical(problems["paths"][b], problems["ns"][b])
+        key = problems["keys"][b]
+        for r in range(rounds):
+            used, pick = 0, None
+            for m in range(M):
+                at = sm._attempt(p, c, key, jnp.int32(r * M + m))
+                qa, qb = np.asarray(at["qa"], np.float64), np.asarray(at["qb"], np.float64)
+                need = max(1, math.ceil(np.max(np.abs(qb - qa)) / RES * (1 + 1e-6))) + 1
+                if not bool(at["valid"]) or used + need > R:
+                    continue
+                used += need
+                s = np.linspace(0.0, 1.0, need)[:, None]
+                q = np.concatenate([(1 - s) * qa + s * qb, np.repeat(qb[None], R - need, 0)])
+                if pick is None and bool(np.all(np.asarray(free(jnp.asarray(q, jnp.float32))))):
+                    pick = at
+            if pick is not None:
+                p, c, applied = sm._cut(p, c, pick), pick["c_new"], applied + 1
+        got_p, got_c = packed(problems["paths"][b], problems["ns"][b], key)
+        assert int(got_c) == int(c)
+        np.testing.assert_allclose(np.asarray(got_p), np.asarray(p), atol=1e-6)
+    assert applied >= 4  # the rounds did cut
+
+
 def test_smoothed_paths_are_free(ur5, problems):
     res, paths = problems["res"], problems["paths"]
     assert res.path.shape == (5, N_OUT, 6)
@@ -272,7 +307,7 @@ def test_fallback_when_smoothing_would_collide(ur5, problems):
     assert _dense_min_clearance(ur5, tight, path, 3) > 0.0
     # Precondition: the B-spline of this path does collide, so the case really tests the fallback.
     assert float(jnp.min(_jitted()["clear"](ur5, tight, _jitted()["curve"](path, jnp.int32(3))))) < 0.0
-    res = jax.jit(lambda p, k: sm.smooth(ur5, tight, p, jnp.int32(3), k, **{**SMOOTH_KW, "n_iters": 1}))(path, problems["keys"][4])
+    res = jax.jit(lambda p, k: sm.smooth(ur5, tight, p, jnp.int32(3), k, **{**SMOOTH_KW, "n_iters": 1, "per_round": 1}))(path, problems["keys"][4])
     assert not bool(res.used_smoothed)
     assert int(res.n_waypoints) == 3
     np.testing.assert_array_equal(np.asarray(res.path[:3]), np.asarray(path[:3]))
@@ -290,7 +325,7 @@ def test_smooth_rechecks_its_input_in_the_same_collision_call(ur5, problems):
     assert _dense_min_clearance(ur5, problems["tight"], bad, 3) < 0.0
     paths, ns = jnp.stack([problems["paths"][4], bad]), jnp.int32([3, 3])
     keys = jnp.stack([problems["keys"][4]] * 2)
-    kw = {**SMOOTH_KW, "n_iters": 1}
+    kw = {**SMOOTH_KW, "n_iters": 1, "per_round": 1}
     res = jax.jit(jax.vmap(lambda p, n, k: sm.smooth(ur5, problems["tight"], p, n, k, **kw, check_input=sm.PATH_SAMPLES)))(paths, ns, keys)
     assert np.asarray(res.input_free).tolist() == [True, False]
     assert not bool(res.used_smoothed[0]) and int(res.n_waypoints[0]) == 3  # as without the input check
