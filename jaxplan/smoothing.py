@@ -240,8 +240,8 @@ def _attempt(p: Array, c: Array, key: Array, a: Array) -> dict[str, Array]:
     W = p.shape[0]
     c_new = jnp.where(inner, c + 2 - (e2 - e1), c - (j - i - 1))
     valid = jnp.where(inner, (c >= 3) & (e2 <= c - 2) & (c_new <= W), (c >= 3) & (j <= c - 1))
-    return dict(qa=jnp.where(inner, pa, p[i]), qb=jnp.where(inner, pb, p[j]), valid=valid, c_new=c_new,
-                inner=inner, i=i, j=j, e1=e1, e2=e2)
+    return {"qa": jnp.where(inner, pa, p[i]), "qb": jnp.where(inner, pb, p[j]), "valid": valid, "c_new": c_new,
+            "inner": inner, "i": i, "j": j, "e1": e1, "e2": e2}
 
 
 def _cut(p: Array, c: Array, at: dict[str, Array]) -> Array:
