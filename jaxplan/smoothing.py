@@ -133,10 +133,14 @@ def segment_free(
 _SEG_EPS = 1e-6  # relative slack so float32 rounding never leaves a step above `resolution`
 
 
+def _steps(span: Array, resolution: Array) -> Array:
+    """int32 steps of at most ``resolution`` (with :data:`_SEG_EPS` slack) that cover ∞-norm ``span``; at least 1."""
+    return jnp.maximum(1.0, jnp.ceil(span / resolution * (1.0 + _SEG_EPS))).astype(jnp.int32)
+
+
 def segment_counts(path: Array, n_waypoints: Array, resolution: Array) -> Array:
     """[B, W-1] int32 samples per segment (its start included, its end not); 0 past the count."""
-    L = jnp.max(jnp.abs(path[:, 1:] - path[:, :-1]), axis=-1)
-    k = jnp.maximum(1.0, jnp.ceil(L / resolution * (1.0 + _SEG_EPS))).astype(jnp.int32)
+    k = _steps(jnp.max(jnp.abs(path[:, 1:] - path[:, :-1]), axis=-1), resolution)
     return jnp.where(jnp.arange(path.shape[1] - 1)[None, :] < n_waypoints[:, None] - 1, k, 0)
 
 
@@ -308,21 +312,21 @@ def shortcut(
         # Each attempt's samples, in attempt order while they fit the round's rows.
         start, ends, fit = jnp.int32(0), [], []
         for m, at in enumerate(ats):
-            span = jnp.max(jnp.abs(at["qb"] - at["qa"]))
-            need = jnp.maximum(1.0, jnp.ceil(span / res * (1.0 + _SEG_EPS))).astype(jnp.int32) + 1
+            need = _steps(jnp.max(jnp.abs(at["qb"] - at["qa"])), res) + 1
             ok = at["valid"] & (start + need <= R)
             fit.append(ok)
             ends.append(start + jnp.where(ok, need, 0))
             start = ends[-1]
         ends, fit = jnp.stack(ends), jnp.stack(fit)
+        st = jax.tree.map(lambda *x: jnp.stack(x), *ats)  # [M, ...] per field
         owner = jnp.minimum(jnp.searchsorted(ends, rows, side="right"), M - 1)  # [R] the attempt of each row
         first = jnp.concatenate([jnp.zeros(1, jnp.int32), ends[:-1]])[owner]
         s = ((rows - first) / jnp.maximum(ends[owner] - first - 1, 1)).astype(path.dtype)[:, None]
-        qa, qb = jnp.stack([at["qa"] for at in ats])[owner], jnp.stack([at["qb"] for at in ats])[owner]
+        qa, qb = st["qa"][owner], st["qb"][owner]
         free = is_free(arm, scene, (1.0 - s) * qa + s * qb, margin) | (rows >= ends[-1])  # exact ends
         clear = fit & ~jnp.any((owner[None] == jnp.arange(M)[:, None]) & ~free[None], axis=1)  # [M]
         m = jnp.argmax(clear)
-        at = jax.tree.map(lambda *x: jnp.stack(x)[m], *ats)
+        at = jax.tree.map(lambda x: x[m], st)
         ok = clear[m]
         return jnp.where(ok, _cut(p, c, at), p), jnp.where(ok, at["c_new"], c)
 
