@@ -9,6 +9,9 @@ experiment 02 books them), then one more call under ``jax.profiler`` whose trace
   waiting for the host (host loops between programs, read-outs, regrouping);
 * device time by XLA program (``hlo_module``) and the largest kernels.
 
+With ``--host-profile N``, one more warm call runs under :mod:`cProfile` and the N functions with the
+most own time are kept (a function that reads a device array back also holds the wait for it).
+
 The profiled call is slower than a warm one (the profiler records every kernel), so the busy time is
 compared with the warm calls, not with the traced one. The program cache is left off (this script does
 not enable it): programs loaded from it all carry the module name ``jit_call``. On a CPU there are no
@@ -22,10 +25,12 @@ from __future__ import annotations
 
 import argparse
 import collections
+import cProfile
 import glob
 import gzip
 import json
 import os
+import pstats
 import sys
 import tempfile
 import time
@@ -68,6 +73,15 @@ def trace_summary(trace_dir: str, top: int = 15) -> dict:
             "top_kernels": [[k, v] for k, v in sorted(by_kernel.items(), key=lambda kv: -kv[1])[:top]]}
 
 
+def host_profile(fn, top: int) -> list[list]:
+    """``fn()`` under :mod:`cProfile`: its ``top`` functions by own time, as [name, own s, cumulative s, calls]."""
+    prof = cProfile.Profile()
+    prof.runcall(fn)
+    st = pstats.Stats(prof).stats  # {(file, line, name): (primitive calls, calls, own, cumulative, callers)}
+    order = sorted(st.items(), key=lambda kv: -kv[1][2])[:top]
+    return [[f"{os.path.basename(f)}:{line}({name})", tt, ct, nc] for (f, line, name), (_, nc, tt, ct, _) in order]
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--B", type=int, nargs="+", default=[64])
@@ -76,6 +90,8 @@ def main(argv=None) -> dict:
     p.add_argument("--tabletop-distinct", type=int, default=256, help="distinct table-top problems (tiled past it)")
     p.add_argument("--arm", choices=["auto", "mbm", "ur5"], default="auto", help="table-top arm")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--host-profile", type=int, default=0, metavar="N",
+                   help="one more warm call under cProfile: keep its N functions with the most own time")
     p.add_argument("--small", action="store_true")
     p.add_argument("--out", default="experiments/results")
     args = p.parse_args(argv)
@@ -109,13 +125,16 @@ def main(argv=None) -> dict:
                 call()
             traced = time.perf_counter() - t0
             tr = trace_summary(d)
+        host = host_profile(call, args.host_profile) if args.host_profile else []
         med = float(np.median(times))
         row = {"B": B, "first_s": first, "warm_s": times, "median_s": med, "plans_per_s": B / med, "success": float(np.mean(res.success)),
-               "stage_s": stages, "traced_s": traced, **tr}
+               "stage_s": stages, "traced_s": traced, **tr, "host_profile": host}
         rows.append(row)
         busy = f"{tr['busy_s']:7.2f}" if tr["busy_s"] is not None else f"{'-':>7}"
         print(f"{B:>6} {first:8.2f} {med:8.3f} {B / med:8.1f} {row['success']:8.3f} {busy} {tr['kernels']:8d}  "
               + " ".join(f"{k} {v:.2f}s" for k, v in stages.items()), flush=True)
+        for name, tt, ct, nc in host:
+            print(f"    {tt:7.3f} s own {ct:7.3f} s cum {nc:8d}x  {name}")
         _bench.write_json(args.out, NAME, out)  # after every size: a run cut short keeps what it measured
     return out
 

@@ -116,6 +116,29 @@ def test_profile_trace_summary_counts_device_kernels_and_their_union(tmp_path):
     assert mod.trace_summary(str(tmp_path / "none"))["busy_s"] is None
 
 
+def test_profile_host_profile_ranks_functions_by_own_time():
+    """07's ``--host-profile`` keeps the functions with the most own time of one call, with their calls."""
+    mod = _load("07_profile")
+
+    def slow():
+        return sum(i * i for i in range(200_000))
+
+    def quick():
+        return 1
+
+    def call():
+        quick()
+        return slow() + quick()
+
+    top = mod.host_profile(call, 3)
+    assert len(top) == 3 and all(len(r) == 4 for r in top)
+    assert [r[1] for r in top] == sorted((r[1] for r in top), reverse=True)
+    names = [r[0] for r in top]
+    assert any("(<genexpr>)" in n for n in names) and not any("(quick)" in n for n in names)
+    rows = {r[0].split("(")[-1]: r for r in mod.host_profile(call, 50)}
+    assert rows["quick)"][3] == 2 and rows["slow)"][2] >= rows["slow)"][1]
+
+
 def test_collision_boundary_gap_is_small_only_at_a_contact():
     """01's ``boundary_gap`` (how near a configuration is to a decision of ``is_free``, reported for the
     configurations two checks answer differently): under a micrometre for a configuration bisected
