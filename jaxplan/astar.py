@@ -359,7 +359,7 @@ def _lattice_paths(keys: np.ndarray, length: np.ndarray, q0: np.ndarray, target:
     than ``cfg.max_path`` first has its collinear lattice moves merged (the same free point set).
     Returns [B, W, n] paths (W = ``cfg.max_path``; past its count a path's last row repeats) and [B]
     counts; a count above W means the path does not fit (its rows are then not meaningful)."""
-    B, L, n = keys.shape
+    B, L, _ = keys.shape
     k = np.asarray(keys, np.int64)
     j = np.arange(L)
     keep = j < length[:, None]
