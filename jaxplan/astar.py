@@ -352,33 +352,17 @@ def _offsets(n: int, kind: str) -> np.ndarray:
     return offs[np.any(offs != 0, axis=1)]
 
 
-def _lattice_paths(keys: np.ndarray, length: np.ndarray, q0: np.ndarray, target: np.ndarray,
-                   cfg: AStarConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Waypoints of B lattice paths at once: path b is ``q0[b] + step · keys[b, :length[b]]`` (root to
-    the goal node; [B, L, n] keys), plus ``target[b]`` where its last node is not on it. A path longer
-    than ``cfg.max_path`` first has its collinear lattice moves merged (the same free point set).
-    Returns [B, W, n] paths (W = ``cfg.max_path``; past its count a path's last row repeats) and [B]
-    counts; a count above W means the path does not fit (its rows are then not meaningful)."""
-    B, L, _ = keys.shape
+def _lattice_path(keys: np.ndarray, q0: np.ndarray, target: np.ndarray, cfg: AStarConfig) -> np.ndarray:
+    """Waypoints of the lattice path ``keys`` [L, n] (root to the goal node), plus the target."""
     k = np.asarray(keys, np.int64)
-    j = np.arange(L)
-    keep = j < length[:, None]
-    merge = (length + 1 > cfg.max_path) & (length > 2)
-    if merge.any():
-        turn = np.ones((B, L), bool)  # node i (0 < i < length - 1) kept where the move changes there
-        turn[:, 1:-1] = np.any(np.diff(k[:, 1:], axis=1) != np.diff(k[:, :-1], axis=1), axis=2)
-        turn[np.arange(B), np.maximum(length - 1, 0)] = True
-        keep &= ~merge[:, None] | turn
-        k = np.take_along_axis(k, np.argsort(~keep, axis=1, kind="stable")[..., None], axis=1)
-    count = keep.sum(axis=1)
-    wide = np.concatenate([q0[:, None] + cfg.step * k, target[:, None]], axis=1)  # [B, L + 1, n]
-    last = wide[np.arange(B), np.maximum(count - 1, 0)]
-    add = np.flatnonzero(np.any(last != target, axis=1))  # the paths the target ends
-    wide[add, count[add]] = target[add]
-    count[add] += 1
-    W = cfg.max_path
-    row = np.minimum(np.arange(W), np.minimum(count, L + 1)[:, None] - 1)
-    return np.take_along_axis(wide, row[..., None], axis=1), count
+    if len(k) + 1 > cfg.max_path and len(k) > 2:  # merge collinear lattice moves (same free point set)
+        d = np.diff(k, axis=0)
+        keep = np.concatenate([[True], np.any(d[1:] != d[:-1], axis=1), [True]])
+        k = k[keep]
+    path = q0 + cfg.step * k
+    if np.any(path[-1] != target):
+        path = np.concatenate([path, target[None]])
+    return path
 
 
 def astar_batch(
@@ -436,14 +420,17 @@ def astar_batch(
         if backend == "host":  # padded to a power of two: few scene shapes, few compiles (the device run gathers its own)
             scenes = take_rows(scenes, np.minimum(np.arange(_next_pow2(B)), B - 1))
     search = _device_run if backend == "device" else _host_run
-    status, keys, key_len, expanded, finish, n_calls = search(arm, scenes, scene_index, q_from, q_target, margin, config, t0)
+    status, keys, expanded, finish, n_calls = search(arm, scenes, scene_index, q_from, q_target, margin, config, t0)
 
-    found = (status == Status.SUCCESS) & (key_len > 0)
-    path, n_wp = _lattice_paths(keys, np.where(found, key_len, 1), q_from, q_target, config)
-    status[found & (n_wp > config.max_path)] = Status.MAX_STEPS
-    ok = status == Status.SUCCESS
-    path = np.where(ok[:, None, None], path, q_from[:, None])
-    n_wp = np.where(ok, n_wp, 1).astype(np.int32)
+    W = config.max_path
+    path = np.repeat(q_from[:, None, :], W, axis=1)
+    n_wp = np.ones(B, np.int32)
+    for b in np.flatnonzero(status == Status.SUCCESS):
+        p = _lattice_path(keys[b], q_from[b], q_target[b], config)
+        if len(p) > W:
+            status[b] = Status.MAX_STEPS
+            continue
+        path[b, : len(p)], path[b, len(p) :], n_wp[b] = p, p[-1], len(p)
     return AStarResult(
         path=jax.device_put(path.astype(np.float32)),  # device_put: jnp.asarray would compile a copy per shape
         n_waypoints=jax.device_put(n_wp),
@@ -460,8 +447,8 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
     :func:`_rows_free` call per round (``scene_index``: [B] scene of each problem in a batched
     ``scenes``, None for one shared scene).
 
-    Returns (status [B] int32, [B, L, n] lattice keys root→goal, [B] their counts (0 unless
-    SUCCESS), nodes expanded [B], finish times [B] s, device calls).
+    Returns (status [B] int32, lattice keys root→goal per problem (None unless SUCCESS), nodes
+    expanded [B], finish times [B] s, device calls).
     """
     B, n = q_from.shape
     lower, upper = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
@@ -612,12 +599,8 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
         active = [s for s in active if not s.done]
 
     status = np.array([s.status for s in searches], np.int32)
-    chains = [_lattice_keys(nodes, s.goal) if s.status == Status.SUCCESS else nodes.key[:0] for s in searches]
-    key_len = np.array([len(c) for c in chains], np.int64)
-    keys = np.zeros((B, max(1, key_len.max()), nodes.key.shape[1]), np.int64)
-    for b in np.flatnonzero(key_len):
-        keys[b, : key_len[b]] = chains[b]
-    return status, keys, key_len, [s.expanded for s in searches], [s.finish_time for s in searches], n_calls
+    keys = [_lattice_keys(nodes, s.goal) if s.status == Status.SUCCESS else None for s in searches]
+    return status, keys, [s.expanded for s in searches], [s.finish_time for s in searches], n_calls
 
 
 def _lattice_keys(nodes: _Nodes, goal: int) -> np.ndarray:
@@ -671,7 +654,7 @@ def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarCo
     compiling.compile_rows_ahead(_device_advance, (arm, scene, *per_row, t, jnp.int32(0)), kw,
                                  (False, batched, True, True, True, True, False), smaller)
     status, expanded, finish = np.zeros(B, np.int32), np.zeros(B, np.int64), np.zeros(B)
-    keys, key_len = None, np.zeros(B, np.int64)  # [B, D, n] root-to-goal lattice keys, [B] their counts
+    keys: list = [None] * B
     todo, pos, calls = np.arange(B), np.arange(B), 0  # unfinished problems and their rows
     for until in [u for u in DEVICE_ROUNDS if u < cfg.max_nodes] + [cfg.max_nodes]:
         args = (arm, scene, *per_row, t, jnp.int32(until))
@@ -682,11 +665,9 @@ def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarCo
         fin = done[pos]
         b, r = todo[fin], pos[fin]
         status[b], expanded[b], finish[b] = st[r], ex[r], time.perf_counter() - t0
-        if keys is None:
-            keys = np.zeros((B, *chain.shape[1:]), np.int64)
-        c = np.where(st[r] == Status.SUCCESS, on[r].sum(axis=1), 0)  # the chain runs goal -> root: reversed
-        keys[b] = np.take_along_axis(chain[r], np.maximum(c[:, None] - 1 - np.arange(chain.shape[1]), 0)[..., None], axis=1)
-        key_len[b] = c
+        ok = st[r] == Status.SUCCESS
+        for i, j, c in zip(b[ok].tolist(), r[ok].tolist(), on[r[ok]].sum(axis=1).tolist()):
+            keys[i] = chain[j, :c][::-1]  # the chain runs goal -> root
         todo, pos = todo[~fin], pos[~fin]
         if not len(todo):
             break
@@ -698,7 +679,7 @@ def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarCo
             else:
                 t, per_row = take_rows((t, per_row), keep)
             pos = np.arange(len(todo))
-    return status, keys, key_len, expanded, finish, calls
+    return status, keys, expanded, finish, calls
 
 
 # ---------------------------------------------------------------------------------------------

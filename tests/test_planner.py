@@ -336,12 +336,9 @@ def test_buckets_bound_padding_and_the_number_of_compiled_sizes(monkeypatch):
 
 
 def test_paths_join_and_fit_their_capacity_as_one_path_at_a_time():
-    """The planner's path bookkeeping (``batch._Paths``): blocks of segments appended to many paths at
-    once (in any problem order, empty ones too) join into each path's segments in the order they
-    were added, equal to each path joined alone: repeated rows dropped (also across segment joins;
-    found in the segments' own precision), short paths padded with their last row, long ones thinned
-    to W rows that keep both ends; float32 out; ``tip`` each path's last row, ``moved`` whether its
-    last block had rows."""
+    """All paths' segments joined at once equal each path joined alone: repeated rows dropped (also
+    across segment joins; found in the segments' own precision), short paths padded with their last
+    row, long ones thinned to W rows that keep both ends; float32 out."""
     rng = np.random.default_rng(3)
     W, n = 8, 6
 
@@ -360,28 +357,13 @@ def test_paths_join_and_fit_their_capacity_as_one_path_at_a_time():
             rows[1] = rows[0] + 1e-8  # apart in float64 (past 1e-9), equal in float32: kept, as the segments' precision says
         cut = rng.integers(0, length + 1)
         paths.append([rows[:1], rows[1:cut], rows[cut - 1 : cut] if cut else rows[:0], rows[max(cut, 1) :]])
-    book = batch._Paths(np.concatenate([p[0] for p in paths]))
-    for k in (1, 2, 3):  # one block a segment, its problems in a random order, padded with junk rows
-        idx = rng.permutation(len(paths))
-        count = np.array([len(paths[i][k]) for i in idx])
-        block = rng.normal(size=(len(idx), count.max() + 2, n))
-        for j, i in enumerate(idx):
-            block[j, : count[j]] = paths[i][k]
-        book.add(idx, block, count)
-        for j, i in enumerate(idx):
-            assert book.moved[i] == (count[j] > 0)
-    got, counts = book.fit(W)
+    got, counts = batch._to_capacity(paths, W)
     assert got.shape == (len(paths), W, n) and got.dtype == np.float32 and counts.dtype == np.int32
     for k, segs in enumerate(paths):
         want, c = one(segs)
         assert counts[k] == c
         np.testing.assert_array_equal(got[k], want)
         assert np.array_equal(got[k, 0], np.float32(segs[0][0])) and np.array_equal(got[k, c - 1], np.float32(np.concatenate(segs)[-1]))
-        np.testing.assert_array_equal(book.tip[k], np.concatenate(segs)[-1])
-    rows = rng.normal(size=(3, 5, n))  # a tree stage's read-out: the first rows of each
-    got, counts = batch._fit_rows(rows, np.array([2, 5, 1]), W)
-    for k, c in enumerate((2, 5, 1)):
-        np.testing.assert_array_equal(got[k], one([rows[k, :c]])[0])
 
 
 @pytest.mark.parametrize("irrt_passes", [150, 110])
