@@ -352,17 +352,30 @@ def _offsets(n: int, kind: str) -> np.ndarray:
     return offs[np.any(offs != 0, axis=1)]
 
 
-def _lattice_path(keys: np.ndarray, q0: np.ndarray, target: np.ndarray, cfg: AStarConfig) -> np.ndarray:
-    """Waypoints of the lattice path ``keys`` [L, n] (root to the goal node), plus the target."""
+def _lattice_paths(keys: np.ndarray, length: np.ndarray, q0: np.ndarray, target: np.ndarray,
+                   cfg: AStarConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Waypoints of B lattice paths at once: path b is ``q0[b] + step · keys[b, :length[b]]`` (root to
+    the goal node; [B, L, n] keys, ``length`` >= 1), plus ``target[b]`` where its last node is not on
+    it. A path longer than ``cfg.max_path`` first has its collinear lattice moves merged (the same free
+    point set). Returns [B, L + 1, n] paths (past its count a path's last row repeats) and [B] counts
+    (above ``cfg.max_path``: the path does not fit)."""
+    B, L, _ = keys.shape
     k = np.asarray(keys, np.int64)
-    if len(k) + 1 > cfg.max_path and len(k) > 2:  # merge collinear lattice moves (same free point set)
-        d = np.diff(k, axis=0)
-        keep = np.concatenate([[True], np.any(d[1:] != d[:-1], axis=1), [True]])
-        k = k[keep]
-    path = q0 + cfg.step * k
-    if np.any(path[-1] != target):
-        path = np.concatenate([path, target[None]])
-    return path
+    keep = np.arange(L) < length[:, None]
+    merge = (length + 1 > cfg.max_path) & (length > 2)
+    if merge.any():
+        turn = np.ones((B, L), bool)  # node i (0 < i < length - 1) kept where the move changes there
+        turn[:, 1:-1] = np.any(np.diff(k[:, 1:], axis=1) != np.diff(k[:, :-1], axis=1), axis=2)
+        turn[np.arange(B), length - 1] = True
+        keep &= ~merge[:, None] | turn
+        k = np.take_along_axis(k, np.argsort(~keep, axis=1, kind="stable")[..., None], axis=1)
+    count = keep.sum(axis=1)
+    wide = np.concatenate([q0[:, None] + cfg.step * k, target[:, None]], axis=1)  # [B, L + 1, n]
+    last = wide[np.arange(B), count - 1]
+    add = np.flatnonzero(np.any(last != target, axis=1))  # the paths the target ends
+    wide[add, count[add]] = target[add]
+    count[add] += 1
+    return np.take_along_axis(wide, np.minimum(np.arange(L + 1), count[:, None] - 1)[..., None], axis=1), count
 
 
 def astar_batch(
@@ -411,26 +424,10 @@ def astar_batch(
       >>> res = astar_batch(arm, scene, q_stuck, q_temp, margin=0.02)   # escapes, [B, 6] each
       >>> res = astar_batch(arm, scene, q_start, q_goal)                # "joint-space A* alone" baseline
     """
-    t0 = time.perf_counter()
-    q_from, q_target, margin, scene_index = _validate(arm, scenes, q_from, q_target, margin, scene_index)
-    B = q_from.shape[0]
-    backend = config.resolved_backend()
-    if np.ndim(scenes.ground_z) == 1 and scene_index is None:  # one scene per problem
-        scene_index = np.arange(B, dtype=np.int32)
-        if backend == "host":  # padded to a power of two: few scene shapes, few compiles (the device run gathers its own)
-            scenes = take_rows(scenes, np.minimum(np.arange(_next_pow2(B)), B - 1))
-    search = _device_run if backend == "device" else _host_run
-    status, keys, expanded, finish, n_calls = search(arm, scenes, scene_index, q_from, q_target, margin, config, t0)
-
-    W = config.max_path
-    path = np.repeat(q_from[:, None, :], W, axis=1)
-    n_wp = np.ones(B, np.int32)
-    for b in np.flatnonzero(status == Status.SUCCESS):
-        p = _lattice_path(keys[b], q_from[b], q_target[b], config)
-        if len(p) > W:
-            status[b] = Status.MAX_STEPS
-            continue
-        path[b, : len(p)], path[b, len(p) :], n_wp[b] = p, p[-1], len(p)
+    path, n_wp, status, expanded, finish, n_calls = host_search(arm, scenes, q_from, q_target, config=config, margin=margin,
+                                                                scene_index=scene_index)
+    W = config.max_path  # the paths fit W (longer ones are MAX_STEPS): padded with their last row
+    path = np.take(path, np.minimum(np.arange(W), path.shape[1] - 1), axis=1)
     return AStarResult(
         path=jax.device_put(path.astype(np.float32)),  # device_put: jnp.asarray would compile a copy per shape
         n_waypoints=jax.device_put(n_wp),
@@ -442,13 +439,44 @@ def astar_batch(
     )
 
 
+def host_search(arm, scenes, q_from, q_target, *, config: AStarConfig = AStarConfig(), margin=0.0, scene_index=None):
+    """:func:`astar_batch` with its results as numpy arrays on the host and the paths not padded to
+    ``max_path`` (the planner's escapes read them there; at B = 16,384 the padded [B, 256, n] paths
+    and their copies to the device and back were a tenth of a second): ([B, L, n] float64 paths, L the
+    longest, past its count a path's last row repeats and a failed problem holds ``q_from``; [B]
+    int32 counts; [B] int32 status; nodes expanded; finish times; device calls)."""
+    t0 = time.perf_counter()
+    q_from, q_target, margin, scene_index = _validate(arm, scenes, q_from, q_target, margin, scene_index)
+    B = q_from.shape[0]
+    backend = config.resolved_backend()
+    if np.ndim(scenes.ground_z) == 1 and scene_index is None:  # one scene per problem
+        scene_index = np.arange(B, dtype=np.int32)
+        if backend == "host":  # padded to a power of two: few scene shapes, few compiles (the device run gathers its own)
+            scenes = take_rows(scenes, np.minimum(np.arange(_next_pow2(B)), B - 1))
+    search = _device_run if backend == "device" else _host_run
+    status, keys, key_len, expanded, finish, n_calls = search(arm, scenes, scene_index, q_from, q_target, margin, config, t0)
+
+    f = np.flatnonzero(status == Status.SUCCESS)
+    n_wp, path = np.ones(B, np.int32), q_from[:, None]
+    if len(f):
+        p, c = _lattice_paths(keys[f, : key_len[f].max()], key_len[f], q_from[f], q_target[f], config)
+        fits = c <= config.max_path
+        status[f[~fits]] = Status.MAX_STEPS
+        f, p, c = f[fits], p[fits], c[fits]
+        if len(f):
+            L = int(c.max())
+            path = np.repeat(path, L, axis=1)
+            path[f], n_wp[f] = p[:, :L], c
+    return path, n_wp, status, expanded, finish, n_calls
+
+
 def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConfig, t0: float):
     """The host search: per-problem heaps over one table of nodes (:class:`_Nodes`), one batched
     :func:`_rows_free` call per round (``scene_index``: [B] scene of each problem in a batched
     ``scenes``, None for one shared scene).
 
-    Returns (status [B] int32, lattice keys root→goal per problem (None unless SUCCESS), nodes
-    expanded [B], finish times [B] s, device calls).
+    Returns (status [B] int32, [B, L, n] lattice keys root→goal, [B] their counts (0 unless
+    SUCCESS), nodes expanded [B], finish times [B] s, device calls).
     """
     B, n = q_from.shape
     lower, upper = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
@@ -599,8 +627,21 @@ def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConf
         active = [s for s in active if not s.done]
 
     status = np.array([s.status for s in searches], np.int32)
-    keys = [_lattice_keys(nodes, s.goal) if s.status == Status.SUCCESS else None for s in searches]
-    return status, keys, [s.expanded for s in searches], [s.finish_time for s in searches], n_calls
+    key_len, blocks = np.zeros(B, np.int64), []
+    for s in searches:
+        if s.status == Status.SUCCESS:
+            blocks.append((np.array([s.b]), _lattice_keys(nodes, s.goal)[None]))
+            key_len[s.b] = blocks[-1][1].shape[1]
+    return status, _padded_keys(blocks, key_len, n), key_len, [s.expanded for s in searches], [s.finish_time for s in searches], n_calls
+
+
+def _padded_keys(blocks: list, key_len: np.ndarray, n: int) -> np.ndarray:
+    """[B, L, n] lattice keys (L the longest path's, >= 1; zeros past each one's ``key_len``) from
+    blocks of (problems [k], their keys [k, l, n])."""
+    keys = np.zeros((len(key_len), max(1, int(key_len.max(initial=0))), n), np.int64)
+    for b, k in blocks:
+        keys[b, : k.shape[1]] = k
+    return keys
 
 
 def _lattice_keys(nodes: _Nodes, goal: int) -> np.ndarray:
@@ -654,7 +695,7 @@ def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarCo
     compiling.compile_rows_ahead(_device_advance, (arm, scene, *per_row, t, jnp.int32(0)), kw,
                                  (False, batched, True, True, True, True, False), smaller)
     status, expanded, finish = np.zeros(B, np.int32), np.zeros(B, np.int64), np.zeros(B)
-    keys: list = [None] * B
+    key_len, blocks = np.zeros(B, np.int64), []  # [B] lattice path lengths; (problems, [k, l, n] root-to-goal keys)
     todo, pos, calls = np.arange(B), np.arange(B), 0  # unfinished problems and their rows
     for until in [u for u in DEVICE_ROUNDS if u < cfg.max_nodes] + [cfg.max_nodes]:
         args = (arm, scene, *per_row, t, jnp.int32(until))
@@ -665,9 +706,11 @@ def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarCo
         fin = done[pos]
         b, r = todo[fin], pos[fin]
         status[b], expanded[b], finish[b] = st[r], ex[r], time.perf_counter() - t0
-        ok = st[r] == Status.SUCCESS
-        for i, j, c in zip(b[ok].tolist(), r[ok].tolist(), on[r[ok]].sum(axis=1).tolist()):
-            keys[i] = chain[j, :c][::-1]  # the chain runs goal -> root
+        b, r = b[st[r] == Status.SUCCESS], r[st[r] == Status.SUCCESS]
+        if len(b):  # the chain runs goal -> root, its first on[r].sum() entries: reversed
+            c = on[r].sum(axis=1)
+            blocks.append((b, chain[r[:, None], np.maximum(c[:, None] - 1 - np.arange(c.max()), 0)]))
+            key_len[b] = c
         todo, pos = todo[~fin], pos[~fin]
         if not len(todo):
             break
@@ -679,7 +722,7 @@ def _device_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarCo
             else:
                 t, per_row = take_rows((t, per_row), keep)
             pos = np.arange(len(todo))
-    return status, keys, expanded, finish, calls
+    return status, _padded_keys(blocks, key_len, q_from.shape[1]), key_len, expanded, finish, calls
 
 
 # ---------------------------------------------------------------------------------------------

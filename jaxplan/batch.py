@@ -40,7 +40,7 @@ from . import compiling, fused, smoothing
 from . import sharding as _sh
 from ._checks import _check_key, as_float_array, check_arm, check_count, check_plan_call
 from .apf import APFConfig, apf_advance, apf_init, apf_result, apf_running, temporary_target
-from .astar import AStarConfig, astar_batch
+from .astar import AStarConfig, host_search
 from .compiling import jit
 from .errors import CollisionError, ConfigError, InputError
 from .geometry import clearance, sphere_clearance, within_limits
@@ -840,9 +840,10 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                     extend(i, r.path[j, 1 : r.n_waypoints[j]])
                 stats["apf_steps"][stuck] += r.steps
             else:
-                a = astar_batch(arm, scene, q_here, q_temp, config=config.astar, margin=m_b[stuck], scene_index=stuck if batched else None)
-                escaped, a_path, a_n = np.asarray(a.success), np.asarray(a.path), np.asarray(a.n_waypoints)
-                stats["astar_nodes"][stuck] += np.asarray(a.nodes_expanded)
+                a_path, a_n, a_status, a_nodes, *_ = host_search(arm, scene, q_here, q_temp, config=config.astar, margin=m_b[stuck],
+                                                                 scene_index=stuck if batched else None)
+                escaped, a_path = a_status == Status.SUCCESS, a_path.astype(np.float32)  # float32 waypoints, as the stages'
+                stats["astar_nodes"][stuck] += a_nodes
                 for j, i in enumerate(stuck):
                     if escaped[j]:
                         extend(i, a_path[j, 1 : a_n[j]])
@@ -864,13 +865,14 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         idx = np.where(valid)[0]
         tick("astar", 0, len(idx))
         if len(idx):
-            a = astar_batch(arm, scene, qs[idx], qg[idx], config=config.astar, margin=m_b[idx], scene_index=idx if batched else None)
-            stats["astar_nodes"][idx] = np.asarray(a.nodes_expanded)
-            ok = np.asarray(a.success)
+            a_path, a_n, a_status, a_nodes, *_ = host_search(arm, scene, qs[idx], qg[idx], config=config.astar, margin=m_b[idx],
+                                                             scene_index=idx if batched else None)
+            stats["astar_nodes"][idx] = a_nodes
+            ok, a_path = a_status == Status.SUCCESS, a_path.astype(np.float32)
             for j, i in enumerate(idx):
                 if ok[j]:
-                    extend(i, np.asarray(a.path)[j, 1 : int(a.n_waypoints[j])])
-            status[idx] = np.where(ok, Status.REACHED, np.asarray(a.status))
+                    extend(i, a_path[j, 1 : a_n[j]])
+            status[idx] = np.where(ok, Status.REACHED, a_status)
             stats["stage"][idx[ok]] = 1
         tick("astar", len(idx), len(idx))
 

@@ -310,3 +310,42 @@ def test_input_errors(ur5):
     with pytest.raises(ConfigError, match="min_bucket"):
         AStarConfig(min_bucket=100)
     assert hash(AStarConfig()) == hash(AStarConfig())
+
+
+def test_lattice_paths_of_a_batch_equal_one_path_at_a_time():
+    """``_lattice_paths`` builds every problem's waypoints at once: each equals the path built alone
+    (root to goal node as ``q0 + step · key``, the target appended unless the last node is on it,
+    collinear moves merged only where the path would exceed ``max_path``)."""
+    rng = np.random.default_rng(5)
+    cfg = dataclasses.replace(CFG, max_path=9)
+    n, L = 6, 14
+
+    def one(k, q0, target):  # the oracle: a path alone, written out plainly
+        if len(k) + 1 > cfg.max_path and len(k) > 2:
+            k = np.array([k[i] for i in range(len(k))
+                          if i in (0, len(k) - 1) or np.any(k[i + 1] - k[i] != k[i] - k[i - 1])])
+        p = [q0 + cfg.step * r for r in k]
+        if np.any(p[-1] != target):
+            p.append(target)
+        return np.array(p)
+
+    keys, length, q0, target = [], [], [], []
+    for c in (1, 2, 3, 5, 8, 9, 12, 14, 14, 10):
+        moves = rng.integers(-1, 2, size=(c - 1, n)) if c > 1 else np.zeros((0, n), np.int64)
+        moves[: (c - 1) // 2] = moves[0] if c > 1 else moves[:0]  # a straight run first: merged moves
+        k = np.concatenate([np.zeros((1, n), np.int64), np.cumsum(moves, axis=0)])
+        q = rng.uniform(-1, 1, n)
+        t = q + cfg.step * k[-1] if c % 3 == 0 else rng.uniform(-1, 1, n)  # some end on their target
+        keys.append(np.concatenate([k, rng.integers(-9, 9, size=(L - c, n))]))  # padding rows: ignored
+        length.append(c), q0.append(q), target.append(t)
+    keys, length, q0, target = np.array(keys), np.array(length), np.array(q0), np.array(target)
+    got, count = astar._lattice_paths(keys, length, q0, target, cfg)
+    assert got.shape == (len(keys), L + 1, n)
+    for b in range(len(keys)):
+        want = one(keys[b, : length[b]], q0[b], target[b])
+        assert count[b] == len(want)
+        np.testing.assert_array_equal(got[b, : len(want)], want)
+        np.testing.assert_array_equal(got[b, len(want) :], np.broadcast_to(want[-1], (L + 1 - len(want), n)))
+    fits = count <= cfg.max_path
+    assert fits.any() and not fits.all()  # some fit only after merging, some not at all
+    assert np.any(fits & (length + 1 > cfg.max_path))
