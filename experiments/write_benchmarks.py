@@ -270,6 +270,10 @@ def section_07(r: dict[str, Any]) -> str:
          "share of a warm call (the rest of the call the device waits for the host). No device streams on a CPU: `-`."), "",
         table(["B", "first s", "warm s", "plans/s", "success", "busy s", "busy", "kernels", "time by stage, s"], rows), "",
         *([f"Device time by program at B = {big['B']} (largest first):", "", table(["program", "device s", "kernels"], progs)] if progs else []),
+        *(["", f"Host functions with the most own time in one more warm call at B = {big['B']} (`--host-profile`, cProfile; a "
+           "function that waits for the device, such as a program call running a loop or a read-back, holds that wait):", "",
+           table(["function", "own s", "cumulative s", "calls"], [[f"`{f}`", num(tt), num(ct), num(nc)] for f, tt, ct, nc in host[:15]])]
+          if (host := big.get("host_profile")) else []),
     ])
 
 

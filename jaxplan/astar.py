@@ -433,8 +433,8 @@ def astar_batch(
         n_waypoints=jax.device_put(n_wp),
         success=jax.device_put(status == Status.SUCCESS),
         status=jax.device_put(status),
-        nodes_expanded=jax.device_put(np.asarray(expanded, np.int32)),
-        wall_time=jax.device_put(np.asarray(finish, np.float32)),
+        nodes_expanded=jax.device_put(expanded),
+        wall_time=jax.device_put(finish),
         n_device_calls=n_calls,
     )
 
@@ -444,7 +444,7 @@ def host_search(arm, scenes, q_from, q_target, *, config: AStarConfig = AStarCon
     ``max_path`` (the planner's escapes read them there; at B = 16,384 the padded [B, 256, n] paths
     and their copies to the device and back were a tenth of a second): ([B, L, n] float64 paths, L the
     longest, past its count a path's last row repeats and a failed problem holds ``q_from``; [B]
-    int32 counts; [B] int32 status; nodes expanded; finish times; device calls)."""
+    int32 counts, status and nodes expanded; [B] float32 finish times, s; device calls)."""
     t0 = time.perf_counter()
     q_from, q_target, margin, scene_index = _validate(arm, scenes, q_from, q_target, margin, scene_index)
     B = q_from.shape[0]
@@ -467,7 +467,7 @@ def host_search(arm, scenes, q_from, q_target, *, config: AStarConfig = AStarCon
             L = int(c.max())
             path = np.repeat(path, L, axis=1)
             path[f], n_wp[f] = p[:, :L], c
-    return path, n_wp, status, expanded, finish, n_calls
+    return path, n_wp, status, np.asarray(expanded, np.int32), np.asarray(finish, np.float32), n_calls
 
 
 def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConfig, t0: float):

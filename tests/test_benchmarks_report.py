@@ -81,7 +81,8 @@ def _outputs(gpu: bool, plans_per_s: float, configs_per_s: float, latency_s: flo
                                  "stage_s": {"apf": 1.0, "irrt": 1.0}, "traced_s": 5.0, "kernels": 10 if gpu else 0,
                                  "device_s": 1.5 if gpu else None, "busy_s": 1.2 if gpu else None,
                                  "programs": [["jit__rrt_grow_batch", 1.0, 6], ["jit__apf_advance_batch", 0.5, 4]] if gpu else [],
-                                 "top_kernels": []} for B in (64, 256)]},
+                                 "top_kernels": [], "host_profile": [["batch.py:506(_to_capacity)", 0.25, 0.4, 31]] if B == 256 else []}
+                                for B in (64, 256)]},
     }
 
 
@@ -117,6 +118,7 @@ def test_every_section_and_target(tmp_path):
     assert "**met**" in rows["Warm start with the persistent cache ≤ 3 s"]
     assert "50,000 plans/s" in text and "3.00e+09 configs/s" in text  # measured values appear as written by the scripts
     assert "| 256 | 30 | 2 | 128 | 90.0 % | 1.2 | 60.0 % | 10 |" in text and "| `jit__rrt_grow_batch` | 1 | 6 |" in text  # 07: busy share
+    assert "| `batch.py:506(_to_capacity)` | 0.25 | 0.4 | 31 |" in text  # 07: the host profile of the largest B
 
 
 def test_repeated_cold_warm_runs_report_their_medians(tmp_path):
