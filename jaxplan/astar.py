@@ -50,7 +50,9 @@ Choices where the paper is vague (DESIGN §1):
   the lattice optimum.
 
 Used alone, ``astar_batch(arm, scene, q_start, q_goal)`` is the paper's "joint-space A* only"
-baseline: the whole problem is one escape from ``q_start`` to ``q_goal``.
+baseline: the whole problem is one escape from ``q_start`` to ``q_goal``. Its paths come as
+[B, ``max_path``, n] device arrays; :func:`host_search` is the same search with numpy results and
+the paths as long as the longest (the planner reads them on the host).
 """
 
 from __future__ import annotations

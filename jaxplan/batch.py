@@ -5,8 +5,9 @@ and regrouping on the host between stages (DESIGN §2, "Batching rules"):
 
 1. APF (:func:`jaxplan.apf.apf`) for all problems, one device call;
 2. for the problems at a local minimum: temporary target (eq. 10, vmapped) → A* escape
-   (:func:`jaxplan.astar.astar_batch`: a host loop over batched device calls, or a vmapped
-   ``while_loop`` in a few regrouped calls on an accelerator) → APF again from the escape point; up
+   (:func:`jaxplan.astar.host_search`, the search of ``astar_batch`` with its paths kept on the
+   host: a host loop over batched device calls, or a vmapped ``while_loop`` in a few regrouped
+   calls on an accelerator) → APF again from the escape point; up
    to ``max_escapes`` rounds;
 3. a dense JAX re-check of the APF/A* paths; IRRT (:func:`jaxplan.rrt.rrt`, vmapped) re-plans the
    problems that are still unsolved or whose path collides; the trees it leaves unsolved go to the
