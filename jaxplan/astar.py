@@ -52,7 +52,7 @@ Choices where the paper is vague (DESIGN §1):
 Used alone, ``astar_batch(arm, scene, q_start, q_goal)`` is the paper's "joint-space A* only"
 baseline: the whole problem is one escape from ``q_start`` to ``q_goal``. Its paths come as
 [B, ``max_path``, n] device arrays; :func:`host_search` is the same search with numpy results and
-the paths as long as the longest (the planner reads them on the host).
+the paths only as long as the longest (the planner reads them on the host).
 """
 
 from __future__ import annotations
@@ -426,27 +426,17 @@ def astar_batch(
       >>> res = astar_batch(arm, scene, q_stuck, q_temp, margin=0.02)   # escapes, [B, 6] each
       >>> res = astar_batch(arm, scene, q_start, q_goal)                # "joint-space A* alone" baseline
     """
-    path, n_wp, status, expanded, finish, n_calls = host_search(arm, scenes, q_from, q_target, config=config, margin=margin,
-                                                                scene_index=scene_index)
-    W = config.max_path  # the paths fit W (longer ones are MAX_STEPS): padded with their last row
-    path = np.take(path, np.minimum(np.arange(W), path.shape[1] - 1), axis=1)
-    return AStarResult(
-        path=jax.device_put(path.astype(np.float32)),  # device_put: jnp.asarray would compile a copy per shape
-        n_waypoints=jax.device_put(n_wp),
-        success=jax.device_put(status == Status.SUCCESS),
-        status=jax.device_put(status),
-        nodes_expanded=jax.device_put(expanded),
-        wall_time=jax.device_put(finish),
-        n_device_calls=n_calls,
-    )
+    r = host_search(arm, scenes, q_from, q_target, config=config, margin=margin, scene_index=scene_index)
+    path = np.take(r.path, np.minimum(np.arange(config.max_path), r.path.shape[1] - 1), axis=1)  # padded with the last row
+    arrays = (path, r.n_waypoints, r.success, r.status, r.nodes_expanded, r.wall_time)
+    return AStarResult(*map(jax.device_put, arrays), r.n_device_calls)  # device_put: jnp.asarray would compile a copy per shape
 
 
 def host_search(arm, scenes, q_from, q_target, *, config: AStarConfig = AStarConfig(), margin=0.0, scene_index=None):
-    """:func:`astar_batch` with its results as numpy arrays on the host and the paths not padded to
-    ``max_path`` (the planner's escapes read them there; at B = 16,384 the padded [B, 256, n] paths
-    and their copies to the device and back were a tenth of a second): ([B, L, n] float64 paths, L the
-    longest, past its count a path's last row repeats and a failed problem holds ``q_from``; [B]
-    int32 counts, status and nodes expanded; [B] float32 finish times, s; device calls)."""
+    """:func:`astar_batch` with an :class:`AStarResult` of numpy arrays on the host, its paths not
+    padded to ``max_path`` but [B, L, n] with L the longest path's (the planner's escapes read them
+    there; at B = 16,384 the padded [B, 256, n] paths and their copies to the device and back were a
+    tenth of a second)."""
     t0 = time.perf_counter()
     q_from, q_target, margin, scene_index = _validate(arm, scenes, q_from, q_target, margin, scene_index)
     B = q_from.shape[0]
@@ -469,7 +459,8 @@ def host_search(arm, scenes, q_from, q_target, *, config: AStarConfig = AStarCon
             L = int(c.max())
             path = np.repeat(path, L, axis=1)
             path[f], n_wp[f] = p[:, :L], c
-    return path, n_wp, status, np.asarray(expanded, np.int32), np.asarray(finish, np.float32), n_calls
+    return AStarResult(path.astype(np.float32), n_wp, status == Status.SUCCESS, status, np.asarray(expanded, np.int32),
+                       np.asarray(finish, np.float32), n_calls)
 
 
 def _host_run(arm, scenes, scene_index, q_from, q_target, margin, cfg: AStarConfig, t0: float):

@@ -841,13 +841,12 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
                     extend(i, r.path[j, 1 : r.n_waypoints[j]])
                 stats["apf_steps"][stuck] += r.steps
             else:
-                a_path, a_n, a_status, a_nodes, *_ = host_search(arm, scene, q_here, q_temp, config=config.astar, margin=m_b[stuck],
-                                                                 scene_index=stuck if batched else None)
-                escaped, a_path = a_status == Status.SUCCESS, a_path.astype(np.float32)  # float32 waypoints, as the stages'
-                stats["astar_nodes"][stuck] += a_nodes
+                a = host_search(arm, scene, q_here, q_temp, config=config.astar, margin=m_b[stuck], scene_index=stuck if batched else None)
+                escaped = a.success
+                stats["astar_nodes"][stuck] += a.nodes_expanded
                 for j, i in enumerate(stuck):
                     if escaped[j]:
-                        extend(i, a_path[j, 1 : a_n[j]])
+                        extend(i, a.path[j, 1 : a.n_waypoints[j]])
             status[stuck[~escaped]] = Status.NO_ESCAPE
             go = stuck[escaped]
             at_goal = np.array([np.all(np.abs(segments[i][-1][-1] - qg[i]) <= 1e-6) if len(segments[i][-1]) else False for i in go], bool)
@@ -866,14 +865,13 @@ def _plan_batch(arm, scene, qs, qg, keys, *, params, rrt_params, config, margin,
         idx = np.where(valid)[0]
         tick("astar", 0, len(idx))
         if len(idx):
-            a_path, a_n, a_status, a_nodes, *_ = host_search(arm, scene, qs[idx], qg[idx], config=config.astar, margin=m_b[idx],
-                                                             scene_index=idx if batched else None)
-            stats["astar_nodes"][idx] = a_nodes
-            ok, a_path = a_status == Status.SUCCESS, a_path.astype(np.float32)
+            a = host_search(arm, scene, qs[idx], qg[idx], config=config.astar, margin=m_b[idx], scene_index=idx if batched else None)
+            stats["astar_nodes"][idx] = a.nodes_expanded
+            ok = a.success
             for j, i in enumerate(idx):
                 if ok[j]:
-                    extend(i, a_path[j, 1 : a_n[j]])
-            status[idx] = np.where(ok, Status.REACHED, a_status)
+                    extend(i, a.path[j, 1 : a.n_waypoints[j]])
+            status[idx] = np.where(ok, Status.REACHED, a.status)
             stats["stage"][idx[ok]] = 1
         tick("astar", len(idx), len(idx))
 
